@@ -1,0 +1,155 @@
+"""The admittance service: the pipeline behind Zenoh.
+
+One lock serialises every call into the pipeline (wrench thread, watchdog,
+e-stop, parameter and tare queries), and each command is published while the
+lock is held, so commands leave in the order they were computed.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+from wander.admittance.pipeline import AdmittancePipeline
+from wander.errors import RequestRejected
+from wander.messages import (
+    AdmittanceParams,
+    EStop,
+    EStopRelease,
+    ParamsRequest,
+    SafetyState,
+    TareReply,
+    TareRequest,
+    Wrench,
+)
+from wander.runtime import Service, Timing
+from wander.session import CONTROL, STATE
+
+SAFETY_REPEAT_S = 1.0
+
+
+class AdmittanceNode(Service):
+    name = "admittance"
+
+    def setup(self) -> None:
+        k = self.keys
+        self.pipeline = AdmittancePipeline(self.cfg.admittance, source=self.name)
+        self.lock = threading.Lock()
+        self.step_timing = Timing()
+        self._safety_seq = 0
+        self._last_state: tuple | None = None
+        self._tare_done = threading.Condition(self.lock)
+
+        self.cmd_pub = self.publisher(k.cmd_vel, "cmd_vel", CONTROL)
+        self.params_pub = self.publisher(k.params, "params", STATE)
+        self.safety_pub = self.publisher(k.safety, "safety", STATE)
+        self.fault_pub = self.publisher(k.fault, "fault", STATE)
+        self.estop_pub = self.publisher(k.estop, "estop", CONTROL)
+
+        self.subscribe(k.wrench, "wrench", Wrench, self.on_wrench)
+        self.subscribe(k.estop, "estop", EStop, self.on_estop)
+        self.serve(k.params_set, "params_set", self.on_params_set)
+        self.serve(k.params_get, "params_get", lambda _p: self.pipeline.params)
+        self.serve(k.safety_get, "safety_get", lambda _p: self._safety_now())
+        self.serve(k.estop_release, "estop_release", self.on_estop_release)
+        self.serve(k.tare, "tare", self.on_tare)
+        self.every(1.0 / self.cfg.admittance.watchdog_hz, self.on_tick, "watchdog")
+        self.every(SAFETY_REPEAT_S, self._publish_safety, "safety")
+        self.params_pub.put(self.pipeline.params)
+
+    # ----- inputs ----------------------------------------------------------------
+    def on_wrench(self, w: Wrench) -> None:
+        with self.lock:
+            t0 = time.perf_counter()
+            cmd = self.pipeline.on_wrench(w, time.monotonic(), time.time())
+            self.step_timing.record(t0, time.perf_counter())
+            self.cmd_pub.put(cmd)
+            self._after_change()
+            if self.pipeline.tare_outcome is not None:
+                self._tare_done.notify_all()
+
+    def on_tick(self) -> None:
+        with self.lock:
+            cmd = self.pipeline.on_tick(time.monotonic(), time.time())
+            if cmd is not None:
+                self.cmd_pub.put(cmd)
+            self._after_change()
+
+    def on_estop(self, msg: EStop) -> None:
+        if not msg.engaged:
+            return  # releases are only accepted through the queryable
+        with self.lock:
+            self.cmd_pub.put(self.pipeline.engage_estop(time.time(), msg.source, msg.reason))
+            self._after_change()
+        self.log.warning("E-STOP engaged by %s: %s", msg.source, msg.reason)
+
+    def on_estop_release(self, payload: bytes | None) -> SafetyState:
+        req = EStopRelease.from_bytes(payload) if payload else EStopRelease()
+        with self.lock:
+            if not self.pipeline.supervisor.estop:
+                raise RequestRejected("the e-stop is not engaged")
+            self.pipeline.release_estop(time.time(), req.source, req.reason)
+            self.estop_pub.put(EStop(stamp=time.time(), engaged=False, source=req.source, reason=req.reason))
+            self._after_change()
+            state = self._safety_now()
+        self.log.warning("e-stop released by %s: %s", req.source, req.reason)
+        return state
+
+    def on_params_set(self, payload: bytes | None) -> AdmittanceParams:
+        if not payload:
+            raise RequestRejected("a ParamsRequest payload is required")
+        req = ParamsRequest.from_bytes(payload)
+        with self.lock:
+            applied = self.pipeline.set_params(req)
+            self.params_pub.put(applied)
+        self.log.info("parameters applied: %s", applied.model_dump())
+        return applied
+
+    def on_tare(self, payload: bytes | None) -> TareReply:
+        req = TareRequest.from_bytes(payload) if payload else TareRequest(samples=self.cfg.admittance.tare_samples)
+        rate_guess_hz = 100.0  # a generous floor on the sensor rate, for the wait below
+        with self.lock:
+            self.pipeline.start_tare(req.samples)
+            done = self._tare_done.wait_for(
+                lambda: self.pipeline.tare_outcome is not None, timeout=req.samples / rate_guess_hz + 1.0
+            )
+            if not done:
+                self.pipeline.filter.tare.cancel()
+                raise RequestRejected("tare timed out: no wrench samples arrived")
+            ok, reason, _bias, n = self.pipeline.tare_outcome
+            if not ok:
+                raise RequestRejected(f"tare refused: {reason}")
+            force, torque = self.pipeline.tare_bias()
+        return TareReply(force=force, torque=torque, samples=n)
+
+    # ----- state publication ---------------------------------------------------------
+    def _safety_now(self) -> SafetyState:
+        self._safety_seq += 1
+        return self.pipeline.safety_state(time.time(), self._safety_seq)
+
+    def _after_change(self) -> None:
+        """Publish fault events and the safety state when it changed (lock held)."""
+        for ev in self.pipeline.supervisor.drain_events():
+            self.fault_pub.put(ev)
+            log = self.log.info if not ev.active else self.log.warning
+            log("fault %s %s %s", ev.code, "raised" if ev.active else "cleared", ev.detail)
+        st = self.pipeline.safety_state(time.time(), self._safety_seq)
+        key = (st.state, tuple(st.faults), st.estop_latched, st.waiting_for_rest, st.tared)
+        if key != self._last_state:
+            self._last_state = key
+            self.safety_pub.put(self._safety_now())
+
+    def _publish_safety(self) -> None:
+        with self.lock:
+            self.safety_pub.put(self._safety_now())
+
+    def values(self) -> dict:
+        s = self.step_timing.summary()
+        p = self.pipeline.params
+        return {
+            "step_us_median": s.work_us_median,
+            "step_us_max": s.work_us_max,
+            "M": p.M,
+            "D": p.D,
+            "state": self._last_state[0] if self._last_state else "waiting",
+        }

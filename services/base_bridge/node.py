@@ -1,0 +1,103 @@
+"""The base bridge with the mock driver: the simulated base follows the
+velocity command and publishes odometry.
+
+Its own watchdog is independent of the controller's: no valid command for
+``cmd_timeout_ms`` ramps the base to zero; an e-stop stops it at the base's
+full deceleration and latches until the supervisor announces the release.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+
+import numpy as np
+
+from wander.base_bridge.base_model import OmniBase
+from wander.errors import InputRejected
+from wander.messages import EStop, FaultEvent, Odometry, VelocityCommand
+from wander.runtime import Service
+from wander.session import STATE
+
+
+class BaseBridgeNode(Service):
+    name = "base_bridge"
+
+    def setup(self) -> None:
+        bb = self.cfg.base_bridge
+        self.base = OmniBase(bb.model)
+        self.lock = threading.Lock()
+        self.target = np.zeros(3)
+        self.last_cmd: VelocityCommand | None = None
+        self.last_cmd_rx: float | None = None
+        self.estop = False
+        self.timed_out = False
+        self.last_step: float | None = None
+        self.seq = 0
+        self.latencies: list[tuple[int, float]] = []
+        self.odom_pub = self.publisher(self.keys.odom, "odom", STATE)
+        self.fault_pub = self.publisher(self.keys.fault, "fault", STATE)
+        self.subscribe(self.keys.cmd_vel, "cmd_vel", VelocityCommand, self.on_cmd)
+        self.subscribe(self.keys.estop, "estop", EStop, self.on_estop)
+        self.every(1.0 / bb.rate_hz, self.step, "base")
+
+    def on_cmd(self, cmd: VelocityCommand) -> None:
+        rx_wall = time.time()
+        m = self.cfg.base_bridge.model
+        with self.lock:
+            if self.last_cmd is not None and cmd.stamp <= self.last_cmd.stamp:
+                raise InputRejected("stale", "command stamp not after the last one")
+            if np.hypot(cmd.vx, cmd.vy) > m.v_xy_max or abs(cmd.wz) > m.w_max:
+                raise InputRejected("invalid", "command beyond the base's speed")
+            self.last_cmd = cmd
+            self.last_cmd_rx = time.monotonic()
+            self.target = np.array([cmd.vx, cmd.vy, cmd.wz])
+            if cmd.wrench_stamp is not None and self.cfg.base_bridge.latency_log:
+                self.latencies.append((cmd.wrench_seq, rx_wall - cmd.wrench_stamp))
+
+    def on_estop(self, msg: EStop) -> None:
+        with self.lock:
+            if msg.engaged and not self.estop:
+                self.log.warning("E-STOP engaged by %s: stopping the base", msg.source)
+            elif not msg.engaged and self.estop:
+                self.log.warning("e-stop released by %s", msg.source)
+            self.estop = msg.engaged
+
+    def step(self) -> None:
+        bb = self.cfg.base_bridge
+        mono = time.monotonic()
+        dt = 0.0 if self.last_step is None else min(mono - self.last_step, 0.05)
+        self.last_step = mono
+        with self.lock:
+            silent = self.last_cmd_rx is None or mono - self.last_cmd_rx > bb.cmd_timeout_ms * 1e-3
+            estop = self.estop
+            target = self.target.copy()
+        if silent != self.timed_out and self.last_cmd_rx is not None:
+            self.timed_out = silent
+            self.fault_pub.put(FaultEvent(stamp=time.time(), source=self.name, code="cmd_timeout",
+                                          detail=f"no valid command for {bb.cmd_timeout_ms:g} ms", active=silent))
+            (self.log.warning if silent else self.log.info)("command stream %s", "silent: ramping to zero" if silent else "back")
+        if estop:
+            self.base.step(np.zeros(3), dt)
+        elif silent:
+            self.base.step(np.zeros(3), dt, a_xy=bb.watchdog_decel_xy, alpha=bb.watchdog_decel_w)
+        else:
+            self.base.step(target, dt)
+        self.seq += 1
+        x, y, yaw = self.base.pose
+        vx, vy, wz = self.base.vel
+        ax, ay, al = self.base.acc
+        self.odom_pub.put(Odometry(stamp=time.time(), seq=self.seq, x=x, y=y, yaw=yaw,
+                                   vx=vx, vy=vy, wz=wz, ax=ax, ay=ay, alpha=al))
+
+    def values(self) -> dict:
+        x, y, yaw = self.base.pose
+        return {"x": x, "y": y, "yaw": yaw, "speed": float(np.hypot(*self.base.vel[:2])),
+                "estop": self.estop, "cmd_timeout": self.timed_out}
+
+    def teardown(self) -> None:
+        path = self.cfg.base_bridge.latency_log
+        if path:
+            with open(path, "w") as fh:
+                json.dump({"latencies": self.latencies}, fh)

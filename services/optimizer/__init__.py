@@ -1,0 +1,1 @@
+"""Preference-based optimization of the admittance parameters (GLISp). Arrives with its issue."""

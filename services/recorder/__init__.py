@@ -1,0 +1,1 @@
+"""Recording of the bus to MCAP. Arrives with its issue."""

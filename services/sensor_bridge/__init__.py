@@ -1,0 +1,1 @@
+"""FT sensor to wrench stream; the mock driver is a simulated walking person."""

@@ -1,0 +1,51 @@
+"""Configuration of the sensor bridge and of its mock driver (the simulated
+person and FT sensor)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class PersonConfig(_Section):
+    mass_kg: float = Field(70.0, ge=30.0, le=200.0)
+    height_m: float = Field(1.72, ge=1.2, le=2.2)
+    path: str = Field("demo", description="a built-in path name or a path JSON file")
+    loop: bool | None = Field(None, description="repeat the path; None keeps the path file's choice")
+    # The lumbar support: a stiff spring-damper between pelvis and sensor.
+    coupling_stiffness_n_per_m: float = Field(2500.0, gt=0.0, le=50_000.0)
+    coupling_damping_ns_per_m: float = Field(250.0, ge=0.0, le=5_000.0)
+    coupling_stiffness_nm_per_rad: float = Field(150.0, gt=0.0, le=5_000.0)
+    coupling_damping_nms_per_rad: float = Field(15.0, ge=0.0, le=500.0)
+    # What a person plausibly exerts at the pelvis.
+    max_force_n: float = Field(250.0, gt=0.0, le=1000.0)
+    max_torque_nm: float = Field(40.0, gt=0.0, le=200.0)
+    body_weight_support: float = Field(0.2, ge=0.0, le=0.8, description="fraction of weight carried by the robot")
+    seed: int = 0
+
+
+class SensorModelConfig(_Section):
+    # Section II-A: resolution about 0.3 N perpendicular to the torso (x),
+    # 0.4 N on the other axes; range 4000 N and 1800 N.
+    noise_n: tuple[float, float, float] = (0.15, 0.2, 0.2)
+    noise_nm: tuple[float, float, float] = (0.01, 0.01, 0.01)
+    bias_n: tuple[float, float, float] = (2.5, -1.5, 4.0)
+    bias_nm: tuple[float, float, float] = (0.1, -0.05, 0.05)
+    range_n: tuple[float, float, float] = (4000.0, 1800.0, 1800.0)
+    range_nm: tuple[float, float, float] = (150.0, 150.0, 150.0)
+
+
+class SensorBridgeConfig(_Section):
+    driver: Literal["mock"] = "mock"
+    rate_hz: float = Field(1000.0, ge=10.0, le=10_000.0)
+    frame: str = "ft_sensor"
+    person: PersonConfig = Field(default_factory=PersonConfig)
+    sensor: SensorModelConfig = Field(default_factory=SensorModelConfig)
+    odom_timeout_ms: float = Field(200.0, ge=10.0, le=5000.0, description="older odometry is not extrapolated")
+    wait_for_subscriber: bool = Field(True, description="start streaming once the controller listens")
+    max_samples: int | None = Field(None, ge=1, description="stop streaming after this many (benchmarks)")

@@ -1,0 +1,33 @@
+"""A model of the 6-axis FT sensor: frame change, body-weight support, bias,
+noise at the stated resolution, and saturation at the range."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from wander.sensor_bridge.config import SensorModelConfig
+
+G = 9.81
+
+
+class FTSensorModel:
+    def __init__(self, cfg: SensorModelConfig, body_mass_kg: float, weight_support: float, seed: int = 0):
+        self.cfg = cfg
+        self.rng = np.random.default_rng(seed)
+        self.bias = np.array(cfg.bias_n + cfg.bias_nm)
+        self.noise = np.array(cfg.noise_n + cfg.noise_nm)
+        self.range = np.array(cfg.range_n + cfg.range_nm)
+        self.vertical_load = -weight_support * body_mass_kg * G
+
+    def measure(self, wrench_world: np.ndarray, robot_yaw: float) -> tuple[np.ndarray, bool]:
+        """The 6-D reading for a planar wrench (Fx, Fy, tau_z) on the robot in
+        the world frame; the sensor frame is the base frame. Returns the
+        reading and whether any axis saturated."""
+        c, s = math.cos(robot_yaw), math.sin(robot_yaw)
+        fx, fy, tz = wrench_world
+        body = np.array([c * fx + s * fy, -s * fx + c * fy, self.vertical_load, 0.0, 0.0, tz])
+        reading = body + self.bias + self.noise * self.rng.standard_normal(6)
+        saturated = bool(np.any(np.abs(reading) >= self.range))
+        return np.clip(reading, -self.range, self.range), saturated

@@ -1,0 +1,160 @@
+"""Walking paths as data: the simulated person's intent.
+
+A path is JSON: ``{"name": ..., "loop": bool, "segments": [...]}`` with
+segments
+
+* ``{"pause": seconds}``
+* ``{"move": [dx, dy, dyaw_deg], "duration": s, "frame": "body"|"world"}`` --
+  a displacement from the segment's start pose, in the person's heading frame
+  by default;
+* ``{"figure8": {"length": m, "width": m}, "duration": s,
+  "heading": "tangent"|"fixed"}`` -- a lemniscate of Gerono that starts and
+  ends at the current pose, entered walking straight ahead.
+
+Every moving segment follows a minimum-jerk phase s(tau) = 10 tau^3 - 15 tau^4
++ 6 tau^5, so velocity and acceleration are zero at both ends (a short
+duration makes an abrupt start and stop).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path as FsPath
+
+import numpy as np
+
+FD_STEP_S = 1e-3
+
+
+def min_jerk(tau: float) -> float:
+    tau = min(max(tau, 0.0), 1.0)
+    return tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
+
+
+def _rot(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s], [s, c]])
+
+
+@dataclass
+class _Segment:
+    start: np.ndarray  # pose (x, y, yaw) at the segment start
+    duration: float
+
+    def pose(self, tau: float) -> np.ndarray:
+        raise NotImplementedError
+
+    @property
+    def end(self) -> np.ndarray:
+        return self.pose(1.0)
+
+
+class _Pause(_Segment):
+    def pose(self, tau: float) -> np.ndarray:
+        return self.start.copy()
+
+
+class _Move(_Segment):
+    def __init__(self, start, duration, delta_world: np.ndarray):
+        super().__init__(start, duration)
+        self.delta = delta_world
+
+    def pose(self, tau: float) -> np.ndarray:
+        return self.start + min_jerk(tau) * self.delta
+
+
+class _Figure8(_Segment):
+    def __init__(self, start, duration, length: float, width: float, tangent: bool):
+        super().__init__(start, duration)
+        self.a, self.b = length / 2.0, width
+        self.tangent = tangent
+        # Rotate the curve so that it is entered straight ahead.
+        self.entry = math.atan2(self.b, self.a)
+        u = np.linspace(0.0, 2.0 * math.pi, 4001)
+        heading = np.unwrap(np.arctan2(self.b * np.cos(2 * u), self.a * np.cos(u)))
+        self._u, self._heading = u, heading - heading[0]
+
+    def pose(self, tau: float) -> np.ndarray:
+        u = 2.0 * math.pi * min_jerk(tau)
+        local = np.array([self.a * math.sin(u), self.b * math.sin(u) * math.cos(u)])
+        xy = self.start[:2] + _rot(self.start[2] - self.entry) @ local
+        yaw = self.start[2] + (float(np.interp(u, self._u, self._heading)) if self.tangent else 0.0)
+        return np.array([xy[0], xy[1], yaw])
+
+
+class WalkingPath:
+    """Intent pose, velocity and acceleration (world frame) as functions of time."""
+
+    def __init__(self, spec: dict, start_pose=(0.0, 0.0, 0.0), loop: bool | None = None):
+        self.name = spec.get("name", "path")
+        self.loop = bool(spec.get("loop", False)) if loop is None else loop
+        self.spec = spec
+        self._segments = self._build(np.asarray(start_pose, dtype=float))
+        self.period = sum(s.duration for s in self._segments)
+        if self.period <= 0:
+            raise ValueError(f"path {self.name!r} has no duration")
+
+    def _build(self, pose: np.ndarray) -> list[_Segment]:
+        out: list[_Segment] = []
+        for i, seg in enumerate(self.spec.get("segments", [])):
+            if "pause" in seg:
+                s: _Segment = _Pause(pose.copy(), float(seg["pause"]))
+            elif "move" in seg:
+                dx, dy, dyaw = (float(v) for v in seg["move"])
+                d_xy = np.array([dx, dy])
+                if seg.get("frame", "body") == "body":
+                    d_xy = _rot(pose[2]) @ d_xy
+                s = _Move(pose.copy(), float(seg["duration"]), np.array([d_xy[0], d_xy[1], math.radians(dyaw)]))
+            elif "figure8" in seg:
+                f = seg["figure8"]
+                s = _Figure8(pose.copy(), float(seg["duration"]), float(f["length"]), float(f["width"]),
+                             seg.get("heading", "tangent") == "tangent")
+            else:
+                raise ValueError(f"path {self.name!r}: segment {i} is not pause, move or figure8: {seg}")
+            if s.duration < 0:
+                raise ValueError(f"path {self.name!r}: segment {i} has a negative duration")
+            out.append(s)
+            pose = s.end
+        return out
+
+    def pose(self, t: float) -> np.ndarray:
+        if t < 0:
+            t = 0.0
+        offset = np.zeros(3)
+        if self.loop:
+            laps, t = divmod(t, self.period)
+            lap_delta = self._segments[-1].end - self._segments[0].start
+            if laps and np.abs(lap_delta).max() > 1e-9:
+                # A path that does not return to its start goes on from its end.
+                offset = laps * lap_delta
+        for seg in self._segments:
+            if t <= seg.duration:
+                return seg.pose(t / seg.duration if seg.duration > 0 else 1.0) + offset
+            t -= seg.duration
+        return self._segments[-1].end + offset
+
+    def intent(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pose, velocity and acceleration by central differences of the pose."""
+        h = FD_STEP_S
+        p0, pm, pp = self.pose(t), self.pose(t - h), self.pose(t + h)
+        return p0, (pp - pm) / (2 * h), (pp - 2 * p0 + pm) / (h * h)
+
+
+def builtin_paths() -> list[str]:
+    folder = resources.files("wander.sensor_bridge") / "paths"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".json"))
+
+
+def load_path_spec(name_or_file: str) -> dict:
+    """A built-in path by name, or a JSON file by its path."""
+    candidate = FsPath(name_or_file)
+    if candidate.suffix == ".json" or candidate.exists():
+        return json.loads(candidate.read_text())
+    folder = resources.files("wander.sensor_bridge") / "paths"
+    res = folder / f"{name_or_file}.json"
+    if not res.is_file():
+        raise ValueError(f"unknown path {name_or_file!r}; built-in paths: {', '.join(builtin_paths())}")
+    return json.loads(res.read_text())

@@ -1,0 +1,70 @@
+"""A simulated walking person, coupled to the robot at the pelvis.
+
+The pelvis (mass m, yaw inertia I) tracks the intent of a WalkingPath with
+bounded muscle force, and is tied to the robot's support by a stiff
+spring-damper (the lumbar support). The force that spring-damper exerts on
+the robot is what the FT sensor measures:
+
+    m a_h = F_muscle + F_c,   F_c = K (p_r - p_h) + B (v_r - v_h)
+    F_muscle = clip(m (a_d + Kd (v_d - v_h) + Kp (p_d - p_h)), F_max)
+    force on the robot = -F_c
+
+and the same in yaw with the torsional coupling. Integration is
+semi-implicit Euler at the sensor rate (1 kHz), well inside its stability
+region for the coupling's natural frequency (about 1 Hz).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from wander.sensor_bridge.config import PersonConfig
+from wander.sensor_bridge.paths import WalkingPath
+
+# Tracking gains per unit mass (1/s^2, 1/s): a critically damped ~1 Hz loop.
+KP = 40.0
+KD = 2.0 * math.sqrt(KP)
+# Yaw inertia of a standing person about the vertical axis, per kg of body
+# mass (about 1.2 kg m^2 for 70 kg).
+YAW_INERTIA_PER_KG = 0.017
+
+
+def wrap(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class SimulatedPerson:
+    def __init__(self, cfg: PersonConfig, path: WalkingPath):
+        self.cfg = cfg
+        self.path = path
+        self.mass = cfg.mass_kg
+        self.inertia = YAW_INERTIA_PER_KG * cfg.mass_kg
+        self.pose = path.pose(0.0).astype(float)
+        self.vel = np.zeros(3)
+
+    def step(self, t: float, dt: float, robot_pose: np.ndarray, robot_vel_world: np.ndarray) -> np.ndarray:
+        """Advance to time t (path time) by dt; returns the wrench the person
+        exerts on the robot, (Fx, Fy, tau_z), in the world frame."""
+        c = self.cfg
+        p_d, v_d, a_d = self.path.intent(t)
+        err = p_d - self.pose
+        err[2] = wrap(err[2])
+        spring = robot_pose - self.pose
+        spring[2] = wrap(spring[2])
+        dv = robot_vel_world - self.vel
+        f_c = np.array([
+            c.coupling_stiffness_n_per_m * spring[0] + c.coupling_damping_ns_per_m * dv[0],
+            c.coupling_stiffness_n_per_m * spring[1] + c.coupling_damping_ns_per_m * dv[1],
+            c.coupling_stiffness_nm_per_rad * spring[2] + c.coupling_damping_nms_per_rad * dv[2],
+        ])
+        inertia = np.array([self.mass, self.mass, self.inertia])
+        muscle = inertia * (a_d + KD * (v_d - self.vel) + KP * err)
+        n = math.hypot(muscle[0], muscle[1])
+        if n > c.max_force_n:
+            muscle[:2] *= c.max_force_n / n
+        muscle[2] = min(max(muscle[2], -c.max_torque_nm), c.max_torque_nm)
+        self.vel = self.vel + dt * (muscle + f_c) / inertia
+        self.pose = self.pose + dt * self.vel
+        return -f_c

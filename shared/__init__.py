@@ -1,0 +1,1 @@
+"""WANDER: open control stack for a walking-assistive omnidirectional exo-robot."""

@@ -1,0 +1,209 @@
+"""Starting services as OS processes: ``wander up`` and the benchmarks and
+integration tests all use this, so what they run is what a lab runs."""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import IO
+
+from wander.config import WanderConfig
+
+STOP_GRACE_S = 1.5
+_PR_SET_PDEATHSIG = 1
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for_port(port: int, timeout_s: float = 10.0, host: str = "127.0.0.1") -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            with socket.create_connection((host, port), timeout=0.2):
+                return
+        except OSError:
+            time.sleep(0.05)
+    raise TimeoutError(f"nothing listens on {host}:{port} after {timeout_s:g} s")
+
+
+def _die_with_parent() -> None:
+    # A stack whose launcher dies must not keep moving the robot on its own.
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    except OSError:
+        pass
+
+
+def spawn_service(name: str, cfg: WanderConfig, output: IO | None = None) -> subprocess.Popen:
+    env = dict(os.environ, WANDER_CONFIG_JSON=cfg.model_dump_json(), PYTHONUNBUFFERED="1")
+    return subprocess.Popen(
+        [sys.executable, "-m", "wander.cli", "run", name],
+        env=env,
+        stdout=output,
+        stderr=subprocess.STDOUT if output is not None else None,
+        stdin=subprocess.DEVNULL,
+        start_new_session=True,
+        preexec_fn=_die_with_parent,
+    )
+
+
+def stop_processes(procs: list[subprocess.Popen], grace_s: float = STOP_GRACE_S) -> None:
+    """SIGINT to all, then SIGKILL whatever is still running after the grace."""
+    for p in procs:
+        if p.poll() is None:
+            try:
+                p.send_signal(signal.SIGINT)
+            except ProcessLookupError:
+                pass
+    deadline = time.monotonic() + grace_s
+    for p in procs:
+        try:
+            p.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def with_zenoh(cfg: WanderConfig, **zenoh) -> WanderConfig:
+    return cfg.model_copy(update={"zenoh": cfg.zenoh.model_copy(update=zenoh)}, deep=True)
+
+
+@dataclass
+class LocalStack:
+    """A router on 127.0.0.1:port and the services as peers connected to it.
+    Peers also listen on loopback, so after discovery through the router
+    they exchange data directly (one hop)."""
+
+    cfg: WanderConfig
+    port: int
+    services: tuple[str, ...] = ("base_bridge", "admittance", "sensor_bridge")
+    output: IO | None = None
+    procs: dict[str, subprocess.Popen] = field(default_factory=dict)
+
+    @property
+    def endpoint(self) -> str:
+        return f"tcp/127.0.0.1:{self.port}"
+
+    def peer_config(self) -> WanderConfig:
+        return with_zenoh(self.cfg, mode="peer", connect=[self.endpoint], listen=["tcp/127.0.0.1:0"],
+                          multicast_scouting=False)
+
+    def start(self) -> None:
+        router = with_zenoh(self.cfg, mode="router", listen=[self.endpoint], connect=[], multicast_scouting=False)
+        self.procs["router"] = spawn_service("router", router, self.output)
+        wait_for_port(self.port)
+        peer = self.peer_config()
+        for name in self.services:
+            self.procs[name] = spawn_service(name, peer, self.output)
+
+    def stop(self) -> None:
+        # Services first, the router last, so nobody loses its link mid-shutdown.
+        stop_processes([p for n, p in self.procs.items() if n != "router"])
+        stop_processes([p for n, p in self.procs.items() if n == "router"])
+
+
+def up(cfg: WanderConfig, args) -> int:
+    from wander.runtime import setup_logging
+
+    setup_logging(cfg.log_level)
+    if args.path:
+        cfg = cfg.model_copy(deep=True)
+        cfg.sensor_bridge.person.path = args.path
+    stack = LocalStack(cfg, args.port)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    try:
+        stack.start()
+    except TimeoutError as exc:
+        print(f"wander up: the router did not start: {exc} (is port {args.port} taken? use --port)", file=sys.stderr)
+        stack.stop()
+        return 1
+    print(f"\nWANDER stack for robot {cfg.robot_id!r}, Zenoh router at {stack.endpoint}:")
+    for name, p in stack.procs.items():
+        print(f"  {name:<14} pid {p.pid:<8} {'router, listen ' + stack.endpoint if name == 'router' else 'peer -> ' + stack.endpoint}")
+    print("Consoles on this machine reach it with no flags (wander status, wander estop); Ctrl-C stops everything.\n")
+    monitor = None if args.quiet else _Monitor(stack)
+    started = time.monotonic()
+    reported: set[str] = set()
+    try:
+        while not stop.wait(0.2):
+            for name, p in stack.procs.items():
+                if p.poll() is not None and name not in reported:
+                    reported.add(name)
+                    print(f"\n!!! {name} exited with code {p.returncode}. The others hold safety: "
+                          f"the controller and the base stop motion on silence. !!!\n", file=sys.stderr, flush=True)
+            if monitor:
+                monitor.show(time.monotonic() - started)
+            if args.duration is not None and time.monotonic() - started >= args.duration:
+                break
+    finally:
+        if monitor:
+            monitor.close()
+        t0 = time.monotonic()
+        stack.stop()
+        print(f"\nstopped all services in {time.monotonic() - t0:.2f} s")
+    return 1 if reported else 0
+
+
+class _Monitor:
+    """A one-line live status from the services' 1 Hz diagnostics."""
+
+    def __init__(self, stack: LocalStack):
+        from wander.keys import Keys
+        from wander.messages import Diagnostics
+        from wander.session import open_session
+
+        self.session = open_session(stack.peer_config().zenoh)
+        self.latest: dict[str, Diagnostics] = {}
+        self._model = Diagnostics
+        self._sub = self.session.declare_subscriber(Keys(stack.cfg.robot_id).diagnostics("*"))
+        self._channel = self._sub.handler
+        self._last_print = 0.0
+
+    def show(self, elapsed: float) -> None:
+        while True:
+            try:
+                sample = self._channel.try_recv()
+            except Exception:
+                return
+            if sample is None:
+                break
+            try:
+                d = self._model.from_bytes(sample.payload.to_bytes())
+                self.latest[d.service] = d
+            except ValueError:
+                pass
+        if elapsed - self._last_print < 1.0:
+            return
+        self._last_print = elapsed
+        b = self.latest.get("base_bridge")
+        a = self.latest.get("admittance")
+        s = self.latest.get("sensor_bridge")
+        if not (a and b and s):
+            print(f"[{elapsed:6.1f} s] waiting for services...", flush=True)
+            return
+        bv, av = b.values, a.values
+        print(
+            f"[{elapsed:6.1f} s] robot x={bv['x']:+.2f} m y={bv['y']:+.2f} m yaw={bv['yaw'] * 57.2958:+6.1f} deg "
+            f"speed={bv['speed']:.2f} m/s | safety={av['state']} M={av['M']:.1f} D={av['D']:.1f} | "
+            f"wrench {s.published.get('wrench', 0)} sent, {sum(a.dropped_invalid.values()) + sum(a.dropped_stale.values())} dropped",
+            flush=True,
+        )
+
+    def close(self) -> None:
+        try:
+            self._sub.undeclare()
+        finally:
+            self.session.close()

@@ -1,0 +1,196 @@
+"""Message models: one definition per message.
+
+Each model gives validation (pydantic v2), the wire encoding (compact JSON)
+and the JSON Schema the recorder registers in MCAP. NaN and infinity are
+rejected at parse time (``allow_inf_nan=False``), unknown fields are rejected
+(``extra="forbid"``) so a misspelt field is an error rather than a silent
+default, and messages are immutable once built.
+
+Units are SI throughout: seconds, metres, radians, newtons, newton-metres,
+kilograms. ``stamp`` is seconds since the Unix epoch, taken by the producer
+at the moment the data was measured or computed.
+"""
+
+from __future__ import annotations
+
+from typing import Literal, Self
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class Message(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+    def to_bytes(self) -> bytes:
+        return self.model_dump_json().encode()
+
+    @classmethod
+    def from_bytes(cls, data: bytes | bytearray | memoryview) -> Self:
+        return cls.model_validate_json(bytes(data))
+
+    @classmethod
+    def schema_json(cls) -> dict:
+        return cls.model_json_schema()
+
+
+Stamp = Field(gt=0.0, description="seconds since the Unix epoch")
+Seq = Field(ge=0, description="per-publisher sequence number")
+
+
+class Vector3(Message):
+    x: float = 0.0
+    y: float = 0.0
+    z: float = 0.0
+
+
+class Wrench(Message):
+    """A 6-axis force/torque sample, in the frame named by ``frame``."""
+
+    stamp: float = Stamp
+    seq: int = Seq
+    frame: str = "ft_sensor"
+    force: Vector3
+    torque: Vector3
+    saturated: bool = Field(False, description="an axis reached the sensor's range")
+    status: int = Field(0, ge=0, description="device status word; non-zero is a fault")
+
+
+class VelocityCommand(Message):
+    """A base velocity in the robot's body frame."""
+
+    stamp: float = Stamp
+    seq: int = Seq
+    wrench_seq: int | None = Field(None, ge=0, description="seq of the wrench it was computed from")
+    wrench_stamp: float | None = Field(None, gt=0.0, description="stamp of that wrench")
+    vx: float
+    vy: float
+    wz: float
+    stopping: bool = Field(False, description="issued by the safety supervisor, not the admittance law")
+
+
+class Odometry(Message):
+    """Pose in the odometry frame; velocity and acceleration in the body frame."""
+
+    stamp: float = Stamp
+    seq: int = Seq
+    x: float
+    y: float
+    yaw: float
+    vx: float
+    vy: float
+    wz: float
+    ax: float = 0.0
+    ay: float = 0.0
+    alpha: float = 0.0
+
+
+class AdmittanceParams(Message):
+    """Virtual mass and damping of paper eq. 1 and the direction factor of eq. 5."""
+
+    M: float = Field(gt=0.0, description="translational virtual mass [kg]")
+    D: float = Field(gt=0.0, description="translational damping [N s/m]")
+    Jz: float = Field(gt=0.0, description="rotational virtual inertia [kg m^2]")
+    Dz: float = Field(gt=0.0, description="rotational damping [N m s/rad]")
+    eta: float = Field(ge=0.0, le=1.0, description="damping factor along the motion direction")
+
+
+class ParamsRequest(Message):
+    """A request to change the admittance parameters.
+
+    Omitted Jz, Dz and eta follow the paper's Table I rule from the
+    controller's configuration (Jz = 0.33 M, Dz = 0.33 D, eta = 0.7)."""
+
+    M: float
+    D: float
+    Jz: float | None = None
+    Dz: float | None = None
+    eta: float | None = None
+    request_id: str | None = None
+
+
+class SafetyState(Message):
+    stamp: float = Stamp
+    seq: int = Seq
+    state: Literal["waiting", "ok", "fault", "estop"] = Field(description="waiting: tare pending or not yet back at rest")
+    faults: list[str] = Field(default_factory=list)
+    estop_latched: bool = False
+    waiting_for_rest: bool = False
+    tared: bool = False
+
+
+class FaultEvent(Message):
+    stamp: float = Stamp
+    source: str
+    code: str
+    detail: str = ""
+    active: bool = Field(True, description="false when the fault clears")
+
+
+class EStop(Message):
+    """Engage (``engaged=True``) from any console; the supervisor publishes
+    ``engaged=False`` only after an explicit release through its queryable."""
+
+    stamp: float = Stamp
+    engaged: bool = True
+    source: str = "unknown"
+    reason: str = ""
+
+
+class EStopRelease(Message):
+    source: str = "unknown"
+    reason: str = ""
+
+
+class TareRequest(Message):
+    samples: int = Field(200, ge=1, le=100_000)
+
+
+class TareReply(Message):
+    force: Vector3
+    torque: Vector3
+    samples: int
+
+
+class Rejection(Message):
+    """The error reply of every queryable: why a request was refused."""
+
+    reason: str
+    field: str | None = None
+
+
+class LoopTiming(Message):
+    period_ms_mean: float = 0.0
+    period_ms_max: float = 0.0
+    work_us_median: float = 0.0
+    work_us_max: float = 0.0
+
+
+class Diagnostics(Message):
+    stamp: float = Stamp
+    seq: int = Seq
+    service: str
+    uptime_s: float
+    received: dict[str, int] = Field(default_factory=dict)
+    dropped_invalid: dict[str, int] = Field(default_factory=dict)
+    dropped_stale: dict[str, int] = Field(default_factory=dict)
+    published: dict[str, int] = Field(default_factory=dict)
+    last_rejection: str = ""
+    loops: dict[str, LoopTiming] = Field(default_factory=dict)
+    values: dict[str, float | int | str | bool] = Field(default_factory=dict)
+
+
+ALL_MESSAGES: tuple[type[Message], ...] = (
+    Wrench,
+    VelocityCommand,
+    Odometry,
+    AdmittanceParams,
+    ParamsRequest,
+    SafetyState,
+    FaultEvent,
+    EStop,
+    EStopRelease,
+    TareRequest,
+    TareReply,
+    Rejection,
+    Diagnostics,
+)

@@ -1,0 +1,317 @@
+"""The service runtime: a Zenoh session, a liveliness token, inputs drained
+on the service's own threads, counted rejections, Diagnostics at ~1 Hz, timed
+loops, and a clean shutdown on SIGINT/SIGTERM.
+
+Zenoh delivers samples and queries into FIFO channels (in Rust); a thread of
+ours per input drains the channel. So no Python code and no Zenoh call ever
+runs inside a Zenoh callback, and a slow handler only backs up its own input.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import statistics
+import threading
+import time
+from collections import defaultdict, deque
+from typing import Callable
+
+import zenoh
+from pydantic import ValidationError
+
+from wander.config import WanderConfig
+from wander.errors import InputRejected, RequestRejected
+from wander.keys import Keys
+from wander.messages import Diagnostics, LoopTiming, Message, Rejection
+from wander.session import STATE, TELEMETRY, open_session
+
+JOIN_TIMEOUT_S = 1.0
+
+
+def setup_logging(level: str) -> None:
+    logging.basicConfig(
+        level=getattr(logging, level.upper()),
+        format="%(asctime)s.%(msecs)03d %(levelname)-7s %(name)s: %(message)s",
+        datefmt="%H:%M:%S",
+    )
+
+
+class Counters:
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self.received: dict[str, int] = defaultdict(int)
+        self.dropped_invalid: dict[str, int] = defaultdict(int)
+        self.dropped_stale: dict[str, int] = defaultdict(int)
+        self.published: dict[str, int] = defaultdict(int)
+        self.last_rejection = ""
+
+    def add(self, table: str, label: str) -> None:
+        with self._lock:
+            getattr(self, table)[label] += 1
+
+    def reject(self, label: str, kind: str, reason: str) -> None:
+        table = "dropped_stale" if kind == "stale" else "dropped_invalid"
+        with self._lock:
+            getattr(self, table)[label] += 1
+            self.last_rejection = f"{label}: {reason}"[:300]
+
+    def snapshot(self) -> dict:
+        with self._lock:
+            return dict(
+                received=dict(self.received),
+                dropped_invalid=dict(self.dropped_invalid),
+                dropped_stale=dict(self.dropped_stale),
+                published=dict(self.published),
+                last_rejection=self.last_rejection,
+            )
+
+
+class Timing:
+    """Rolling loop period and work duration, for Diagnostics."""
+
+    def __init__(self, window: int = 2000) -> None:
+        self.periods: deque[float] = deque(maxlen=window)
+        self.work: deque[float] = deque(maxlen=window)
+        self._last_start: float | None = None
+
+    def record(self, start: float, end: float) -> None:
+        if self._last_start is not None:
+            self.periods.append(start - self._last_start)
+        self._last_start = start
+        self.work.append(end - start)
+
+    def summary(self) -> LoopTiming:
+        periods, work = list(self.periods), list(self.work)
+        if not work:
+            return LoopTiming()
+        return LoopTiming(
+            period_ms_mean=1e3 * statistics.fmean(periods) if periods else 0.0,
+            period_ms_max=1e3 * max(periods) if periods else 0.0,
+            work_us_median=1e6 * statistics.median(work),
+            work_us_max=1e6 * max(work),
+        )
+
+
+class Publisher:
+    def __init__(self, service: "Service", key: str, label: str, qos: dict):
+        self._pub = service.session.declare_publisher(key, **qos)
+        self._counters = service.counters
+        self._label = label
+        self.key = key
+
+    def put(self, msg: Message) -> None:
+        self._pub.put(msg.to_bytes())
+        self._counters.add("published", self._label)
+
+    @property
+    def has_subscribers(self) -> bool:
+        return bool(self._pub.matching_status.matching)
+
+    def undeclare(self) -> None:
+        self._pub.undeclare()
+
+
+class Service:
+    """Base of every node. Subclasses implement ``setup()`` (declare inputs,
+    outputs and loops) and may override ``teardown()`` and ``values()``."""
+
+    name = "service"
+
+    def __init__(self, cfg: WanderConfig):
+        self.cfg = cfg
+        self.keys = Keys(cfg.robot_id)
+        self.log = logging.getLogger(f"wander.{self.name}")
+        self.counters = Counters()
+        self.timings: dict[str, Timing] = {}
+        self.stop = threading.Event()
+        self.session: zenoh.Session | None = None
+        self._threads: list[threading.Thread] = []
+        self._entities: list = []
+        self._started = time.monotonic()
+        self._diag_seq = 0
+
+    # ----- declaring ----------------------------------------------------------
+    def publisher(self, key: str, label: str, qos: dict = STATE) -> Publisher:
+        pub = Publisher(self, key, label, qos)
+        self._entities.append(pub)
+        return pub
+
+    def timing(self, label: str) -> Timing:
+        return self.timings.setdefault(label, Timing())
+
+    def _thread(self, target: Callable, name: str) -> None:
+        t = threading.Thread(target=target, name=f"{self.name}-{name}", daemon=True)
+        self._threads.append(t)
+        t.start()
+
+    def subscribe(
+        self,
+        key: str,
+        label: str,
+        model: type[Message],
+        handler: Callable[[Message], None],
+        capacity: int = 4096,
+    ) -> None:
+        """Parse every sample on ``key`` as ``model`` and pass it to
+        ``handler`` on a thread of its own. A sample that fails to parse, or
+        that the handler refuses with InputRejected, is counted and dropped;
+        no exception escapes."""
+        sub = self.session.declare_subscriber(key, zenoh.handlers.FifoChannel(capacity))
+        self._entities.append(sub)
+        channel = sub.handler
+
+        def drain() -> None:
+            while True:
+                try:
+                    sample = channel.recv()
+                except Exception:  # channel closed: the subscriber was undeclared
+                    return
+                self.counters.add("received", label)
+                try:
+                    msg = model.from_bytes(sample.payload.to_bytes())
+                    handler(msg)
+                except ValidationError as exc:
+                    first = exc.errors()[0]
+                    where = ".".join(str(p) for p in first["loc"])
+                    self.counters.reject(label, "invalid", f"{where}: {first['msg']}")
+                except InputRejected as exc:
+                    self.counters.reject(label, exc.kind, exc.reason)
+                except Exception as exc:  # a bug must not kill the input thread
+                    self.counters.reject(label, "invalid", f"handler error: {exc!r}")
+                    self.log.exception("handler for %s failed", label)
+
+        self._thread(drain, label)
+
+    def serve(
+        self,
+        key: str,
+        label: str,
+        handler: Callable[[bytes | None], Message],
+    ) -> None:
+        """Answer queries on ``key``: ``handler(payload)`` returns the reply or
+        raises RequestRejected (or a validation error), which becomes an error
+        reply naming the reason."""
+        qbl = self.session.declare_queryable(key, zenoh.handlers.FifoChannel(256))
+        self._entities.append(qbl)
+        channel = qbl.handler
+
+        def drain() -> None:
+            while True:
+                try:
+                    query = channel.recv()
+                except Exception:
+                    return
+                self.counters.add("received", label)
+                payload = query.payload.to_bytes() if query.payload is not None else None
+                try:
+                    reply = handler(payload)
+                    query.reply(key, reply.to_bytes())
+                except RequestRejected as exc:
+                    self.counters.reject(label, "invalid", exc.reason)
+                    query.reply_err(Rejection(reason=exc.reason, field=exc.field).to_bytes())
+                except ValidationError as exc:
+                    first = exc.errors()[0]
+                    where = ".".join(str(p) for p in first["loc"]) or None
+                    reason = f"{where}: {first['msg']}" if where else first["msg"]
+                    self.counters.reject(label, "invalid", reason)
+                    query.reply_err(Rejection(reason=f"invalid request: {reason}", field=where).to_bytes())
+                except Exception as exc:
+                    self.log.exception("query handler for %s failed", label)
+                    query.reply_err(Rejection(reason=f"internal error: {exc!r}").to_bytes())
+                finally:
+                    query.drop()
+
+        self._thread(drain, label)
+
+    def every(self, period_s: float, fn: Callable[[], None], label: str) -> None:
+        """Call ``fn`` every ``period_s`` on absolute deadlines (no drift). A
+        loop that falls far behind skips ahead instead of bursting."""
+        timing = self.timing(label)
+
+        def loop() -> None:
+            next_t = time.monotonic()
+            while not self.stop.is_set():
+                start = time.monotonic()
+                try:
+                    fn()
+                except Exception:
+                    self.log.exception("loop %s failed", label)
+                end = time.monotonic()
+                timing.record(start, end)
+                next_t += period_s
+                if end - next_t > 5 * period_s:
+                    next_t = end
+                delay = next_t - time.monotonic()
+                if delay > 0:
+                    self.stop.wait(delay)
+
+        self._thread(loop, label)
+
+    # ----- lifecycle -----------------------------------------------------------
+    def setup(self) -> None:
+        raise NotImplementedError
+
+    def teardown(self) -> None:
+        """Called after the inputs stop, before the session closes."""
+
+    def values(self) -> dict:
+        """Service-specific figures for Diagnostics."""
+        return {}
+
+    def diagnostics(self) -> Diagnostics:
+        self._diag_seq += 1
+        return Diagnostics(
+            stamp=time.time(),
+            seq=self._diag_seq,
+            service=self.name,
+            uptime_s=time.monotonic() - self._started,
+            loops={k: t.summary() for k, t in list(self.timings.items())},
+            values=self.values(),
+            **self.counters.snapshot(),
+        )
+
+    def start(self) -> None:
+        self.session = open_session(self.cfg.zenoh)
+        self._entities.append(self.session.liveliness().declare_token(self.keys.alive(self.name)))
+        diag = self.publisher(self.keys.diagnostics(self.name), "diagnostics", TELEMETRY)
+        self.setup()
+        self.every(self.cfg.diagnostics_period_s, lambda: diag.put(self.diagnostics()), "diagnostics")
+        self.log.info("%s up: robot %s, zenoh %s", self.name, self.cfg.robot_id, self._where())
+
+    def _where(self) -> str:
+        z = self.cfg.zenoh
+        parts = [z.mode]
+        if z.connect:
+            parts.append("connect " + ",".join(z.connect))
+        if z.listen:
+            parts.append("listen " + ",".join(z.listen))
+        return ", ".join(parts)
+
+    def shutdown(self) -> None:
+        self.stop.set()
+        for ent in reversed(self._entities):
+            try:
+                ent.undeclare()
+            except Exception:
+                pass
+        for t in self._threads:
+            t.join(JOIN_TIMEOUT_S)
+        try:
+            self.teardown()
+        finally:
+            if self.session is not None:
+                self.session.close()
+        self.log.info("%s stopped", self.name)
+
+    def run(self) -> int:
+        """Start, wait for SIGINT/SIGTERM, shut down. Returns the exit code."""
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: self.stop.set())
+        self.start()
+        try:
+            while not self.stop.wait(0.2):
+                pass
+        finally:
+            self.shutdown()
+        return 0

@@ -1,0 +1,17 @@
+"""The runnable services by name (what ``wander run <service>`` starts)."""
+
+from __future__ import annotations
+
+from importlib import import_module
+
+SERVICES: dict[str, str] = {
+    "router": "wander.router:RouterNode",
+    "sensor_bridge": "wander.sensor_bridge.node:SensorBridgeNode",
+    "admittance": "wander.admittance.node:AdmittanceNode",
+    "base_bridge": "wander.base_bridge.node:BaseBridgeNode",
+}
+
+
+def service_class(name: str):
+    module, _, attr = SERVICES[name].partition(":")
+    return getattr(import_module(module), attr)

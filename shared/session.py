@@ -1,0 +1,67 @@
+"""Opening Zenoh sessions from configuration, and the request helper every
+console and test uses to talk to a queryable."""
+
+from __future__ import annotations
+
+import json
+from typing import TypeVar
+
+import zenoh
+
+from wander.config import ZenohConfig
+from wander.errors import RequestRejected
+from wander.messages import Message, Rejection
+
+M = TypeVar("M", bound=Message)
+
+# Congestion control is chosen per key: control data must never be dropped
+# silently under a burst (BLOCK), telemetry may be (DROP).
+CONTROL = dict(
+    congestion_control=zenoh.CongestionControl.BLOCK,
+    priority=zenoh.Priority.REAL_TIME,
+    express=True,
+)
+STATE = dict(congestion_control=zenoh.CongestionControl.BLOCK, priority=zenoh.Priority.INTERACTIVE_HIGH)
+TELEMETRY = dict(congestion_control=zenoh.CongestionControl.DROP, priority=zenoh.Priority.DATA_LOW)
+
+
+class Unreachable(Exception):
+    """No reply arrived: the service is not running or not reachable."""
+
+
+def zenoh_config(cfg: ZenohConfig) -> zenoh.Config:
+    conf = zenoh.Config.from_file(cfg.config_file) if cfg.config_file else zenoh.Config()
+    conf.insert_json5("mode", json.dumps(cfg.mode))
+    if cfg.connect:
+        conf.insert_json5("connect/endpoints", json.dumps(cfg.connect))
+    if cfg.listen:
+        conf.insert_json5("listen/endpoints", json.dumps(cfg.listen))
+    conf.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
+    return conf
+
+
+def open_session(cfg: ZenohConfig) -> zenoh.Session:
+    return zenoh.open(zenoh_config(cfg))
+
+
+def request(
+    session: zenoh.Session,
+    key: str,
+    payload: Message | None,
+    reply_model: type[M],
+    timeout_s: float = 2.0,
+) -> M:
+    """Send a query and return the parsed reply. Raises RequestRejected with
+    the service's reason, or Unreachable if nobody answered in time."""
+    kwargs = {"timeout": timeout_s}
+    if payload is not None:
+        kwargs["payload"] = payload.to_bytes()
+    for reply in session.get(key, **kwargs):
+        if reply.ok is not None:
+            return reply_model.from_bytes(reply.ok.payload.to_bytes())
+        try:
+            rej = Rejection.from_bytes(reply.err.payload.to_bytes())
+        except ValueError:
+            raise RequestRejected(reply.err.payload.to_bytes().decode(errors="replace")) from None
+        raise RequestRejected(rej.reason, rej.field)
+    raise Unreachable(f"no reply on {key} within {timeout_s:g} s (is the service running and reachable?)")
