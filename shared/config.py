@@ -90,6 +90,20 @@ def env_overrides(env: Mapping[str, str]) -> dict:
     return out
 
 
+def _match_field_case(model: type[BaseModel], data: dict) -> dict:
+    """Environment names are case-insensitive; field names (M, D) are not."""
+    out = {}
+    for key, value in data.items():
+        names = {n.lower(): n for n in model.model_fields}
+        name = names.get(key.lower(), key)
+        info = model.model_fields.get(name)
+        sub = info.annotation if info is not None else None
+        if isinstance(value, dict) and isinstance(sub, type) and issubclass(sub, BaseModel):
+            value = _match_field_case(sub, value)
+        out[name] = value
+    return out
+
+
 def _field_info(model: type[BaseModel], loc: tuple) -> Any:
     """The FieldInfo at ``loc`` inside ``model``, or None."""
     info = None
@@ -157,7 +171,7 @@ def load_config(
             raise ConfigError(f"cannot read configuration file {path}: {exc.strerror}") from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"configuration file {path} is not valid TOML: {exc}") from None
-    data = _deep_merge(data, env_overrides(env))
+    data = _deep_merge(data, _match_field_case(WanderConfig, env_overrides(env)))
     if overrides:
         data = _deep_merge(data, overrides)
     try:

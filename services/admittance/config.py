@@ -72,7 +72,7 @@ class AdmittanceConfig(_Section):
     eta: float = Field(0.7, gt=0.0, le=1.0)
     limits: MotionLimits = Field(default_factory=MotionLimits)
     # The sensor resolution is about 0.3-0.4 N (Section II-A).
-    force_deadband_n: float = Field(0.8, ge=0.0, le=20.0)
+    force_deadband_n: float = Field(1.0, ge=0.0, le=20.0)
     torque_deadband_nm: float = Field(0.15, ge=0.0, le=5.0)
     deadband_hysteresis: float = Field(0.25, ge=0.0, lt=1.0, description="fraction of the band")
     lowpass_hz: float | None = Field(None, gt=0.0, le=500.0)

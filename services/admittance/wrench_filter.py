@@ -91,26 +91,35 @@ class LowPass:
 
 class DeadBand:
     """Zeroes a group (planar force, yaw torque) whose magnitude is inside the
-    band. A group switches on above the band and off only below
-    band * (1 - hysteresis), so noise at the threshold cannot chatter."""
+    band. A group switches on above the band, and off only after staying
+    below band * (1 - hysteresis) for ``release_s``: sensor noise around the
+    threshold can neither chatter the input on and off nor, through it, the
+    damping matrix D* between its two forms."""
 
-    def __init__(self, force_n: float, torque_nm: float, hysteresis: float):
+    def __init__(self, force_n: float, torque_nm: float, hysteresis: float, release_s: float = 0.02):
         self.on = (force_n, torque_nm)
         self.off = (force_n * (1.0 - hysteresis), torque_nm * (1.0 - hysteresis))
+        self.release_s = release_s
         self.active = [False, False]
+        self._below = [0.0, 0.0]
 
-    def _update(self, i: int, magnitude: float) -> bool:
-        if self.active[i]:
-            self.active[i] = magnitude >= self.off[i] and magnitude > 0.0
-        else:
+    def _update(self, i: int, magnitude: float, dt: float) -> bool:
+        if not self.active[i]:
             self.active[i] = magnitude > self.on[i]
+            self._below[i] = 0.0
+        elif magnitude < self.off[i] or magnitude == 0.0:
+            self._below[i] += dt
+            if self._below[i] >= self.release_s or magnitude == 0.0:
+                self.active[i] = False
+        else:
+            self._below[i] = 0.0
         return self.active[i]
 
-    def __call__(self, t: np.ndarray) -> np.ndarray:
+    def __call__(self, t: np.ndarray, dt: float) -> np.ndarray:
         out = t.copy()
-        if not self._update(0, float(np.hypot(t[0], t[1]))):
+        if not self._update(0, float(np.hypot(t[0], t[1])), dt):
             out[:2] = 0.0
-        if not self._update(1, abs(float(t[2]))):
+        if not self._update(1, abs(float(t[2])), dt):
             out[2] = 0.0
         return out
 
@@ -132,4 +141,4 @@ class WrenchFilter:
         tared = raw - self.tare.bias
         f_b, tau_b = self.transform(tared[:3], tared[3:])
         t_ext = np.array([f_b[0], f_b[1], tau_b[2]])
-        return self.deadband(self.lowpass(t_ext, dt))
+        return self.deadband(self.lowpass(t_ext, dt), dt)

@@ -46,10 +46,10 @@ class BaseBridgeNode(Service):
         rx_wall = time.time()
         m = self.cfg.base_bridge.model
         with self.lock:
-            if self.last_cmd is not None and cmd.stamp <= self.last_cmd.stamp:
-                raise InputRejected("stale", "command stamp not after the last one")
             if np.hypot(cmd.vx, cmd.vy) > m.v_xy_max or abs(cmd.wz) > m.w_max:
                 raise InputRejected("invalid", "command beyond the base's speed")
+            if self.last_cmd is not None and cmd.stamp <= self.last_cmd.stamp:
+                raise InputRejected("stale", "command stamp not after the last one")
             self.last_cmd = cmd
             self.last_cmd_rx = time.monotonic()
             self.target = np.array([cmd.vx, cmd.vy, cmd.wz])

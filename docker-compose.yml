@@ -1,0 +1,34 @@
+# The local stack, one container per service, configured through the
+# environment (WANDER_* variables; see README "Configuration").
+# Checked statically by tests/test_deployment.py (no Docker engine in CI).
+x-wander: &wander
+  image: wander:latest
+  build: .
+  restart: "no"
+  depends_on: [router]
+  environment: &wander-env
+    WANDER_ROBOT_ID: ${WANDER_ROBOT_ID:-wander1}
+    WANDER_ZENOH__MODE: peer
+    WANDER_ZENOH__CONNECT: '["tcp/router:7447"]'
+    WANDER_LOG_LEVEL: ${WANDER_LOG_LEVEL:-info}
+
+services:
+  router:
+    image: eclipse/zenoh:1.0.0
+    command: ["--no-multicast-scouting", "--listen", "tcp/0.0.0.0:7447"]
+    ports: ["7447:7447"]
+
+  base_bridge:
+    <<: *wander
+    command: ["wander", "run", "base_bridge"]
+
+  admittance:
+    <<: *wander
+    command: ["wander", "run", "admittance"]
+
+  sensor_bridge:
+    <<: *wander
+    command: ["wander", "run", "sensor_bridge"]
+    environment:
+      <<: *wander-env
+      WANDER_SENSOR_BRIDGE__PERSON__PATH: ${WANDER_PERSON_PATH:-demo}

@@ -1,0 +1,162 @@
+"""Fixtures for integration tests: a local stack of real OS processes on a
+free port, and a bus client that records what it hears. Every process and
+session is reaped by a finalizer, pass or fail."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from dataclasses import dataclass
+
+import pytest
+import zenoh
+
+from wander.config import load_config
+from wander.launcher import LocalStack, free_port
+from wander.messages import Message
+from wander.session import open_session
+
+
+@dataclass
+class Heard:
+    rx: float  # time.monotonic() at receipt
+    msg: Message
+
+
+class Bus:
+    """A peer on the stack's router that records samples on chosen keys."""
+
+    def __init__(self, stack: LocalStack):
+        self.stack = stack
+        self.keys = stack_keys(stack)
+        self.session = open_session(stack.peer_config().zenoh)
+        self._subs = []
+        self._threads = []
+        self.heard: dict[str, list[Heard]] = {}
+        self.lock = threading.Lock()
+        self.wait_alive(stack.services)
+
+    def alive(self) -> set[str]:
+        replies = self.session.liveliness().get(self.keys.alive(), timeout=1.0)
+        return {str(r.ok.key_expr).rsplit("/", 1)[-1] for r in replies if r.ok is not None}
+
+    def wait_alive(self, services, timeout: float = 20.0) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if set(services) <= self.alive():
+                return
+            time.sleep(0.1)
+        raise AssertionError(f"services {sorted(set(services) - self.alive())} not alive after {timeout:g} s")
+
+    def record(self, key: str, model: type[Message], name: str | None = None) -> list[Heard]:
+        name = name or key
+        sub = self.session.declare_subscriber(key, zenoh.handlers.FifoChannel(100_000))
+        self._subs.append(sub)
+        out: list[Heard] = self.heard.setdefault(name, [])
+        channel = sub.handler
+
+        def drain():
+            while True:
+                try:
+                    s = channel.recv()
+                except Exception:
+                    return
+                try:
+                    m = model.from_bytes(s.payload.to_bytes())
+                except ValueError:
+                    continue
+                with self.lock:
+                    out.append(Heard(time.monotonic(), m))
+
+        t = threading.Thread(target=drain, daemon=True)
+        t.start()
+        self._threads.append(t)
+        return out
+
+    def publisher(self, key: str, **qos):
+        qos = qos or dict(congestion_control=zenoh.CongestionControl.BLOCK)
+        pub = self.session.declare_publisher(key, **qos)
+        self._subs.append(pub)
+        return pub
+
+    def wait_for(self, predicate, timeout: float, what: str, poll: float = 0.01):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self.lock:
+                result = predicate()
+            if result:
+                return result
+            time.sleep(poll)
+        raise AssertionError(f"timed out after {timeout:g} s waiting for {what}\n{self.stack_log()}")
+
+    def stack_log(self) -> str:
+        f = self.stack.output
+        if f is None:
+            return ""
+        f.flush()
+        try:
+            return "--- stack log (tail) ---\n" + "".join(open(f.name).readlines()[-40:])
+        except OSError:
+            return ""
+
+    def close(self):
+        for s in self._subs:
+            try:
+                s.undeclare()
+            except Exception:
+                pass
+        for t in self._threads:
+            t.join(1.0)
+        self.session.close()
+
+
+def stack_keys(stack: LocalStack):
+    from wander.keys import Keys
+
+    return Keys(stack.cfg.robot_id)
+
+
+@pytest.fixture
+def make_stack(tmp_path):
+    """make_stack(services=..., **config) -> a started LocalStack."""
+    made: list[LocalStack] = []
+
+    def make(services=("base_bridge", "admittance", "sensor_bridge"), **overrides) -> LocalStack:
+        cfg = load_config(env={}, overrides=overrides)
+        log = open(tmp_path / f"stack{len(made)}.log", "w")
+        stack = LocalStack(cfg, free_port(), tuple(services), output=log)
+        made.append(stack)
+        stack.start()
+        return stack
+
+    yield make
+    for stack in made:
+        stack.stop()
+        stack.output.close()
+        for name, p in stack.procs.items():
+            assert p.poll() is not None, f"{name} still running after stop"
+
+
+@pytest.fixture
+def make_bus():
+    buses: list[Bus] = []
+
+    def make(stack: LocalStack) -> Bus:
+        bus = Bus(stack)
+        buses.append(bus)
+        return bus
+
+    yield make
+    for bus in buses:
+        bus.close()
+
+
+@pytest.fixture
+def path_file(tmp_path):
+    def make(segments, name="test_path", loop=False) -> str:
+        f = tmp_path / f"{name}.json"
+        f.write_text(json.dumps({"name": name, "loop": loop, "segments": segments}))
+        return str(f)
+
+    return make

@@ -1,0 +1,37 @@
+"""docker-compose.yml and the README, checked statically against the code."""
+
+from pathlib import Path
+
+import yaml
+
+from wander.cli import build_parser
+from wander.keys import markdown_table
+from wander.services import SERVICES
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_compose_parses_and_every_command_exists_in_the_cli():
+    compose = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
+    services = compose["services"]
+    ours = {name: s for name, s in services.items() if s.get("image", "").startswith("wander")}
+    assert set(ours) >= {"sensor_bridge", "admittance", "base_bridge"}
+    parser = build_parser()
+    for name, svc in ours.items():
+        cmd = svc["command"]
+        assert cmd[:2] == ["wander", "run"] and cmd[2] in SERVICES, name
+        parser.parse_args(cmd[1:])  # exits on an unknown command
+        env = svc["environment"]
+        assert env["WANDER_ZENOH__CONNECT"] == '["tcp/router:7447"]'
+    assert "router" in services
+
+
+def test_readme_key_table_matches_the_keys_module():
+    readme = (ROOT / "README.md").read_text()
+    assert markdown_table() in readme, "regenerate the table with `wander keys`"
+
+
+def test_readme_names_the_two_commands_ci_uses():
+    readme = (ROOT / "README.md").read_text()
+    assert "make run" in readme and "make test" in readme
+    assert "make test" in (ROOT / ".ci" / "run").read_text()

@@ -1,0 +1,93 @@
+"""Message models, configuration validation and the command line."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+from pydantic import ValidationError
+
+from wander.cli import build_parser
+from wander.config import ConfigError, load_config
+from wander.messages import ALL_MESSAGES, Odometry, Vector3, VelocityCommand, Wrench
+
+
+def test_round_trip_and_schema():
+    w = Wrench(stamp=1.7e9, seq=3, force=Vector3(x=1.5), torque=Vector3(z=-0.2), saturated=True)
+    assert Wrench.from_bytes(w.to_bytes()) == w
+    for model in ALL_MESSAGES:
+        schema = model.schema_json()
+        assert schema["type"] == "object" and schema["title"] == model.__name__
+
+
+@pytest.mark.parametrize(
+    "payload",
+    [
+        b"{not json",
+        b'{"stamp": 1.7e9, "seq": 1, "force": {"x": NaN}, "torque": {}}',
+        b'{"stamp": 1.7e9, "seq": 1, "force": {"x": Infinity}, "torque": {}}',
+        b'{"stamp": "soon", "seq": 1, "force": {}, "torque": {}}',
+        b'{"stamp": 1.7e9, "seq": -1, "force": {}, "torque": {}}',
+        b'{"stamp": 1.7e9, "seq": 1, "force": {}, "torque": {}, "extra": 1}',
+        b'{"stamp": 0, "seq": 1, "force": {}, "torque": {}}',
+        b"",
+    ],
+)
+def test_malformed_wrenches_do_not_parse(payload):
+    with pytest.raises(ValidationError):
+        Wrench.from_bytes(payload)
+
+
+def test_nan_is_rejected_in_commands_too():
+    with pytest.raises(ValidationError):
+        VelocityCommand(stamp=1.7e9, seq=1, vx=float("nan"), vy=0, wz=0)
+    with pytest.raises(ValidationError):
+        Odometry(stamp=1.7e9, seq=1, x=float("inf"), y=0, yaw=0, vx=0, vy=0, wz=0)
+
+
+def test_config_layers_file_env_overrides(tmp_path):
+    f = tmp_path / "lab.toml"
+    f.write_text('robot_id = "lab2"\n[admittance.limits]\nv_xy_max = 0.8\n')
+    cfg = load_config(f, env={"WANDER_ADMITTANCE__LIMITS__W_MAX": "0.5", "WANDER_ZENOH__CONNECT": '["tcp/1.2.3.4:7447"]'})
+    assert cfg.robot_id == "lab2"
+    assert cfg.admittance.limits.v_xy_max == 0.8 and cfg.admittance.limits.w_max == 0.5
+    assert cfg.zenoh.connect == ["tcp/1.2.3.4:7447"]
+    cfg = load_config(f, env={}, overrides={"admittance": {"limits": {"v_xy_max": 0.3}}})
+    assert cfg.admittance.limits.v_xy_max == 0.3
+
+
+def test_a_bad_value_names_the_field_and_its_range():
+    with pytest.raises(ConfigError) as exc:
+        load_config(env={"WANDER_ADMITTANCE__LIMITS__V_XY_MAX": "5"})
+    msg = str(exc.value)
+    assert "admittance.limits.v_xy_max" in msg and "5" in msg and "value <= 3.0" in msg
+    with pytest.raises(ConfigError, match="initial.M = 5.0 is outside bounds.M"):
+        load_config(env={"WANDER_ADMITTANCE__INITIAL__M": "5"})
+    with pytest.raises(ConfigError, match="robot_id"):
+        load_config(env={"WANDER_ROBOT_ID": "bad/id"})
+
+
+def test_bad_config_exits_non_zero_with_the_message():
+    env = dict(os.environ, WANDER_ADMITTANCE__WRENCH_TIMEOUT_MS="0")
+    r = subprocess.run([sys.executable, "-m", "wander.cli", "run", "admittance"], env=env,
+                       capture_output=True, text=True, timeout=30)
+    assert r.returncode == 2
+    assert "admittance.wrench_timeout_ms" in r.stderr and "2.0 <= value <= 1000.0" in r.stderr
+
+
+def _subcommands(parser, prefix=()):
+    for action in parser._actions:
+        if action.__class__.__name__ == "_SubParsersAction":
+            for name, sub in action.choices.items():
+                yield prefix + (name,)
+                yield from _subcommands(sub, prefix + (name,))
+
+
+def test_every_subcommand_has_help():
+    commands = list(_subcommands(build_parser()))
+    assert ("up",) in commands and ("run",) in commands and ("bench", "loop") in commands
+    for cmd in commands:
+        r = subprocess.run([sys.executable, "-m", "wander.cli", *cmd, "--help"], capture_output=True, text=True, timeout=30)
+        assert r.returncode == 0, (cmd, r.stderr)
+        assert "usage: wander" in r.stdout

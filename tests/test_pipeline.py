@@ -1,0 +1,195 @@
+"""The supervisor's rules, driven through the pure pipeline."""
+
+import math
+
+import numpy as np
+import pytest
+
+from wander.admittance.config import AdmittanceConfig
+from wander.admittance.pipeline import AdmittancePipeline
+from wander.errors import InputRejected, RequestRejected
+from wander.messages import ParamsRequest, Vector3, Wrench
+
+T0 = 1_700_000_000.0
+DT = 1e-3
+
+
+class Driver:
+    """Feeds the pipeline wrenches on a 1 kHz simulated clock."""
+
+    def __init__(self, **cfg):
+        cfg.setdefault("tare_on_start", False)
+        self.cfg = AdmittanceConfig(**cfg)
+        self.pipe = AdmittancePipeline(self.cfg)
+        self.t = T0
+        self.seq = 0
+
+    def wrench(self, fx=0.0, fy=0.0, tz=0.0, **kw):
+        self.t += DT
+        self.seq += 1
+        return Wrench(stamp=self.t, seq=self.seq, force=Vector3(x=fx, y=fy), torque=Vector3(z=tz), **kw)
+
+    def push(self, n, fx=0.0, fy=0.0, tz=0.0, **kw):
+        cmd = None
+        for _ in range(n):
+            cmd = self.pipe.on_wrench(self.wrench(fx, fy, tz, **kw), rx=self.t, wall=self.t)
+        return cmd
+
+    def speed(self):
+        return float(np.hypot(self.pipe.v[0], self.pipe.v[1]))
+
+
+def test_moves_only_after_seeing_the_person_at_rest():
+    d = Driver()
+    d.push(100, fx=20)  # pushing from the first sample: never at rest yet
+    assert d.speed() == 0.0
+    d.push(1, fx=0)
+    d.push(500, fx=20)
+    assert d.speed() > 0.1
+
+
+def test_tare_on_start_removes_the_bias():
+    d = Driver(tare_on_start=True, tare_samples=50)
+    d.push(50, fx=3.0, fy=-2.0)  # bias only, the person at rest
+    assert d.pipe.filter.tare.done and np.allclose(d.pipe.filter.tare.bias[:2], [3.0, -2.0])
+    d.push(300, fx=3.0, fy=-2.0)
+    assert d.speed() == 0.0
+    d.push(300, fx=23.0, fy=-2.0)
+    assert d.pipe.v[0] > 0.05 and abs(d.pipe.v[1]) < 1e-9
+
+
+def test_tare_refused_while_the_person_moves():
+    d = Driver(tare_on_start=True, tare_samples=100)
+    for i in range(100):
+        d.pipe.on_wrench(d.wrench(fx=20 * math.sin(i / 5)), rx=d.t, wall=d.t)
+    ok, reason, _, _ = d.pipe.tare_outcome
+    assert not ok and "not at rest" in reason
+    assert not d.pipe.filter.tare.done
+
+
+def test_silence_ramps_to_zero_at_the_deceleration_limit_and_raises_a_fault():
+    d = Driver()
+    d.push(1)
+    d.push(3000, fx=60)
+    v0 = d.speed()
+    assert v0 > 0.5
+    rx = d.t
+    # 50 ms of silence: nothing yet
+    assert d.pipe.on_tick(rx + 0.049, rx + 0.049) is None
+    speeds, t = [], rx + 0.05
+    while t < rx + 2.0:
+        t += 0.002
+        cmd = d.pipe.on_tick(t, t)
+        if cmd is not None:
+            speeds.append(math.hypot(cmd.vx, cmd.vy))
+            assert cmd.stopping and cmd.wrench_seq is None
+    assert speeds[-1] == 0.0
+    assert np.all(np.diff(speeds) <= 1e-12)
+    # the ramp: zero reached within v0 / a_max (+ one tick)
+    first_zero = 0.05 + 0.002 * (speeds.index(0.0) + 1)
+    assert first_zero <= 0.05 + v0 / d.cfg.limits.a_xy_max + 0.004
+    assert "wrench_timeout" in d.pipe.supervisor.faults
+    events = d.pipe.supervisor.drain_events()
+    assert any(e.code == "wrench_timeout" and e.active for e in events)
+
+
+def test_after_a_fault_motion_resumes_only_when_the_force_is_back_inside_the_deadband():
+    d = Driver()
+    d.push(1)
+    d.push(1000, fx=40)
+    d.pipe.on_tick(d.t + 0.1, d.t + 0.1)  # timeout fault
+    d.t += 0.1
+    d.push(2000, fx=40)  # fresh data, but the person still pushes
+    assert d.speed() == 0.0 and "wrench_timeout" not in d.pipe.supervisor.faults
+    assert d.pipe.safety_state(d.t, 1).waiting_for_rest
+    d.push(1, fx=0)
+    d.push(500, fx=40)
+    assert d.speed() > 0.1
+
+
+def test_estop_zeroes_at_once_and_latches_until_released():
+    d = Driver()
+    d.push(1)
+    d.push(2000, fx=50)
+    cmd = d.pipe.engage_estop(d.t, "test", "because")
+    assert (cmd.vx, cmd.vy, cmd.wz) == (0.0, 0.0, 0.0)
+    nxt = d.push(1, fx=50)
+    assert (nxt.vx, nxt.vy, nxt.wz) == (0.0, 0.0, 0.0)
+    d.push(500, fx=0)
+    d.push(500, fx=50)
+    assert d.speed() == 0.0 and d.pipe.safety_state(d.t, 1).state == "estop"
+    d.pipe.release_estop(d.t, "test", "clear")
+    d.push(500, fx=50)  # still pushing after the release: waits for rest
+    assert d.speed() == 0.0
+    d.push(1, fx=0)
+    d.push(500, fx=50)
+    assert d.speed() > 0.1
+
+
+def test_a_saturated_sample_stops_motion():
+    d = Driver()
+    d.push(1)
+    d.push(1000, fx=50)
+    v_before = d.speed()
+    cmd = d.push(1, fx=50, saturated=True)
+    assert cmd.stopping
+    assert "saturated" in d.pipe.supervisor.faults
+    d.push(99, fx=50, saturated=True)
+    # decelerating at the limit, in spite of the push
+    assert d.speed() == pytest.approx(v_before - 0.1 * d.cfg.limits.a_xy_max, abs=1e-5)  # stamps: float64 at 1.7e9 s
+
+
+def test_sensor_status_fault_stops_motion():
+    d = Driver()
+    d.push(1)
+    d.push(1000, fx=50)
+    d.push(1, fx=50, status=0x40000000)
+    assert "sensor_status" in d.pipe.supervisor.faults and not d.pipe.allowed
+
+
+@pytest.mark.parametrize(
+    "mutate,kind",
+    [
+        (lambda w: w.model_copy(update={"force": Vector3(x=5000.0)}), "invalid"),
+        (lambda w: w.model_copy(update={"torque": Vector3(z=-1000.0)}), "invalid"),
+        (lambda w: w.model_copy(update={"stamp": w.stamp + 100.0}), "invalid"),
+        (lambda w: w.model_copy(update={"stamp": w.stamp - 1.0}), "stale"),
+        (lambda w: w.model_copy(update={"stamp": w.stamp - DT}), "stale"),
+    ],
+)
+def test_bad_wrenches_are_rejected_without_changing_the_command(mutate, kind):
+    d = Driver()
+    d.push(1)
+    d.push(500, fx=30)
+    before = d.pipe.v.copy()
+    bad = mutate(d.wrench(fx=30))
+    d.t -= DT  # the bad one did not advance the accepted clock
+    with pytest.raises(InputRejected) as exc:
+        d.pipe.on_wrench(bad, rx=d.t, wall=d.t)
+    assert exc.value.kind == kind
+    assert np.array_equal(d.pipe.v, before)
+
+
+def test_parameter_change_is_whole_or_nothing_and_bumpless():
+    d = Driver()
+    d.push(1)
+    d.push(1500, fx=30)
+    v = d.pipe.v.copy()
+    with pytest.raises(RequestRejected) as exc:
+        d.pipe.set_params(ParamsRequest(M=50.0, D=500.0))
+    assert "D = 500" in exc.value.reason and exc.value.field == "D"
+    assert d.pipe.params.M == 33.0  # nothing applied
+    with pytest.raises(RequestRejected):
+        d.pipe.set_params(ParamsRequest(M=50.0, D=100.0, eta=1.5))
+    applied = d.pipe.set_params(ParamsRequest(M=80.0, D=150.0))
+    assert (applied.M, applied.D, applied.Jz, applied.Dz, applied.eta) == pytest.approx((80, 150, 26.4, 49.5, 0.7))
+    assert np.array_equal(d.pipe.v, v)  # the switch keeps the velocity
+    nxt = d.push(1, fx=30)
+    assert abs(nxt.vx - v[0]) < d.cfg.limits.a_xy_max * DT + 1e-9
+
+
+def test_parameters_refused_while_estop_is_engaged():
+    d = Driver()
+    d.pipe.engage_estop(d.t, "t", "r")
+    with pytest.raises(RequestRejected, match="e-stop"):
+        d.pipe.set_params(ParamsRequest(M=50.0, D=100.0))
