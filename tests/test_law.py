@@ -51,11 +51,16 @@ def test_rotational_step_response(dt):
     assert np.max(np.abs(w - analytic) / analytic) <= 1e-6
 
 
-def test_zoh_equals_matrix_exponential_for_a_mixed_input():
-    g = Gains(M=20, D=150, Jz=4, Dz=30, eta=0.4)  # ratios unlike Table I: modes couple
-    t_ext = np.array([5.0, -3.0, 2.0])
-    v0 = np.array([0.1, 0.2, -0.3])
-    dt = 0.013
+@pytest.mark.parametrize("g,t_ext,v0,dt", [
+    (Gains(M=20, D=150, Jz=4, Dz=60, eta=0.4), [5.0, -3.0, 2.0], [0.1, 0.2, -0.3], 0.013),
+    (Gains(M=90, D=45, Jz=2, Dz=80, eta=0.7), [-1.0, 30.0, -4.0], [0.5, -0.2, 0.3], 0.001),
+    (Gains(M=10, D=200, Jz=30, Dz=10, eta=0.1), [0.0, 0.0, 7.0], [0.0, 0.4, 0.0], 0.02),
+    (Gains(M=33, D=72.6, Jz=10.9, Dz=24.0, eta=0.7), [0.0, 0.0, 0.0], [0.3, 0.1, -0.2], 0.005),
+    (Gains(M=50, D=100, Jz=5, Dz=50, eta=1.0), [3.0, 4.0, 0.5], [0.0, 0.0, 0.0], 0.1),
+])
+def test_zoh_equals_matrix_exponential(g, t_ext, v0, dt):
+    # ratios unlike Table I, so the along-push and yaw modes couple
+    t_ext, v0 = np.array(t_ext), np.array(v0)
     a = -np.diag(1 / g.mass) @ variable_damping(g, t_ext)
     b = np.diag(1 / g.mass)
     aug = np.zeros((6, 6))

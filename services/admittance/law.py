@@ -20,6 +20,7 @@ diverges once dt > 2 M / D.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,20 +58,57 @@ def variable_damping(gains: Gains, t_ext: np.ndarray) -> np.ndarray:
     return shaping @ np.diag(gains.damping)
 
 
+def _decay_and_gain(lam: float, dt: float) -> tuple[float, float]:
+    """e^{-lam dt} and (1 - e^{-lam dt}) / lam, the latter exact for small lam dt."""
+    return math.exp(-lam * dt), -math.expm1(-lam * dt) / lam
+
+
 def zoh_step(gains: Gains, v: np.ndarray, t_ext: np.ndarray, dt: float) -> np.ndarray:
-    """Advance the velocity by dt under eq. 6 with T_ext held constant."""
+    """Advance the velocity by dt under eq. 6 with T_ext held constant.
+
+    Closed form of the decomposition above, in scalar arithmetic (this runs
+    at 1 kHz): since M_x = M_y and D_x = D_y, Y = diag(a, a, b) - c (G rho)(G rho)^T
+    with a = D/M, b = Dz/Jz, c = 1 - eta. Turning the plane so that its first
+    axis lies along rho's planar part leaves the perpendicular axis an
+    eigenvector (rate a: full damping across the push) and a symmetric 2 x 2
+    block coupling the along-push and yaw axes, diagonalized by a rotation.
+    """
     if dt <= 0.0:
-        return v.copy()
-    g = np.sqrt(gains.damping / gains.mass)
-    w = np.sqrt(gains.mass * gains.damping)
-    shaping = np.eye(3) - (1.0 - gains.eta) * direction_projection(t_ext)
-    y = g[:, None] * shaping * g[None, :]
-    lam, q = np.linalg.eigh(y)
-    decay = np.exp(-lam * dt)
-    gain = -np.expm1(-lam * dt) / lam  # (1 - e^{-lam dt}) / lam, exact for small lam dt
-    u = w * v
-    u_next = q @ (decay * (q.T @ u) + gain * (q.T @ (g * t_ext)))
-    return u_next / w
+        return np.array(v, dtype=float)
+    a, b, c = gains.D / gains.M, gains.Dz / gains.Jz, 1.0 - gains.eta
+    g_xy, g_z = math.sqrt(a), math.sqrt(b)
+    w_xy, w_z = math.sqrt(gains.M * gains.D), math.sqrt(gains.Jz * gains.Dz)
+    tx, ty, tz = float(t_ext[0]), float(t_ext[1]), float(t_ext[2])
+    # state and input in the symmetric coordinates u = W v, h = G T
+    u1, u2, u3 = w_xy * float(v[0]), w_xy * float(v[1]), w_z * float(v[2])
+    h1, h2, h3 = g_xy * tx, g_xy * ty, g_z * tz
+    norm = math.sqrt(tx * tx + ty * ty + tz * tz)
+    if norm == 0.0:
+        rho_xy, rho_z, e1, e2 = 0.0, 0.0, 1.0, 0.0
+    else:
+        rho_xy, rho_z = math.hypot(tx, ty) / norm, tz / norm
+        e1, e2 = (tx / (norm * rho_xy), ty / (norm * rho_xy)) if rho_xy > 0.0 else (1.0, 0.0)
+    # plane rotated onto (along the push, across it)
+    u_par, u_perp = e1 * u1 + e2 * u2, -e2 * u1 + e1 * u2
+    h_par, h_perp = e1 * h1 + e2 * h2, -e2 * h1 + e1 * h2
+    dec, gain = _decay_and_gain(a, dt)
+    u_perp = dec * u_perp + gain * h_perp
+    # the 2 x 2 block [[p, q], [q, s]] on (along, yaw)
+    p = a * (1.0 - c * rho_xy * rho_xy)
+    s = b * (1.0 - c * rho_z * rho_z)
+    q = -c * g_xy * g_z * rho_xy * rho_z
+    th = 0.5 * math.atan2(2.0 * q, p - s)
+    ct, st = math.cos(th), math.sin(th)
+    lam1 = p * ct * ct + 2.0 * q * st * ct + s * st * st
+    lam2 = p * st * st - 2.0 * q * st * ct + s * ct * ct
+    x1, x2 = ct * u_par + st * u3, -st * u_par + ct * u3
+    k1, k2 = ct * h_par + st * h3, -st * h_par + ct * h3
+    d1, g1 = _decay_and_gain(lam1, dt)
+    d2, g2 = _decay_and_gain(lam2, dt)
+    x1, x2 = d1 * x1 + g1 * k1, d2 * x2 + g2 * k2
+    u_par, u3 = ct * x1 - st * x2, st * x1 + ct * x2
+    u1, u2 = e1 * u_par - e2 * u_perp, e2 * u_par + e1 * u_perp
+    return np.array([u1 / w_xy, u2 / w_xy, u3 / w_z])
 
 
 def steady_velocity(gains: Gains, t_ext: np.ndarray) -> np.ndarray:

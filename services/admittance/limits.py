@@ -8,24 +8,33 @@ acceleration never makes a step larger than the acceleration limit allows.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from wander.admittance.config import MotionLimits
 
 
-def _clip_norm(vec: np.ndarray, limit: float) -> np.ndarray:
-    n = float(np.hypot(vec[0], vec[1]))
-    return vec if n <= limit else vec * (limit / n)
+def _clip_norm(x: float, y: float, limit: float) -> tuple[float, float]:
+    n = math.hypot(x, y)
+    if n <= limit:
+        return x, y
+    k = limit / n
+    return x * k, y * k
+
+
+def _clip(x: float, limit: float) -> float:
+    return limit if x > limit else -limit if x < -limit else x
 
 
 def limit_command(lim: MotionLimits, v_prev: np.ndarray, v_des: np.ndarray, dt: float) -> np.ndarray:
-    """The command closest to v_des reachable from v_prev within the limits."""
-    out = np.empty(3)
-    step_xy = _clip_norm(v_des[:2] - v_prev[:2], lim.a_xy_max * dt)
-    out[:2] = _clip_norm(v_prev[:2] + step_xy, lim.v_xy_max)
-    dw = np.clip(v_des[2] - v_prev[2], -lim.alpha_max * dt, lim.alpha_max * dt)
-    out[2] = np.clip(v_prev[2] + dw, -lim.w_max, lim.w_max)
-    return out
+    """The command closest to v_des reachable from v_prev within the limits
+    (scalar arithmetic: this runs at 1 kHz)."""
+    px, py, pw = float(v_prev[0]), float(v_prev[1]), float(v_prev[2])
+    sx, sy = _clip_norm(float(v_des[0]) - px, float(v_des[1]) - py, lim.a_xy_max * dt)
+    vx, vy = _clip_norm(px + sx, py + sy, lim.v_xy_max)
+    w = _clip(pw + _clip(float(v_des[2]) - pw, lim.alpha_max * dt), lim.w_max)
+    return np.array([vx, vy, w])
 
 
 def decelerate(lim: MotionLimits, v: np.ndarray, dt: float) -> np.ndarray:

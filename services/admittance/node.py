@@ -133,8 +133,7 @@ class AdmittanceNode(Service):
             self.fault_pub.put(ev)
             log = self.log.info if not ev.active else self.log.warning
             log("fault %s %s %s", ev.code, "raised" if ev.active else "cleared", ev.detail)
-        st = self.pipeline.safety_state(time.time(), self._safety_seq)
-        key = (st.state, tuple(st.faults), st.estop_latched, st.waiting_for_rest, st.tared)
+        key = self.pipeline.safety_key()
         if key != self._last_state:
             self._last_state = key
             self.safety_pub.put(self._safety_now())

@@ -37,6 +37,7 @@ class AdmittancePipeline:
             eta=cfg.eta,
         )
         self.filter = WrenchFilter(cfg)
+        self._range = cfg.sensor_range.force_n + cfg.sensor_range.torque_nm
         self.supervisor = Supervisor(source)
         self.v = np.zeros(3)
         self.last_stamp: float | None = None
@@ -54,17 +55,16 @@ class AdmittancePipeline:
 
     # ----- inputs -------------------------------------------------------------
     def validate(self, w: Wrench, wall: float) -> np.ndarray:
-        raw = np.array([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z])
-        rng = np.array(self.cfg.sensor_range.force_n + self.cfg.sensor_range.torque_nm)
-        over = np.abs(raw) > rng
-        if over.any():
+        values = (w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z)
+        over = [abs(x) > r for x, r in zip(values, self._range)]
+        if any(over):
             axes = ",".join(n for n, o in zip(("Fx", "Fy", "Fz", "Tx", "Ty", "Tz"), over) if o)
             raise InputRejected("invalid", f"wrench beyond the sensor range on {axes}")
         if w.stamp > wall + self.cfg.max_clock_skew_s:
             raise InputRejected("invalid", f"wrench stamp {w.stamp - wall:.3f} s in the future")
         if self.last_stamp is not None and w.stamp <= self.last_stamp:
             raise InputRejected("stale", "wrench stamp not after the last one")
-        return raw
+        return np.array(values)
 
     def on_wrench(self, w: Wrench, rx: float, wall: float) -> VelocityCommand:
         raw = self.validate(w, wall)
@@ -202,6 +202,12 @@ class AdmittancePipeline:
 
     def release_estop(self, wall: float, who: str, reason: str) -> None:
         self.supervisor.release_estop(wall, who, reason)
+
+    def safety_key(self) -> tuple:
+        """What the safety state depends on, cheaply (checked at 1 kHz)."""
+        sup = self.supervisor
+        name = "estop" if sup.estop else "fault" if sup.faults else "ok" if self.allowed else "waiting"
+        return (name, tuple(sorted(sup.faults)), sup.estop, sup.need_rest, self.filter.tare.done)
 
     def safety_state(self, wall: float, seq: int) -> SafetyState:
         return self.supervisor.state(wall, seq, tared=self.filter.tare.done, allowed=self.allowed)

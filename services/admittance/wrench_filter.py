@@ -31,8 +31,10 @@ class SensorToBase:
 
     def __call__(self, force: np.ndarray, torque: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         f_b = self.rotation @ force
-        tau_b = self.rotation @ torque + np.cross(self.lever_arm, f_b)
-        return f_b, tau_b
+        r = self.lever_arm
+        # r x F_b, written out: np.cross costs tens of microseconds per call
+        moment = np.array([r[1] * f_b[2] - r[2] * f_b[1], r[2] * f_b[0] - r[0] * f_b[2], r[0] * f_b[1] - r[1] * f_b[0]])
+        return f_b, self.rotation @ torque + moment
 
 
 class Tare:

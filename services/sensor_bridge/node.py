@@ -77,13 +77,14 @@ class SensorBridgeNode(Service):
         dt = 0.0 if self.last_step is None else min(mono - self.last_step, 0.02)
         self.last_step = mono
         self.t_path += dt
-        now = time.time()
-        pose, vel = self._robot_state(now)
+        pose, vel = self._robot_state(time.time())
         planar = self.person.step(self.t_path, dt, pose, vel)
         reading, saturated = self.sensor.measure(planar, pose[2])
         self.seq += 1
+        # Stamped as it leaves: a real sensor's sample is stamped on arrival,
+        # not before the driver has finished decoding it.
         self.wrench_pub.put(Wrench(
-            stamp=now,
+            stamp=time.time(),
             seq=self.seq,
             frame=sb.frame,
             force=Vector3(x=reading[0], y=reading[1], z=reading[2]),

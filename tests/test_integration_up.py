@@ -1,0 +1,101 @@
+"""`wander up`: the local stack as processes, supervised, stopped by Ctrl-C."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from wander.config import ZenohConfig
+from wander.keys import Keys
+from wander.launcher import free_port
+from wander.session import open_session
+
+pytestmark = pytest.mark.integration
+
+
+@pytest.fixture
+def up_process(tmp_path):
+    procs = []
+
+    def start(*args):
+        port = free_port()
+        out = open(tmp_path / "up.log", "w+")
+        p = subprocess.Popen([sys.executable, "-m", "wander.cli", "up", "--port", str(port), *args],
+                             stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+        procs.append((p, out))
+        return p, out, port
+
+    yield start
+    for p, out in procs:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+        out.close()
+
+
+@pytest.fixture
+def console():
+    sessions = []
+
+    def make(port):
+        s = open_session(ZenohConfig(connect=[f"tcp/127.0.0.1:{port}"]))
+        sessions.append(s)
+        return s
+
+    yield make
+    for s in sessions:
+        s.close()
+
+
+def _alive(session) -> set[str]:
+    replies = session.liveliness().get(Keys("wander1").alive(), timeout=1.0)
+    return {str(r.ok.key_expr).rsplit("/", 1)[-1] for r in replies if r.ok is not None}
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # a zombie is gone for our purposes
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().split()[2] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def test_up_reports_a_crash_and_ctrl_c_stops_everything_within_2_s(up_process, console):
+    p, out, port = up_process()
+    time.sleep(1.0)
+    session = console(port)
+    deadline = time.monotonic() + 30
+    want = {"router", "sensor_bridge", "admittance", "base_bridge"}
+    alive: set[str] = set()
+    while time.monotonic() < deadline and not want <= alive:
+        time.sleep(0.3)
+        alive = _alive(session)
+    assert want <= alive, open(out.name).read()
+    log = open(out.name).read()
+    pids = {name: int(pid) for name, pid in re.findall(r"^\s+(\w+)\s+pid (\d+)", log, re.M)}
+    assert set(pids) == want
+    os.kill(pids["sensor_bridge"], signal.SIGKILL)
+    deadline = time.monotonic() + 5
+    while time.monotonic() < deadline and "!!! sensor_bridge exited" not in open(out.name).read():
+        time.sleep(0.1)
+    assert "!!! sensor_bridge exited with code -9" in open(out.name).read()
+    assert p.poll() is None  # the launcher carries on; the watchdogs hold safety
+    t0 = time.monotonic()
+    p.send_signal(signal.SIGINT)
+    p.wait(timeout=5)
+    elapsed = time.monotonic() - t0
+    print(f"\nwander up stopped in {elapsed:.2f} s")
+    assert elapsed < 2.0
+    assert not any(_pid_alive(pid) for pid in pids.values())
+    assert "stopped all services" in open(out.name).read()
