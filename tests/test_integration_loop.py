@@ -15,6 +15,7 @@ from wander.messages import (
     AdmittanceParams,
     EStop,
     EStopRelease,
+    FaultEvent,
     Odometry,
     ParamsRequest,
     SafetyState,
@@ -140,3 +141,26 @@ def test_parameters_and_tare_over_zenoh(make_stack, make_bus, path_file):
     # the simulated sensor's bias (config defaults) is what a tare at rest finds
     assert tare.force.x == pytest.approx(2.5, abs=0.1) and tare.force.y == pytest.approx(-1.5, abs=0.1)
     assert tare.samples == 200
+
+
+def test_kill_9_of_the_controller_the_base_stops_on_its_own_watchdog(make_stack, make_bus, path_file):
+    stack = _moving_stack(make_stack, path_file)
+    bus = make_bus(stack)
+    odom = bus.record(bus.keys.odom, Odometry)
+    faults = bus.record(bus.keys.fault, FaultEvent)
+    bus.wait_for(lambda: odom and odom[-1].msg.vx > 0.3, 20.0, "the base to move at > 0.3 m/s")
+    v_kill = odom[-1].msg.vx
+    stack.procs["admittance"].send_signal(signal.SIGKILL)
+    t_kill = time.monotonic()
+    stopped = bus.wait_for(lambda: next((h for h in odom if h.rx > t_kill and abs(h.msg.vx) < 1e-3), None),
+                           5.0, "the base to stop")
+    ramp_start = bus.wait_for(
+        lambda: next((h for h in faults if h.msg.code == "cmd_timeout" and h.msg.active), None), 1.0,
+        "the base bridge's cmd_timeout fault")
+    print(f"\ncontroller killed at {v_kill:.2f} m/s: base ramp began after {1e3 * (ramp_start.rx - t_kill):.0f} ms, "
+          f"stopped after {1e3 * (stopped.rx - t_kill):.0f} ms")
+    cfg = stack.cfg.base_bridge
+    assert ramp_start.rx - t_kill <= cfg.cmd_timeout_ms * 1e-3 + 0.03
+    # timeout, the linear ramp, then the base's own lag settling below 1 mm/s
+    lag_tail = cfg.model.lag_s * math.log(max(v_kill, 1e-3) / 1e-3)
+    assert stopped.rx - t_kill <= cfg.cmd_timeout_ms * 1e-3 + v_kill / cfg.watchdog_decel_xy + lag_tail

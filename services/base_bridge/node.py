@@ -21,6 +21,13 @@ from wander.runtime import Service
 from wander.session import STATE
 
 
+def ramp_to_zero(v: np.ndarray, step_xy: float, step_w: float) -> np.ndarray:
+    n = float(np.hypot(v[0], v[1]))
+    xy = v[:2] * (max(n - step_xy, 0.0) / n) if n > 0 else v[:2]
+    w = np.sign(v[2]) * max(abs(v[2]) - step_w, 0.0)
+    return np.array([xy[0], xy[1], w])
+
+
 class BaseBridgeNode(Service):
     name = "base_bridge"
 
@@ -81,7 +88,11 @@ class BaseBridgeNode(Service):
         if estop:
             self.base.step(np.zeros(3), dt)
         elif silent:
-            self.base.step(np.zeros(3), dt, a_xy=bb.watchdog_decel_xy, alpha=bb.watchdog_decel_w)
+            # The last command ramps linearly to zero; the base follows it.
+            with self.lock:
+                self.target = ramp_to_zero(self.target, bb.watchdog_decel_xy * dt, bb.watchdog_decel_w * dt)
+                target = self.target.copy()
+            self.base.step(target, dt)
         else:
             self.base.step(target, dt)
         self.seq += 1
