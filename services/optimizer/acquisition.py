@@ -1,0 +1,84 @@
+"""Exploration (eq. 12), acquisition (eq. 13) and its minimisation by
+particle swarm optimisation (eq. 14), vectorised over the swarm.
+
+    z_N(x) = (1 - N/N_max) atan(sum_k w_k(x*) / sum_k w_k(x)) + N/N_max atan(1 / sum_k w_k(x))
+    w_k(x) = 1 / |x - x_k|^2,   z_N = 0 at the samples                      (eq. 12)
+    a_N(x) = f_hat(x) / dF - delta z_N(x)                                   (eq. 13)
+
+In sum_k w_k(x*) the term k = best (infinite) is left out, as the C-GLISp
+library does. Distances are in the unit box.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from wander.optimizer.surrogate import rbf_matrix
+
+PSO_INERTIA = 0.72
+PSO_COGNITIVE = 1.49
+PSO_SOCIAL = 1.49
+
+
+def sq_dist(x: np.ndarray, samples: np.ndarray) -> np.ndarray:
+    diff = x[:, None, :] - samples[None, :, :]
+    return np.einsum("ijk,ijk->ij", diff, diff)
+
+
+def exploration(x: np.ndarray, samples: np.ndarray, best: int, n_max: int) -> np.ndarray:
+    """z_N at each row of x (eq. 12)."""
+    n = len(samples)
+    d = sq_dist(x, samples)
+    at_sample = np.any(d <= 1e-24, axis=1)
+    d = np.where(d <= 1e-24, 1.0, d)
+    sw = np.sum(1.0 / d, axis=1)
+    d_best = np.delete(np.sum((samples - samples[best]) ** 2, axis=1), best)
+    sw_best = float(np.sum(1.0 / d_best)) if d_best.size else 0.0
+    frac = n / n_max
+    z = (1.0 - frac) * np.arctan(sw_best / sw) + frac * np.arctan(1.0 / sw)
+    return np.where(at_sample, 0.0, z)
+
+
+class Acquisition:
+    """a_N of eq. 13 for fixed samples and surrogate; points closer than
+    ``min_distance`` to a sample are excluded (+inf), so the minimiser can
+    never return an already sampled point."""
+
+    def __init__(self, samples, beta, best, n_max, gamma, rbf, delta, min_distance, eps_df=1e-4):
+        self.samples, self.beta, self.best = samples, beta, best
+        self.n_max, self.gamma, self.rbf, self.delta = n_max, gamma, rbf, delta
+        self.min_d2 = min_distance ** 2
+        at_samples = rbf_matrix(samples, samples, gamma, rbf) @ beta
+        self.df = max(float(at_samples.max() - at_samples.min()), eps_df)
+
+    def surrogate(self, x: np.ndarray) -> np.ndarray:
+        return rbf_matrix(x, self.samples, self.gamma, self.rbf) @ self.beta
+
+    def __call__(self, x: np.ndarray, exclude: bool = True) -> np.ndarray:
+        a = self.surrogate(x) / self.df - self.delta * exploration(x, self.samples, self.best, self.n_max)
+        if exclude:
+            too_close = np.min(sq_dist(x, self.samples), axis=1) < self.min_d2
+            a = np.where(too_close, np.inf, a)
+        return a
+
+
+def pso_minimize(f, dim: int, rng: np.random.Generator, swarm: int = 40, iters: int = 120,
+                 seeds: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+    """Minimise f (vectorised: rows in, values out) over [0, 1]^dim. Returns
+    the best finite point seen."""
+    x = rng.random((swarm, dim))
+    if seeds is not None and len(seeds):
+        x[: len(seeds)] = np.clip(seeds, 0.0, 1.0)[:swarm]
+    v = 0.1 * (rng.random((swarm, dim)) - 0.5)
+    fx = f(x)
+    p_best, p_val = x.copy(), fx.copy()
+    g = int(np.argmin(p_val))
+    for _ in range(iters):
+        r1, r2 = rng.random((swarm, dim)), rng.random((swarm, dim))
+        v = PSO_INERTIA * v + PSO_COGNITIVE * r1 * (p_best - x) + PSO_SOCIAL * r2 * (p_best[g] - x)
+        x = np.clip(x + v, 0.0, 1.0)
+        fx = f(x)
+        better = fx < p_val
+        p_best[better], p_val[better] = x[better], fx[better]
+        g = int(np.argmin(p_val))
+    return p_best[g].copy(), float(p_val[g])
