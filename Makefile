@@ -9,12 +9,18 @@ $(VENV)/.installed: pyproject.toml
 	$(PY) -m pip install -q -e '.[test]'
 	touch $@
 
-.PHONY: run test bench
+.PHONY: run test bench bench-pbo
 run: $(VENV)/.installed
-	$(VENV)/bin/wander up
+	$(VENV)/bin/wander up --tune demo
 
 test: $(VENV)/.installed
 	$(PY) -m pytest -q
 
 bench: $(VENV)/.installed
 	$(VENV)/bin/wander bench loop --seconds 30 --rate 1000 --json
+
+# The preference optimizer against the reference glis (installs the benchmark extra).
+bench-pbo: $(VENV)/.installed
+	$(PY) -m pip install -q -e '.[bench]'
+	$(VENV)/bin/wander bench pbo --json > bench-pbo.json
+	$(PY) -c "import json; from wander.optimizer.benchmark import table; print(table(json.load(open('bench-pbo.json'))['summary']))"

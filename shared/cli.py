@@ -177,6 +177,73 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_bench_pbo(args) -> int:
+    from wander.optimizer.benchmark import bench_pbo, glis_available, load_problems, table
+
+    optimizers = args.optimizers
+    if "glis" in optimizers and not glis_available():
+        print("wander bench pbo: the reference 'glis' is not installed; install the benchmark extra "
+              "(pip install -e '.[bench]') or pass --optimizers wander", file=sys.stderr)
+        return 2
+    problems = load_problems(args.problems)
+    result = bench_pbo(problems, args.budgets, args.oracle, args.seeds, optimizers, workers=args.workers,
+                       progress=True, problems_file=args.problems)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(table(result["summary"]))
+    return 0
+
+
+@_consoled
+def cmd_tune(args, session, keys) -> int:
+    from pathlib import Path
+
+    from wander.optimizer.console import TuningConsole, parse_answers
+
+    cfg = config_from_args(args, default_connect=True)
+    console = TuningConsole(session, keys, cfg)
+    mass = args.mass if args.mass is not None else cfg.sensor_bridge.person.mass_kg
+    height = args.height if args.height is not None else cfg.sensor_bridge.person.height_m
+    st = console.start(args.subject, mass, height, args.max_evals, args.seed, not args.no_prior)
+    if args.answers:
+        st = console.run_scripted(st, iter(parse_answers(Path(args.answers).read_text())))
+    elif args.simulated:
+        st = console.run_scripted(st, None)
+    else:
+        if not sys.stdin.isatty():
+            print("wander tune: interactive mode needs a terminal; use --answers FILE or --simulated", file=sys.stderr)
+            return 2
+        st = console.run_interactive(st)
+    if st.iteration >= st.max_comparisons and not st.finished:
+        st = console.finish()
+    if not st.finished:
+        print(f"session {st.session_id} kept open at comparison {st.iteration + 1}; run wander tune again to resume")
+        return 0
+    png = console.picture(Path(args.png or f"{cfg.optimizer.data_dir}/surrogate-{st.session_id}.png"))
+    print(f"personalised parameters for {args.subject}: M = {st.a.M:.2f} kg, D = {st.a.D:.2f} N s/m "
+          f"(Jz = {st.a.Jz:.2f}, Dz = {st.a.Dz:.2f}, eta = {st.a.eta:g}); saved to the subject's profile")
+    print(f"surrogate picture: {png.resolve()}")
+    return 0
+
+
+@_consoled
+def cmd_profiles(args, session, keys) -> int:
+    from wander.messages import AdmittanceParams, ProfileList, ProfileRequest
+    from wander.session import request
+
+    if args.apply:
+        _print(request(session, keys.profiles_apply, ProfileRequest(subject=args.apply), AdmittanceParams, timeout_s=6.0))
+        return 0
+    plist = request(session, keys.profiles_list, None, ProfileList)
+    if not plist.profiles:
+        print("no stored profiles")
+    for p in plist.profiles:
+        print(f"{p.subject:<16} {p.body_mass_kg:5.1f} kg {p.height_m:4.2f} m  M = {p.params.M:6.2f}  "
+              f"D = {p.params.D:6.2f}  {p.date}  session {p.session_id}")
+    return 0
+
+
 def cmd_keys(args) -> int:
     from wander.keys import markdown_table
 
@@ -193,6 +260,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--path", help="the simulated person's path (built-in name or JSON file)")
     p.add_argument("--duration", type=float, help="stop after this many seconds (default: until Ctrl-C)")
     p.add_argument("--quiet", action="store_true", help="no live status line")
+    p.add_argument("--tune", metavar="SUBJECT", help="also run the optimizer and the simulated subject, and tune SUBJECT "
+                   "in a 15-comparison session; stops when it is done")
     add_common(p)
     p.set_defaults(fn=cmd_up)
 
@@ -223,6 +292,25 @@ def build_parser() -> argparse.ArgumentParser:
     add_common(p)
     p.set_defaults(fn=cmd_status)
 
+    p = sub.add_parser("tune", help="the tuning console: a preference-based session for one subject")
+    p.add_argument("--subject", required=True, help="subject id (letters, digits, _ . -)")
+    p.add_argument("--mass", type=float, help="body mass in kg (default: the simulated person's)")
+    p.add_argument("--height", type=float, help="height in m")
+    p.add_argument("--max-evals", type=int, default=16, help="sets compared (16 = 15 comparisons, the paper's H_max)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-prior", action="store_true", help="do not start from the population's fit")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--answers", metavar="FILE", help="scripted: one answer per line (A, same, B)")
+    mode.add_argument("--simulated", action="store_true", help="scripted: the simulated subject on the bus answers")
+    p.add_argument("--png", help="where to write the surrogate picture")
+    add_common(p)
+    p.set_defaults(fn=cmd_tune)
+
+    p = sub.add_parser("profiles", help="list subject profiles, or --apply SUBJECT's parameters to the robot")
+    p.add_argument("--apply", metavar="SUBJECT")
+    add_common(p)
+    p.set_defaults(fn=cmd_profiles)
+
     p = sub.add_parser("bench", help="benchmarks that print numbers")
     bsub = p.add_subparsers(dest="bench", required=True, metavar="BENCH")
     b = bsub.add_parser("loop", help="wrench -> command latency of the three-process loop over Zenoh")
@@ -231,6 +319,16 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--json", action="store_true", help="print one JSON object")
     add_common(b)
     b.set_defaults(fn=cmd_bench)
+
+    b = bsub.add_parser("pbo", help="the preference optimizer against the reference glis on test problems")
+    b.add_argument("--seeds", type=int, default=20, help="seeds per problem, budget and oracle")
+    b.add_argument("--budgets", type=int, nargs="+", default=[16, 30], help="evaluations per run")
+    b.add_argument("--oracle", nargs="+", choices=["exact", "noisy"], default=["exact", "noisy"])
+    b.add_argument("--problems", metavar="FILE.py", help="a file defining PROBLEMS (name, bounds, f)")
+    b.add_argument("--optimizers", nargs="+", choices=["wander", "glis"], default=["wander", "glis"])
+    b.add_argument("--workers", type=int, default=2, help="parallel processes")
+    b.add_argument("--json", action="store_true", help="print one JSON object")
+    b.set_defaults(fn=cmd_bench_pbo)
 
     p = sub.add_parser("keys", help="print the key-expression table (Markdown)")
     p.set_defaults(fn=cmd_keys)

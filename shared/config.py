@@ -24,6 +24,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from wander.admittance.config import AdmittanceConfig
 from wander.base_bridge.config import BaseBridgeConfig
 from wander.keys import validate_robot_id
+from wander.optimizer.config import OptimizerConfig
 from wander.sensor_bridge.config import SensorBridgeConfig
 
 ENV_PREFIX = "WANDER_"
@@ -49,6 +50,7 @@ class WanderConfig(Section):
     admittance: AdmittanceConfig = Field(default_factory=AdmittanceConfig)
     sensor_bridge: SensorBridgeConfig = Field(default_factory=SensorBridgeConfig)
     base_bridge: BaseBridgeConfig = Field(default_factory=BaseBridgeConfig)
+    optimizer: OptimizerConfig = Field(default_factory=OptimizerConfig)
 
     @field_validator("robot_id")
     @classmethod

@@ -36,6 +36,16 @@ KEY_TABLE: tuple[KeySpec, ...] = (
     KeySpec("fault", "safety/fault", "pub", "FaultEvent", "any service", "a fault raised or cleared"),
     KeySpec("estop", "estop", "pub", "EStop", "any console; supervisor", "engage (engaged=true); release is announced (false)"),
     KeySpec("estop_release", "estop/release", "query", "EStopRelease -> SafetyState", "admittance", "explicit release of the latched e-stop"),
+    KeySpec("session_start", "optimizer/session/start", "query", "SessionStart -> SessionState", "optimizer", "start a tuning session"),
+    KeySpec("session_status", "optimizer/session/status", "query", "-> SessionState", "optimizer", "the session's state"),
+    KeySpec("session_apply", "optimizer/session/apply", "query", "ApplySet -> SessionState", "optimizer", "put set A (best) or B (candidate) on the robot, confirmed by the controller"),
+    KeySpec("session_answer", "optimizer/session/answer", "query", "Answer -> SessionState", "optimizer", "answer the current comparison (idempotent by answer_id)"),
+    KeySpec("session_undo", "optimizer/session/undo", "query", "-> SessionState", "optimizer", "take back the last answer"),
+    KeySpec("session_finish", "optimizer/session/finish", "query", "-> SessionState", "optimizer", "end the session; the best goes to the subject's profile"),
+    KeySpec("session_surrogate", "optimizer/session/surrogate", "query", "-> SurrogateGrid", "optimizer", "the learnt surrogate on a grid, for the picture"),
+    KeySpec("session_state", "optimizer/session/state", "pub", "SessionState", "optimizer", "the session's state, on change"),
+    KeySpec("profiles_list", "optimizer/profiles/list", "query", "-> ProfileList", "optimizer", "stored subject profiles"),
+    KeySpec("profiles_apply", "optimizer/profiles/apply", "query", "ProfileRequest -> AdmittanceParams", "optimizer", "put a subject's stored parameters on the robot"),
     KeySpec("diagnostics", "diag/{service}", "pub", "Diagnostics", "every service", "counters and loop timing, 1 Hz"),
     KeySpec("alive", "alive/{service}", "liveliness", "-", "every service", "liveliness token while the service runs"),
 )
@@ -61,30 +71,12 @@ class Keys:
     def _key(self, name: str, **fields: str) -> str:
         return f"{self.prefix}/{_BY_NAME[name].suffix.format(**fields)}"
 
-    @property
-    def wrench(self) -> str: return self._key("wrench")
-    @property
-    def cmd_vel(self) -> str: return self._key("cmd_vel")
-    @property
-    def odom(self) -> str: return self._key("odom")
-    @property
-    def params(self) -> str: return self._key("params")
-    @property
-    def params_set(self) -> str: return self._key("params_set")
-    @property
-    def params_get(self) -> str: return self._key("params_get")
-    @property
-    def tare(self) -> str: return self._key("tare")
-    @property
-    def safety(self) -> str: return self._key("safety")
-    @property
-    def safety_get(self) -> str: return self._key("safety_get")
-    @property
-    def fault(self) -> str: return self._key("fault")
-    @property
-    def estop(self) -> str: return self._key("estop")
-    @property
-    def estop_release(self) -> str: return self._key("estop_release")
+    def __getattr__(self, name: str) -> str:
+        # every key without a {field} in its suffix is an attribute
+        spec = _BY_NAME.get(name)
+        if spec is None or "{" in spec.suffix:
+            raise AttributeError(name)
+        return self._key(name)
 
     def diagnostics(self, service: str = "*") -> str:
         return self._key("diagnostics", service=service)

@@ -107,6 +107,10 @@ class LocalStack:
         for name in self.services:
             self.procs[name] = spawn_service(name, peer, self.output)
 
+    def restart(self, name: str) -> None:
+        """Start a service again (after it died), as it was started."""
+        self.procs[name] = spawn_service(name, self.peer_config(), self.output)
+
     def stop(self) -> None:
         # Services first, the router last, so nobody loses its link mid-shutdown.
         stop_processes([p for n, p in self.procs.items() if n != "router"])
@@ -117,10 +121,16 @@ def up(cfg: WanderConfig, args) -> int:
     from wander.runtime import setup_logging
 
     setup_logging(cfg.log_level)
+    cfg = cfg.model_copy(deep=True)
+    services = LocalStack.services
+    if args.tune:
+        services = services + ("optimizer", "simulated_subject")
+        cfg.sensor_bridge.person.path = "tuning"
+        if not args.log_level:
+            cfg.log_level = "warning"  # the console's progress, not every service's chatter
     if args.path:
-        cfg = cfg.model_copy(deep=True)
         cfg.sensor_bridge.person.path = args.path
-    stack = LocalStack(cfg, args.port)
+    stack = LocalStack(cfg, args.port, services)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
@@ -134,11 +144,14 @@ def up(cfg: WanderConfig, args) -> int:
     for name, p in stack.procs.items():
         print(f"  {name:<14} pid {p.pid:<8} {'router, listen ' + stack.endpoint if name == 'router' else 'peer -> ' + stack.endpoint}")
     print("Consoles on this machine reach it with no flags (wander status, wander estop); Ctrl-C stops everything.\n")
-    monitor = None if args.quiet else _Monitor(stack)
+    monitor = None if (args.quiet or args.tune) else _Monitor(stack)
+    tuning = _start_tuning(stack, args, stop) if args.tune else None
     started = time.monotonic()
     reported: set[str] = set()
     try:
         while not stop.wait(0.2):
+            if tuning is not None and not tuning.is_alive():
+                break
             for name, p in stack.procs.items():
                 if p.poll() is not None and name not in reported:
                     reported.add(name)
@@ -154,7 +167,53 @@ def up(cfg: WanderConfig, args) -> int:
         t0 = time.monotonic()
         stack.stop()
         print(f"\nstopped all services in {time.monotonic() - t0:.2f} s")
-    return 1 if reported else 0
+    failed = bool(reported) or (tuning is not None and getattr(tuning, "failed", False))
+    return 1 if failed else 0
+
+
+def _start_tuning(stack: LocalStack, args, stop: threading.Event) -> threading.Thread:
+    """A scripted session with the simulated subject, on a thread of its own."""
+    from wander.cli import build_parser, cmd_tune
+
+    def run() -> None:
+        from wander.session import open_session
+
+        probe = open_session(stack.peer_config().zenoh)
+        try:
+            _wait_services(probe, stack)
+        finally:
+            probe.close()
+        print(f"tuning {args.tune} with the simulated subject: {stack.cfg.optimizer.trial_s:g} s on each set, "
+              "15 comparisons\n", flush=True)
+        tune_args = build_parser().parse_args(
+            ["tune", "--subject", args.tune, "--simulated", "--connect", stack.endpoint,
+             "--robot-id", stack.cfg.robot_id] + (["--config", args.config] if args.config else []))
+        tune_args.set = args.set
+        try:
+            code = cmd_tune(tune_args)
+        except Exception as exc:  # reported, and the stack is stopped
+            print(f"tuning failed: {exc}", file=sys.stderr)
+            code = 1
+        thread.failed = code != 0
+
+    thread = threading.Thread(target=run, name="tuning", daemon=True)
+    thread.failed = False
+    thread.start()
+    return thread
+
+
+def _wait_services(session, stack: LocalStack, timeout_s: float = 30.0) -> None:
+    from wander.keys import Keys
+
+    keys = Keys(stack.cfg.robot_id)
+    want = set(stack.procs)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        alive = {str(r.ok.key_expr).rsplit("/", 1)[-1] for r in session.liveliness().get(keys.alive(), timeout=1.0) if r.ok}
+        if want <= alive:
+            return
+        time.sleep(0.2)
+    raise TimeoutError(f"services {sorted(want)} not all alive after {timeout_s:g} s")
 
 
 class _Monitor:

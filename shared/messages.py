@@ -179,6 +179,83 @@ class Diagnostics(Message):
     values: dict[str, float | int | str | bool] = Field(default_factory=dict)
 
 
+class SessionStart(Message):
+    """Start a tuning session (paper Section IV-A, optimisation phase)."""
+
+    subject: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")
+    body_mass_kg: float = Field(ge=20.0, le=250.0)
+    height_m: float = Field(ge=1.0, le=2.3)
+    max_evals: int = Field(16, ge=2, le=100, description="points compared; 16 = the paper's H_max 15 + 1")
+    seed: int = 0
+    use_prior: bool = Field(True, description="first point from the stored population's fit, when there is one")
+    hyperparameters: dict[str, float | int | str | list[float] | list[int]] = Field(default_factory=dict)
+
+
+class Answer(Message):
+    """pi(B, A): -1 B (the candidate) is better, 0 the same, +1 A (the best) is better."""
+
+    answer_id: str = Field(min_length=1, max_length=64)
+    iteration: int = Field(ge=1, description="the comparison this answers, 1-based")
+    pi: Literal[-1, 0, 1]
+
+
+class ApplySet(Message):
+    which: Literal["A", "B"]
+
+
+class ProfileRequest(Message):
+    subject: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")
+
+
+class AnsweredComparison(Message):
+    answer_id: str
+    iteration: int
+    pi: int
+    a: AdmittanceParams
+    b: AdmittanceParams
+
+
+class SessionState(Message):
+    stamp: float = Stamp
+    seq: int = Seq
+    session_id: str | None = None
+    subject: str | None = None
+    iteration: int = Field(0, description="comparisons answered so far")
+    max_comparisons: int = 0
+    active: Literal["A", "B"] | None = None
+    active_since: float | None = None
+    a: AdmittanceParams | None = Field(None, description="the best so far")
+    b: AdmittanceParams | None = Field(None, description="the candidate")
+    answers: list[AnsweredComparison] = Field(default_factory=list)
+    finished: bool = False
+    paused: bool = False
+
+
+class SurrogateGrid(Message):
+    """The learnt surrogate over the (M, D) box, for pictures."""
+
+    session_id: str
+    subject: str
+    m: list[float]
+    d: list[float]
+    f: list[list[float]] = Field(description="f[i][j] at (m[j], d[i])")
+    samples: list[list[float]]
+    best: list[float]
+
+
+class Profile(Message):
+    subject: str
+    body_mass_kg: float
+    height_m: float
+    date: str
+    params: AdmittanceParams
+    session_id: str
+
+
+class ProfileList(Message):
+    profiles: list[Profile] = Field(default_factory=list)
+
+
 ALL_MESSAGES: tuple[type[Message], ...] = (
     Wrench,
     VelocityCommand,
@@ -193,4 +270,12 @@ ALL_MESSAGES: tuple[type[Message], ...] = (
     TareReply,
     Rejection,
     Diagnostics,
+    SessionStart,
+    Answer,
+    ApplySet,
+    ProfileRequest,
+    SessionState,
+    SurrogateGrid,
+    Profile,
+    ProfileList,
 )

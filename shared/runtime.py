@@ -273,10 +273,11 @@ class Service:
 
     def start(self) -> None:
         self.session = open_session(self.cfg.zenoh)
-        self._entities.append(self.session.liveliness().declare_token(self.keys.alive(self.name)))
         diag = self.publisher(self.keys.diagnostics(self.name), "diagnostics", TELEMETRY)
         self.setup()
         self.every(self.cfg.diagnostics_period_s, lambda: diag.put(self.diagnostics()), "diagnostics")
+        # Declared last: "alive" means every input, output and queryable is in place.
+        self._entities.append(self.session.liveliness().declare_token(self.keys.alive(self.name)))
         self.log.info("%s up: robot %s, zenoh %s", self.name, self.cfg.robot_id, self._where())
 
     def _where(self) -> str:

@@ -9,6 +9,8 @@ SERVICES: dict[str, str] = {
     "sensor_bridge": "wander.sensor_bridge.node:SensorBridgeNode",
     "admittance": "wander.admittance.node:AdmittanceNode",
     "base_bridge": "wander.base_bridge.node:BaseBridgeNode",
+    "optimizer": "wander.optimizer.node:OptimizerNode",
+    "simulated_subject": "wander.optimizer.subject_node:SimulatedSubjectNode",
 }
 
 

@@ -1,7 +1,7 @@
 """Walking paths as data: the simulated person's intent.
 
-A path is JSON: ``{"name": ..., "loop": bool, "segments": [...]}`` with
-segments
+A path is JSON: ``{"name": ..., "loop": bool, "intro": [...], "segments": [...]}``;
+the optional intro is walked once before the (looping) segments. Segments:
 
 * ``{"pause": seconds}``
 * ``{"move": [dx, dy, dyaw_deg], "duration": s, "frame": "body"|"world"}`` --
@@ -92,14 +92,17 @@ class WalkingPath:
         self.name = spec.get("name", "path")
         self.loop = bool(spec.get("loop", False)) if loop is None else loop
         self.spec = spec
-        self._segments = self._build(np.asarray(start_pose, dtype=float))
+        self._intro = self._build(np.asarray(start_pose, dtype=float), spec.get("intro", []))
+        loop_start = self._intro[-1].end if self._intro else np.asarray(start_pose, dtype=float)
+        self._segments = self._build(loop_start, spec.get("segments", []))
+        self.intro_duration = sum(s.duration for s in self._intro)
         self.period = sum(s.duration for s in self._segments)
         if self.period <= 0:
             raise ValueError(f"path {self.name!r} has no duration")
 
-    def _build(self, pose: np.ndarray) -> list[_Segment]:
+    def _build(self, pose: np.ndarray, specs: list) -> list[_Segment]:
         out: list[_Segment] = []
-        for i, seg in enumerate(self.spec.get("segments", [])):
+        for i, seg in enumerate(specs):
             if "pause" in seg:
                 s: _Segment = _Pause(pose.copy(), float(seg["pause"]))
             elif "move" in seg:
@@ -120,9 +123,20 @@ class WalkingPath:
             pose = s.end
         return out
 
+    @property
+    def duration(self) -> float:
+        """Intro plus one pass of the segments."""
+        return self.intro_duration + self.period
+
     def pose(self, t: float) -> np.ndarray:
         if t < 0:
             t = 0.0
+        if t < self.intro_duration:
+            for seg in self._intro:
+                if t <= seg.duration:
+                    return seg.pose(t / seg.duration if seg.duration > 0 else 1.0)
+                t -= seg.duration
+        t = max(t - self.intro_duration, 0.0)
         offset = np.zeros(3)
         if self.loop:
             laps, t = divmod(t, self.period)

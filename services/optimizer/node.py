@@ -1,0 +1,189 @@
+"""The optimizer service: tuning sessions over Zenoh.
+
+Parameters reach the robot only through the controller's own parameter
+queryable, and a set counts as applied only once the controller's reply
+confirms it. Sessions and profiles live under ``optimizer.data_dir`` on the
+host that runs this service; an unfinished session is resumed at start.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+
+from wander.errors import RequestRejected
+from wander.messages import (
+    AdmittanceParams,
+    AnsweredComparison,
+    Answer,
+    ApplySet,
+    ParamsRequest,
+    Profile,
+    ProfileList,
+    ProfileRequest,
+    SessionStart,
+    SessionState,
+    SurrogateGrid,
+)
+from wander.optimizer.profiles import ProfileStore
+from wander.optimizer.session import TuningSession, latest_open_session
+from wander.runtime import Service
+from wander.session import STATE, Unreachable, request
+
+
+def _need(payload: bytes | None, what: str) -> bytes:
+    if not payload:
+        raise RequestRejected(f"a {what} payload is required")
+    return payload
+
+
+class OptimizerNode(Service):
+    name = "optimizer"
+
+    def setup(self) -> None:
+        oc = self.cfg.optimizer
+        root = Path(oc.data_dir).expanduser()
+        self.sessions_dir = root / "sessions"
+        self.store = ProfileStore(root / "profiles")
+        self.lock = threading.Lock()
+        self.seq = 0
+        self.tuning: TuningSession | None = None
+        resume = latest_open_session(self.sessions_dir)
+        if resume is not None:
+            self.tuning = TuningSession.replay(resume)
+            self.log.info("resumed session %s (%s): %d of %d comparisons answered", self.tuning.session_id,
+                          self.tuning.start["subject"], self.tuning.iteration, self.tuning.max_comparisons)
+        k = self.keys
+        self.state_pub = self.publisher(k.session_state, "session_state", STATE)
+        self.serve(k.session_start, "session_start", self.on_start)
+        self.serve(k.session_status, "session_status", lambda _p: self._state())
+        self.serve(k.session_apply, "session_apply", self.on_apply)
+        self.serve(k.session_answer, "session_answer", self.on_answer)
+        self.serve(k.session_undo, "session_undo", self.on_undo)
+        self.serve(k.session_finish, "session_finish", self.on_finish)
+        self.serve(k.session_surrogate, "session_surrogate", self.on_surrogate)
+        self.serve(k.profiles_list, "profiles_list", lambda _p: ProfileList(profiles=self.store.all()))
+        self.serve(k.profiles_apply, "profiles_apply", self.on_profile_apply)
+        self.state_pub.put(self._state())
+
+    # ----- helpers ----------------------------------------------------------------------
+    def _params(self, point) -> AdmittanceParams:
+        oc = self.cfg.optimizer
+        m, d = float(point[0]), float(point[1])
+        return AdmittanceParams(M=m, D=d, Jz=oc.jz_ratio * m, Dz=oc.dz_ratio * d, eta=oc.eta)
+
+    def _state(self) -> SessionState:
+        self.seq += 1
+        s = self.tuning
+        if s is None:
+            return SessionState(stamp=time.time(), seq=self.seq)
+        b = self.tuning.optimizer.candidate
+        return SessionState(
+            stamp=time.time(), seq=self.seq, session_id=s.session_id, subject=s.start["subject"],
+            iteration=s.iteration, max_comparisons=s.max_comparisons, active=s.active, active_since=s.active_since,
+            a=self._params(s.optimizer.best), b=None if b is None else self._params(b),
+            answers=[AnsweredComparison(answer_id=e.answer_id, iteration=i + 1, pi=e.pi,
+                                        a=self._params(e.a), b=self._params(e.b)) for i, e in enumerate(s.answers)],
+            finished=s.finished,
+        )
+
+    def _open(self) -> TuningSession:
+        if self.tuning is None:
+            raise RequestRejected("no tuning session: start one first")
+        return self.tuning
+
+    def _changed(self) -> SessionState:
+        st = self._state()
+        self.state_pub.put(st)
+        return st
+
+    def _set_on_robot(self, params: AdmittanceParams) -> AdmittanceParams:
+        req = ParamsRequest(M=params.M, D=params.D, Jz=params.Jz, Dz=params.Dz, eta=params.eta,
+                            request_id=uuid.uuid4().hex)
+        try:
+            return request(self.session, self.keys.params_set, req, AdmittanceParams,
+                           timeout_s=self.cfg.optimizer.apply_timeout_s)
+        except Unreachable as exc:
+            raise RequestRejected(f"robot unreachable: {exc}") from None
+        except RequestRejected as exc:
+            raise RequestRejected(f"the robot refused: {exc.reason}", exc.field) from None
+
+    @property
+    def session_zenoh(self):
+        return self.session_handle
+
+    # ----- queries -------------------------------------------------------------------------
+    def on_start(self, payload: bytes | None) -> SessionState:
+        req = SessionStart.from_bytes(_need(payload, "SessionStart"))
+        oc = self.cfg.optimizer
+        with self.lock:
+            if self.tuning is not None and not self.tuning.finished:
+                raise RequestRejected(f"session {self.tuning.session_id} for {self.tuning.start['subject']} "
+                                      "is still open: finish it first")
+            first = self.store.prior_point(req.body_mass_kg, oc.bounds, exclude=req.subject) if req.use_prior else None
+            try:
+                self.tuning = TuningSession.create(self.sessions_dir, req.subject, req.body_mass_kg, req.height_m,
+                                                    oc.bounds, req.max_evals, req.seed, dict(req.hyperparameters),
+                                                    first_point=first)
+            except Exception as exc:
+                raise RequestRejected(f"cannot start the session: {exc}") from None
+            self.log.info("session %s started for %s (%.0f kg)%s", self.tuning.session_id, req.subject,
+                          req.body_mass_kg, f", prior {first}" if first else "")
+            return self._changed()
+
+    def on_apply(self, payload: bytes | None) -> SessionState:
+        req = ApplySet.from_bytes(_need(payload, "ApplySet"))
+        with self.lock:
+            s = self._open()
+            if s.finished:
+                raise RequestRejected(f"session {s.session_id} is finished")
+            applied = self._set_on_robot(self._params(s.point(req.which)))
+            s.record_apply(req.which, applied.model_dump())
+            return self._changed()
+
+    def on_answer(self, payload: bytes | None) -> SessionState:
+        req = Answer.from_bytes(_need(payload, "Answer"))
+        with self.lock:
+            s = self._open()
+            if s.answer(req.answer_id, req.iteration, req.pi):
+                self.log.info("comparison %d answered %+d (%s)", req.iteration, req.pi, req.answer_id)
+            return self._changed()
+
+    def on_undo(self, _payload) -> SessionState:
+        with self.lock:
+            self._open().undo()
+            return self._changed()
+
+    def on_finish(self, _payload) -> SessionState:
+        with self.lock:
+            s = self._open()
+            best = s.finish()
+            st = s.start
+            self.store.save(Profile(subject=st["subject"], body_mass_kg=st["body_mass_kg"], height_m=st["height_m"],
+                                    date=time.strftime("%Y-%m-%d"), params=self._params(best), session_id=s.session_id))
+            self.log.info("session %s finished: %s -> M = %.2f kg, D = %.2f N s/m", s.session_id, st["subject"], *best)
+            return self._changed()
+
+    def on_surrogate(self, _payload) -> SurrogateGrid:
+        with self.lock:
+            s = self._open()
+            opt = s.optimizer
+            (m_lo, m_hi), (d_lo, d_hi) = opt.bounds
+            m, d = np.linspace(m_lo, m_hi, 61), np.linspace(d_lo, d_hi, 61)
+            mm, dd = np.meshgrid(m, d)
+            f = opt.surrogate(np.column_stack([mm.ravel(), dd.ravel()])).reshape(mm.shape)
+            samples = [opt.from_unit(u).tolist() for u in opt.x]
+            return SurrogateGrid(session_id=s.session_id, subject=s.start["subject"], m=m.tolist(), d=d.tolist(),
+                                 f=f.tolist(), samples=samples, best=opt.best.tolist())
+
+    def on_profile_apply(self, payload: bytes | None) -> AdmittanceParams:
+        req = ProfileRequest.from_bytes(_need(payload, "ProfileRequest"))
+        profile = self.store.get(req.subject)
+        if profile is None:
+            known = ", ".join(p.subject for p in self.store.all()) or "none"
+            raise RequestRejected(f"no profile for {req.subject!r}; stored: {known}")
+        return self._set_on_robot(profile.params)

@@ -1,0 +1,67 @@
+"""Subject profiles: the personalised parameters each session ends with, and
+a population prior fitted to them.
+
+One JSON file per subject (the latest session's result), so a lab can read,
+copy and back them up by hand.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from wander.messages import Profile
+
+# Fewer stored optima than this make no prior: a line through two points
+# would be a guess, not a fit.
+MIN_PROFILES_FOR_PRIOR = 3
+
+
+class ProfileStore:
+    def __init__(self, folder: Path):
+        self.folder = Path(folder)
+
+    def _path(self, subject: str) -> Path:
+        return self.folder / f"{subject}.json"
+
+    def save(self, profile: Profile) -> None:
+        self.folder.mkdir(parents=True, exist_ok=True)
+        tmp = self._path(profile.subject).with_suffix(".tmp")
+        tmp.write_text(json.dumps(profile.model_dump(), indent=2))
+        os.replace(tmp, self._path(profile.subject))  # atomic: never a half-written profile
+
+    def get(self, subject: str) -> Profile | None:
+        path = self._path(subject)
+        return Profile.model_validate_json(path.read_text()) if path.exists() else None
+
+    def all(self) -> list[Profile]:
+        if not self.folder.exists():
+            return []
+        out = []
+        for path in sorted(self.folder.glob("*.json")):
+            try:
+                out.append(Profile.model_validate_json(path.read_text()))
+            except ValueError:
+                continue  # a foreign or damaged file is not a profile
+        return out
+
+    def prior_point(self, body_mass_kg: float, bounds, exclude: str | None = None) -> list[float] | None:
+        """(M, D) for a new subject: M from a least-squares line of stored
+        optimal M against body mass (the paper found r = 0.59), D the stored
+        median; clipped to the bounds. None without enough profiles."""
+        profiles = [p for p in self.all() if p.subject != exclude]
+        if len(profiles) < MIN_PROFILES_FOR_PRIOR:
+            return None
+        mass = np.array([p.body_mass_kg for p in profiles])
+        m_opt = np.array([p.params.M for p in profiles])
+        if np.ptp(mass) == 0:
+            m_guess = float(np.median(m_opt))
+        else:
+            slope, intercept = np.polyfit(mass, m_opt, 1)
+            m_guess = float(slope * body_mass_kg + intercept)
+        d_guess = float(np.median([p.params.D for p in profiles]))
+        lo, hi = np.asarray(bounds, dtype=float).T
+        return np.clip([m_guess, d_guess], lo, hi).tolist()
