@@ -35,3 +35,9 @@ def test_readme_names_the_two_commands_ci_uses():
     readme = (ROOT / "README.md").read_text()
     assert "make run" in readme and "make test" in readme
     assert "make test" in (ROOT / ".ci" / "run").read_text()
+
+
+def test_readme_hyperparameter_table_matches_the_optimizer():
+    from wander.optimizer.preference_optimizer import hyperparameter_table
+
+    assert hyperparameter_table() in (ROOT / "README.md").read_text()

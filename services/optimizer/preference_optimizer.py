@@ -283,3 +283,12 @@ def minimize_by_preference(
         candidate = opt.ask()
         opt.tell(compare(candidate, opt.best))
     return Result(best=opt.best, history=opt.history, optimizer=opt)
+
+
+def hyperparameter_table() -> str:
+    """The README's hyperparameter table (a test keeps the two equal)."""
+    rows = ["| hyperparameter | default | paper (Table I) | meaning |", "|---|---|---|---|"]
+    for name, (default, paper, meaning) in HYPERPARAMETERS.items():
+        shown = ", ".join(f"{v:g}" for v in default) if isinstance(default, tuple) else default
+        rows.append(f"| `{name}` | {shown} | {paper} | {meaning} |")
+    return "\n".join(rows)
