@@ -244,6 +244,13 @@ def cmd_profiles(args, session, keys) -> int:
     return 0
 
 
+def cmd_bench_prior(args) -> int:
+    from wander.optimizer.bench_prior import bench_prior
+
+    print(json.dumps(bench_prior(args.seeds, args.budget, args.target_gap)))
+    return 0
+
+
 def cmd_keys(args) -> int:
     from wander.keys import markdown_table
 
@@ -329,6 +336,12 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--workers", type=int, default=2, help="parallel processes")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.set_defaults(fn=cmd_bench_pbo)
+
+    b = bsub.add_parser("prior", help="does the population prior reach the same gap in fewer comparisons?")
+    b.add_argument("--seeds", type=int, default=5)
+    b.add_argument("--budget", type=int, default=16)
+    b.add_argument("--target-gap", type=float, default=0.05)
+    b.set_defaults(fn=cmd_bench_prior)
 
     p = sub.add_parser("keys", help="print the key-expression table (Markdown)")
     p.set_defaults(fn=cmd_keys)

@@ -20,6 +20,21 @@ from wander.messages import Profile
 MIN_PROFILES_FOR_PRIOR = 3
 
 
+def fit_prior(masses, m_opts, d_opts, body_mass_kg: float, bounds) -> list[float] | None:
+    """(M, D) for a new subject from stored optima: M from a least-squares
+    line against body mass, D the median; clipped to the bounds."""
+    masses, m_opts = np.asarray(masses, dtype=float), np.asarray(m_opts, dtype=float)
+    if len(masses) < MIN_PROFILES_FOR_PRIOR:
+        return None
+    if np.ptp(masses) == 0:
+        m_guess = float(np.median(m_opts))
+    else:
+        slope, intercept = np.polyfit(masses, m_opts, 1)
+        m_guess = float(slope * body_mass_kg + intercept)
+    lo, hi = np.asarray(bounds, dtype=float).T
+    return np.clip([m_guess, float(np.median(d_opts))], lo, hi).tolist()
+
+
 class ProfileStore:
     def __init__(self, folder: Path):
         self.folder = Path(folder)
@@ -53,15 +68,5 @@ class ProfileStore:
         optimal M against body mass (the paper found r = 0.59), D the stored
         median; clipped to the bounds. None without enough profiles."""
         profiles = [p for p in self.all() if p.subject != exclude]
-        if len(profiles) < MIN_PROFILES_FOR_PRIOR:
-            return None
-        mass = np.array([p.body_mass_kg for p in profiles])
-        m_opt = np.array([p.params.M for p in profiles])
-        if np.ptp(mass) == 0:
-            m_guess = float(np.median(m_opt))
-        else:
-            slope, intercept = np.polyfit(mass, m_opt, 1)
-            m_guess = float(slope * body_mass_kg + intercept)
-        d_guess = float(np.median([p.params.D for p in profiles]))
-        lo, hi = np.asarray(bounds, dtype=float).T
-        return np.clip([m_guess, d_guess], lo, hi).tolist()
+        return fit_prior([p.body_mass_kg for p in profiles], [p.params.M for p in profiles],
+                         [p.params.D for p in profiles], body_mass_kg, bounds)
