@@ -91,3 +91,13 @@ def test_every_subcommand_has_help():
         r = subprocess.run([sys.executable, "-m", "wander.cli", *cmd, "--help"], capture_output=True, text=True, timeout=30)
         assert r.returncode == 0, (cmd, r.stderr)
         assert "usage: wander" in r.stdout
+
+
+def test_optimizer_variables_and_bounds_must_agree():
+    cfg = load_config(env={}, overrides={"optimizer": {"variables": ["M", "D", "eta"],
+                                                        "bounds": [[10, 100], [40, 200], [0.3, 1.0]]}})
+    assert cfg.optimizer.variables == ["M", "D", "eta"]
+    with pytest.raises(ConfigError, match="one \\(low, high\\) per variable"):
+        load_config(env={}, overrides={"optimizer": {"variables": ["M", "D", "eta"]}})
+    with pytest.raises(ConfigError, match="must include M and D"):
+        load_config(env={}, overrides={"optimizer": {"variables": ["M", "eta"]}})

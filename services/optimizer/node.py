@@ -72,9 +72,13 @@ class OptimizerNode(Service):
 
     # ----- helpers ----------------------------------------------------------------------
     def _params(self, point) -> AdmittanceParams:
+        """A point of the search space as a whole parameter set: variables not
+        optimised follow Table I's rule (Jz = 0.33 M, Dz = 0.33 D, eta = 0.7)."""
         oc = self.cfg.optimizer
-        m, d = float(point[0]), float(point[1])
-        return AdmittanceParams(M=m, D=d, Jz=oc.jz_ratio * m, Dz=oc.dz_ratio * d, eta=oc.eta)
+        v = {name: float(x) for name, x in zip(oc.variables, point)}
+        m, d = v["M"], v["D"]
+        return AdmittanceParams(M=m, D=d, Jz=v.get("Jz", oc.jz_ratio * m), Dz=v.get("Dz", oc.dz_ratio * d),
+                                eta=v.get("eta", oc.eta))
 
     def _state(self) -> SessionState:
         self.seq += 1
@@ -124,7 +128,9 @@ class OptimizerNode(Service):
             if self.tuning is not None and not self.tuning.finished:
                 raise RequestRejected(f"session {self.tuning.session_id} for {self.tuning.start['subject']} "
                                       "is still open: finish it first")
-            first = self.store.prior_point(req.body_mass_kg, oc.bounds, exclude=req.subject) if req.use_prior else None
+            # the prior is a fit of (M, D) only
+            use_prior = req.use_prior and oc.variables == ["M", "D"]
+            first = self.store.prior_point(req.body_mass_kg, oc.bounds, exclude=req.subject) if use_prior else None
             try:
                 self.tuning = TuningSession.create(self.sessions_dir, req.subject, req.body_mass_kg, req.height_m,
                                                     oc.bounds, req.max_evals, req.seed, dict(req.hyperparameters),
@@ -165,20 +171,27 @@ class OptimizerNode(Service):
             st = s.start
             self.store.save(Profile(subject=st["subject"], body_mass_kg=st["body_mass_kg"], height_m=st["height_m"],
                                     date=time.strftime("%Y-%m-%d"), params=self._params(best), session_id=s.session_id))
-            self.log.info("session %s finished: %s -> M = %.2f kg, D = %.2f N s/m", s.session_id, st["subject"], *best)
+            self.log.info("session %s finished: %s -> %s", s.session_id, st["subject"],
+                          ", ".join(f"{n} = {x:.2f}" for n, x in zip(self.cfg.optimizer.variables, best)))
             return self._changed()
 
     def on_surrogate(self, _payload) -> SurrogateGrid:
         with self.lock:
             s = self._open()
             opt = s.optimizer
-            (m_lo, m_hi), (d_lo, d_hi) = opt.bounds
+            names = self.cfg.optimizer.variables
+            im, idd = names.index("M"), names.index("D")
+            (m_lo, m_hi), (d_lo, d_hi) = opt.bounds[im], opt.bounds[idd]
             m, d = np.linspace(m_lo, m_hi, 61), np.linspace(d_lo, d_hi, 61)
             mm, dd = np.meshgrid(m, d)
-            f = opt.surrogate(np.column_stack([mm.ravel(), dd.ravel()])).reshape(mm.shape)
-            samples = [opt.from_unit(u).tolist() for u in opt.x]
+            # an (M, D) slice through the best point when more variables are tuned
+            points = np.tile(opt.best, (mm.size, 1))
+            points[:, im], points[:, idd] = mm.ravel(), dd.ravel()
+            f = opt.surrogate(points).reshape(mm.shape)
+            samples = [[float(p[im]), float(p[idd])] for p in (opt.from_unit(u) for u in opt.x)]
+            best = [float(opt.best[im]), float(opt.best[idd])]
             return SurrogateGrid(session_id=s.session_id, subject=s.start["subject"], m=m.tolist(), d=d.tolist(),
-                                 f=f.tolist(), samples=samples, best=opt.best.tolist())
+                                 f=f.tolist(), samples=samples, best=best)
 
     def on_profile_apply(self, payload: bytes | None) -> AdmittanceParams:
         req = ProfileRequest.from_bytes(_need(payload, "ProfileRequest"))
