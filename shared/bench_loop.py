@@ -22,7 +22,7 @@ from wander.config import WanderConfig
 from wander.keys import Keys
 from wander.launcher import free_port, spawn_service, stop_processes, wait_for_port, with_zenoh
 from wander.messages import Diagnostics
-from wander.session import open_session
+from wander.session import open_session, wait_alive
 
 
 def _progress(done: int, total: int, width: int = 40) -> None:
@@ -60,7 +60,7 @@ def bench_loop(cfg: WanderConfig, seconds: float, rate_hz: float, progress: bool
             diags[d.service] = d
 
     try:
-        _wait_alive(session, keys, {"admittance", "base_bridge"})
+        wait_alive(session, keys.alive(), {"admittance", "base_bridge"})
         time.sleep(1.0)  # let the admittance -> base route settle before the clock starts
         procs["sensor_bridge"] = spawn_service("sensor_bridge", leaf, out)
         deadline = time.monotonic() + seconds + 30.0
@@ -103,13 +103,3 @@ def bench_loop(cfg: WanderConfig, seconds: float, rate_hz: float, progress: bool
         "lost": max(sent - len(by_seq), 0),
         "step_us_median": round(float(adm.values.get("step_us_median", float("nan"))), 2) if adm else None,
     }
-
-
-def _wait_alive(session, keys: Keys, names: set[str], timeout: float = 20.0) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        alive = {str(r.ok.key_expr).rsplit("/", 1)[-1] for r in session.liveliness().get(keys.alive(), timeout=1.0) if r.ok}
-        if names <= alive:
-            return
-        time.sleep(0.1)
-    raise RuntimeError(f"services {sorted(names)} did not come up within {timeout:g} s")

@@ -159,8 +159,9 @@ def cmd_status(args, session, keys) -> int:
 
     _print(request(session, keys.safety_get, None, SafetyState))
     _print(request(session, keys.params_get, None, AdmittanceParams))
-    alive = sorted(str(r.ok.key_expr).rsplit("/", 1)[-1] for r in session.liveliness().get(keys.alive(), timeout=1.0) if r.ok)
-    print("services alive:", ", ".join(alive) or "none")
+    from wander.session import alive_services
+
+    print("services alive:", ", ".join(sorted(alive_services(session, keys.alive()))) or "none")
     return 0
 
 

@@ -178,9 +178,12 @@ def _start_tuning(stack: LocalStack, args, stop: threading.Event) -> threading.T
     def run() -> None:
         from wander.session import open_session
 
+        from wander.keys import Keys
+        from wander.session import wait_alive
+
         probe = open_session(stack.peer_config().zenoh)
         try:
-            _wait_services(probe, stack)
+            wait_alive(probe, Keys(stack.cfg.robot_id).alive(), stack.procs, timeout_s=30.0)
         finally:
             probe.close()
         print(f"tuning {args.tune} with the simulated subject: {stack.cfg.optimizer.trial_s:g} s on each set, "
@@ -200,20 +203,6 @@ def _start_tuning(stack: LocalStack, args, stop: threading.Event) -> threading.T
     thread.failed = False
     thread.start()
     return thread
-
-
-def _wait_services(session, stack: LocalStack, timeout_s: float = 30.0) -> None:
-    from wander.keys import Keys
-
-    keys = Keys(stack.cfg.robot_id)
-    want = set(stack.procs)
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        alive = {str(r.ok.key_expr).rsplit("/", 1)[-1] for r in session.liveliness().get(keys.alive(), timeout=1.0) if r.ok}
-        if want <= alive:
-            return
-        time.sleep(0.2)
-    raise TimeoutError(f"services {sorted(want)} not all alive after {timeout_s:g} s")
 
 
 class _Monitor:

@@ -4,6 +4,7 @@ console and test uses to talk to a queryable."""
 from __future__ import annotations
 
 import json
+import time
 from typing import TypeVar
 
 import zenoh
@@ -65,3 +66,23 @@ def request(
             raise RequestRejected(reply.err.payload.to_bytes().decode(errors="replace")) from None
         raise RequestRejected(rej.reason, rej.field)
     raise Unreachable(f"no reply on {key} within {timeout_s:g} s (is the service running and reachable?)")
+
+
+def alive_services(session: zenoh.Session, alive_key: str, timeout_s: float = 1.0) -> set[str]:
+    """Names of the services whose liveliness tokens match ``alive_key``."""
+    replies = session.liveliness().get(alive_key, timeout=timeout_s)
+    return {str(r.ok.key_expr).rsplit("/", 1)[-1] for r in replies if r.ok is not None}
+
+
+def wait_alive(session: zenoh.Session, alive_key: str, names, timeout_s: float = 20.0) -> None:
+    """Until every named service is alive (its token is declared once it is
+    ready), or TimeoutError naming the missing ones."""
+    want = set(names)
+    deadline = time.monotonic() + timeout_s
+    seen: set[str] = set()
+    while time.monotonic() < deadline:
+        seen = alive_services(session, alive_key)
+        if want <= seen:
+            return
+        time.sleep(0.1)
+    raise TimeoutError(f"services {sorted(want - seen)} not alive after {timeout_s:g} s")

@@ -15,7 +15,7 @@ import zenoh
 from wander.config import load_config
 from wander.launcher import LocalStack, free_port
 from wander.messages import Message
-from wander.session import open_session
+from wander.session import open_session, wait_alive
 
 
 @dataclass
@@ -37,17 +37,8 @@ class Bus:
         self.lock = threading.Lock()
         self.wait_alive(stack.services)
 
-    def alive(self) -> set[str]:
-        replies = self.session.liveliness().get(self.keys.alive(), timeout=1.0)
-        return {str(r.ok.key_expr).rsplit("/", 1)[-1] for r in replies if r.ok is not None}
-
     def wait_alive(self, services, timeout: float = 20.0) -> None:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if set(services) <= self.alive():
-                return
-            time.sleep(0.1)
-        raise AssertionError(f"services {sorted(set(services) - self.alive())} not alive after {timeout:g} s")
+        wait_alive(self.session, self.keys.alive(), services, timeout)
 
     def record(self, key: str, model: type[Message], name: str | None = None) -> list[Heard]:
         name = name or key

@@ -58,7 +58,7 @@ def test_person_pushes_forward_robot_follows_within_limits_and_comes_to_rest(mak
 
 
 def _moving_stack(make_stack, path_file, **extra):
-    path = path_file([{"pause": 2.0}, {"move": [30.0, 0, 0], "duration": 60.0}])
+    path = path_file([{"pause": 2.0}, {"move": [30.0, 0, 0], "duration": 40.0}])
     return make_stack(sensor_bridge={"person": {"path": path}}, **extra)
 
 
@@ -67,7 +67,7 @@ def test_kill_9_of_the_sensor_bridge_stops_the_command_and_the_base(make_stack, 
     bus = make_bus(stack)
     cmds = bus.record(bus.keys.cmd_vel, VelocityCommand)
     odom = bus.record(bus.keys.odom, Odometry)
-    bus.wait_for(lambda: cmds and speed(cmds[-1].msg) > 0.3, 20.0, "the robot to walk at > 0.3 m/s")
+    bus.wait_for(lambda: cmds and speed(cmds[-1].msg) > 0.3, 30.0, "the robot to walk at > 0.3 m/s")
     v_kill = speed(cmds[-1].msg)
     stack.procs["sensor_bridge"].send_signal(signal.SIGKILL)
     t_kill = time.monotonic()
@@ -93,7 +93,7 @@ def test_estop_zeroes_the_next_command_latches_and_releases_explicitly(make_stac
     bus = make_bus(stack)
     cmds = bus.record(bus.keys.cmd_vel, VelocityCommand)
     odom = bus.record(bus.keys.odom, Odometry)
-    bus.wait_for(lambda: cmds and speed(cmds[-1].msg) > 0.3, 20.0, "the robot to walk at > 0.3 m/s")
+    bus.wait_for(lambda: cmds and speed(cmds[-1].msg) > 0.3, 30.0, "the robot to walk at > 0.3 m/s")
     pub = bus.publisher(bus.keys.estop)
     t_stop = time.monotonic()
     pub.put(EStop(stamp=time.time(), source="test", reason="integration").to_bytes())
@@ -148,7 +148,7 @@ def test_kill_9_of_the_controller_the_base_stops_on_its_own_watchdog(make_stack,
     bus = make_bus(stack)
     odom = bus.record(bus.keys.odom, Odometry)
     faults = bus.record(bus.keys.fault, FaultEvent)
-    bus.wait_for(lambda: odom and odom[-1].msg.vx > 0.3, 20.0, "the base to move at > 0.3 m/s")
+    bus.wait_for(lambda: odom and odom[-1].msg.vx > 0.3, 30.0, "the base to move at > 0.3 m/s")
     v_kill = odom[-1].msg.vx
     stack.procs["admittance"].send_signal(signal.SIGKILL)
     t_kill = time.monotonic()

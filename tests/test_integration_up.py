@@ -14,7 +14,7 @@ import pytest
 from wander.config import ZenohConfig
 from wander.keys import Keys
 from wander.launcher import free_port
-from wander.session import open_session
+from wander.session import alive_services, open_session
 
 pytestmark = pytest.mark.integration
 
@@ -54,8 +54,7 @@ def console():
 
 
 def _alive(session) -> set[str]:
-    replies = session.liveliness().get(Keys("wander1").alive(), timeout=1.0)
-    return {str(r.ok.key_expr).rsplit("/", 1)[-1] for r in replies if r.ok is not None}
+    return alive_services(session, Keys("wander1").alive())
 
 
 def _pid_alive(pid: int) -> bool:
