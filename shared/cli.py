@@ -252,6 +252,43 @@ def cmd_bench_prior(args) -> int:
     return 0
 
 
+def cmd_recover(args) -> int:
+    from pathlib import Path
+
+    from wander.recorder.mcap_log import is_complete, recover
+
+    src = Path(args.file)
+    if not src.exists():
+        print(f"wander recover: no such file {src}", file=sys.stderr)
+        return 2
+    if is_complete(src) and not args.force:
+        print(f"{src} is complete; nothing to recover (--force rewrites it anyway)")
+        return 0
+    dst = Path(args.output) if args.output else src.with_suffix(".recovered.mcap")
+    kept = recover(src, dst)
+    print(f"{dst}: {kept['messages']} messages on {kept['channels']} channels kept "
+          f"(read {kept['bytes_read']} of {src.stat().st_size} bytes)")
+    return 0
+
+
+@_consoled
+def cmd_record(args, session, keys) -> int:
+    from wander.messages import Mark, RecordStart, RecordStatus
+    from wander.session import request
+
+    if args.action == "start":
+        req = RecordStart(name=args.name, subject=args.subject, condition=args.condition)
+        _print(request(session, keys.record_start, req, RecordStatus))
+    elif args.action == "stop":
+        _print(request(session, keys.record_stop, None, RecordStatus))
+    elif args.action == "mark":
+        _print(request(session, keys.record_mark, Mark(kind=args.kind or "mark", detail={"note": args.note or ""}),
+                       RecordStatus))
+    else:
+        _print(request(session, keys.record_status, None, RecordStatus))
+    return 0
+
+
 def cmd_keys(args) -> int:
     from wander.keys import markdown_table
 
@@ -318,6 +355,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--apply", metavar="SUBJECT")
     add_common(p)
     p.set_defaults(fn=cmd_profiles)
+
+    p = sub.add_parser("record", help="drive the recorder: start, stop, mark an event, status")
+    p.add_argument("action", choices=["start", "stop", "mark", "status"])
+    p.add_argument("--name", help="file name stem (start)")
+    p.add_argument("--subject", help="subject id (start)")
+    p.add_argument("--condition", help="condition, e.g. LT1 (start)")
+    p.add_argument("--kind", help="event kind (mark), e.g. condition_start")
+    p.add_argument("--note", help="free text (mark)")
+    add_common(p)
+    p.set_defaults(fn=cmd_record)
+
+    p = sub.add_parser("recover", help="rewrite a truncated MCAP file into a valid one")
+    p.add_argument("file")
+    p.add_argument("-o", "--output", help="default: FILE.recovered.mcap")
+    p.add_argument("--force", action="store_true", help="rewrite even a complete file")
+    p.set_defaults(fn=cmd_recover)
 
     p = sub.add_parser("bench", help="benchmarks that print numbers")
     bsub = p.add_subparsers(dest="bench", required=True, metavar="BENCH")

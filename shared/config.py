@@ -25,6 +25,7 @@ from wander.admittance.config import AdmittanceConfig
 from wander.base_bridge.config import BaseBridgeConfig
 from wander.keys import validate_robot_id
 from wander.optimizer.config import OptimizerConfig
+from wander.recorder.config import RecorderConfig
 from wander.sensor_bridge.config import SensorBridgeConfig
 
 ENV_PREFIX = "WANDER_"
@@ -51,6 +52,7 @@ class WanderConfig(Section):
     sensor_bridge: SensorBridgeConfig = Field(default_factory=SensorBridgeConfig)
     base_bridge: BaseBridgeConfig = Field(default_factory=BaseBridgeConfig)
     optimizer: OptimizerConfig = Field(default_factory=OptimizerConfig)
+    recorder: RecorderConfig = Field(default_factory=RecorderConfig)
 
     @field_validator("robot_id")
     @classmethod

@@ -46,6 +46,10 @@ KEY_TABLE: tuple[KeySpec, ...] = (
     KeySpec("session_state", "optimizer/session/state", "pub", "SessionState", "optimizer", "the session's state, on change"),
     KeySpec("profiles_list", "optimizer/profiles/list", "query", "-> ProfileList", "optimizer", "stored subject profiles"),
     KeySpec("profiles_apply", "optimizer/profiles/apply", "query", "ProfileRequest -> AdmittanceParams", "optimizer", "put a subject's stored parameters on the robot"),
+    KeySpec("record_start", "recorder/start", "query", "RecordStart -> RecordStatus", "recorder", "start a recording (files are written where the recorder runs)"),
+    KeySpec("record_stop", "recorder/stop", "query", "-> RecordStatus", "recorder", "stop the recording"),
+    KeySpec("record_mark", "recorder/mark", "query", "Mark -> RecordStatus", "recorder", "a session event on the recording's /events channel"),
+    KeySpec("record_status", "recorder/status", "query", "-> RecordStatus", "recorder", "what is being recorded"),
     KeySpec("diagnostics", "diag/{service}", "pub", "Diagnostics", "every service", "counters and loop timing, 1 Hz"),
     KeySpec("alive", "alive/{service}", "liveliness", "-", "every service", "liveliness token while the service runs"),
 )

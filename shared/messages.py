@@ -243,6 +243,28 @@ class SurrogateGrid(Message):
     best: list[float]
 
 
+class RecordStart(Message):
+    name: str | None = Field(None, pattern=r"^[A-Za-z0-9_.-]{1,80}$", description="file name stem; default a time stamp")
+    subject: str | None = None
+    condition: str | None = None
+    metadata: dict[str, str] = Field(default_factory=dict)
+
+
+class Mark(Message):
+    """A session event for the recording's /events channel."""
+
+    kind: str = Field(min_length=1, max_length=64)
+    detail: dict[str, str | float | int | bool | None] = Field(default_factory=dict)
+
+
+class RecordStatus(Message):
+    recording: bool
+    name: str | None = None
+    files: list[str] = Field(default_factory=list)
+    messages: int = 0
+    dropped: int = 0
+
+
 class Profile(Message):
     subject: str
     body_mass_kg: float
@@ -276,6 +298,9 @@ ALL_MESSAGES: tuple[type[Message], ...] = (
     ProfileRequest,
     SessionState,
     SurrogateGrid,
+    RecordStart,
+    Mark,
+    RecordStatus,
     Profile,
     ProfileList,
 )

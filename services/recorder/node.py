@@ -1,0 +1,190 @@
+"""The recorder service: everything on the bus (by default) to MCAP.
+
+It must never slow the control loop. Its subscriptions use Zenoh ring
+channels, which drop the oldest sample when full instead of pushing back on
+the publishers (a FIFO would block Zenoh's receive path and, through BLOCK
+congestion control, the controller). Drops are found from gaps in each key's
+``seq`` and reported in Diagnostics. At start it recovers files a crash left
+unfinished.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+import zenoh
+
+from wander.errors import RequestRejected
+from wander.messages import AdmittanceParams, Mark, RecordStart, RecordStatus
+from wander.recorder.mcap_log import McapLog, is_complete, recover
+from wander.runtime import Service
+from wander.session import Unreachable, request
+
+
+def software_version() -> str:
+    try:
+        return version("wander")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+class RecorderNode(Service):
+    name = "recorder"
+
+    def setup(self) -> None:
+        rc = self.cfg.recorder
+        self.folder = Path(rc.folder).expanduser()
+        self.lock = threading.Lock()
+        self.log_file: McapLog | None = None
+        self.last_seq: dict[str, int] = {}
+        self.dropped = 0
+        self.received = 0
+        self._answers_seen: dict[str, int] = {}
+        self._recover_leftovers()
+        for expr in rc.keys:
+            sub = self.session.declare_subscriber(f"{self.keys.prefix}/{expr}", zenoh.handlers.RingChannel(rc.queue))
+            self._entities.append(sub)
+            self._thread(lambda ch=sub.handler: self._drain(ch), f"rx-{expr}")
+        k = self.keys
+        self.serve(k.record_start, "record_start", self.on_start)
+        self.serve(k.record_stop, "record_stop", self.on_stop)
+        self.serve(k.record_mark, "record_mark", self.on_mark)
+        self.serve(k.record_status, "record_status", lambda _p: self._status())
+        self.every(rc.flush_s, self._flush, "flush")
+        if rc.autostart:
+            self._start(RecordStart())
+
+    # ----- files ----------------------------------------------------------------------
+    def _recover_leftovers(self) -> None:
+        if not self.folder.exists():
+            return
+        for path in sorted(self.folder.glob("*.mcap")):
+            if path.name.endswith(".recovered.mcap") or is_complete(path):
+                continue
+            out = path.with_suffix(".recovered.mcap")
+            kept = recover(path, out)
+            path.rename(path.with_suffix(".mcap.damaged"))
+            self.log.warning("recovered %s -> %s: %d messages kept", path.name, out.name, kept["messages"])
+
+    def _start(self, req: RecordStart) -> None:
+        name = req.name or time.strftime("%Y%m%d-%H%M%S")
+        params = None
+        try:
+            params = request(self.session, self.keys.params_get, None, AdmittanceParams, timeout_s=0.5).model_dump()
+        except (RequestRejected, Unreachable):
+            pass  # recorded without; the params channel carries every change anyway
+        meta = {
+            "robot_id": self.cfg.robot_id, "subject": req.subject or "", "condition": req.condition or "",
+            "parameters": json.dumps(params), "software_version": software_version(),
+            "configuration": self.cfg.model_dump_json(), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        } | req.metadata
+        rc = self.cfg.recorder
+        self.log_file = McapLog(self.folder, name, self.keys.prefix, meta, rc.compression, rc.chunk_size,
+                                int(rc.rotate_mb * 1e6) if rc.rotate_mb else None, rc.rotate_s)
+        self.log.info("recording to %s", self.log_file.files[0])
+
+    def _status(self) -> RecordStatus:
+        with self.lock:
+            f = self.log_file
+            return RecordStatus(recording=f is not None, name=None if f is None else f.name,
+                                files=[] if f is None else [str(p) for p in f.files],
+                                messages=0 if f is None else f.messages, dropped=self.dropped)
+
+    # ----- input --------------------------------------------------------------------
+    def _drain(self, channel) -> None:
+        while True:
+            try:
+                sample = channel.recv()
+            except Exception:
+                return
+            key, payload, now = str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()
+            self.received += 1
+            self._count_gaps(key, payload)
+            with self.lock:
+                if self.log_file is None:
+                    continue
+                try:
+                    self.log_file.write(key, payload, now)
+                    self._auto_event(key, payload)
+                except ValueError as exc:
+                    self.counters.reject("bus", "invalid", str(exc))
+
+    def _auto_event(self, key: str, payload: bytes) -> None:
+        """E-stops and answers also go to /events, where a study looks for them."""
+        if key == self.keys.estop:
+            doc = json.loads(payload)
+            self.log_file.event("estop" if doc.get("engaged") else "estop_release", doc, doc.get("stamp"))
+        elif key == self.keys.session_state:
+            doc = json.loads(payload)
+            n = len(doc.get("answers", []))
+            if n > self._answers_seen.get(doc.get("session_id"), 0):
+                self._answers_seen[doc.get("session_id")] = n
+                self.log_file.event("answer", {"session_id": doc.get("session_id"), **doc["answers"][-1]},
+                                    doc.get("stamp"))
+
+    def _count_gaps(self, key: str, payload: bytes) -> None:
+        # seq is the first or second field of every stamped message; a cheap scan
+        i = payload.find(b'"seq":')
+        if i < 0:
+            return
+        j = i + 6
+        k = j
+        while k < len(payload) and payload[k:k + 1].isdigit():
+            k += 1
+        if k == j:
+            return
+        seq = int(payload[j:k])
+        last = self.last_seq.get(key)
+        if last is not None and seq > last + 1:
+            self.dropped += seq - last - 1
+        if last is None or seq > last:
+            self.last_seq[key] = seq
+
+    def _flush(self) -> None:
+        with self.lock:
+            if self.log_file is not None:
+                self.log_file.flush()
+
+    # ----- queries ---------------------------------------------------------------------
+    def on_start(self, payload: bytes | None) -> RecordStatus:
+        req = RecordStart.from_bytes(payload) if payload else RecordStart()
+        with self.lock:
+            if self.log_file is not None:
+                raise RequestRejected(f"already recording {self.log_file.name}; stop it first")
+            self._start(req)
+        return self._status()
+
+    def on_stop(self, _payload) -> RecordStatus:
+        with self.lock:
+            if self.log_file is None:
+                raise RequestRejected("not recording")
+            self.log_file.close()
+            files = [str(p) for p in self.log_file.files]
+            messages, name = self.log_file.messages, self.log_file.name
+            self.log_file = None
+        self.log.info("recording stopped: %s", ", ".join(files))
+        return RecordStatus(recording=False, name=name, files=files, messages=messages, dropped=self.dropped)
+
+    def on_mark(self, payload: bytes | None) -> RecordStatus:
+        if not payload:
+            raise RequestRejected("a Mark payload is required")
+        mark = Mark.from_bytes(payload)
+        with self.lock:
+            if self.log_file is None:
+                raise RequestRejected("not recording: the event would be lost")
+            self.log_file.event(mark.kind, mark.detail)
+        return self._status()
+
+    def values(self) -> dict:
+        return {"received": self.received, "dropped": self.dropped,
+                "messages": self.log_file.messages if self.log_file else 0}
+
+    def teardown(self) -> None:
+        with self.lock:
+            if self.log_file is not None:
+                self.log_file.close()
+                self.log_file = None
