@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 
 from wander.config import ConfigError, WanderConfig, load_config
 from wander.services import SERVICES
@@ -289,6 +290,26 @@ def cmd_record(args, session, keys) -> int:
     return 0
 
 
+def cmd_metrics(args) -> int:
+    from wander.recorder.reading import file_metrics
+
+    rows = []
+    for f in args.files:
+        rows += file_metrics(f, args.by_condition, args.jerk_filter_hz)
+    if args.json:
+        print(json.dumps(rows))
+        return 0
+
+    def num(v, fmt):
+        return "-" if v is None else format(v, fmt)
+
+    print(f"{'file':<36} {'condition':<10} {'E_L [N]':>9} {'E_A [Nm]':>9} {'J_mean':>9} {'dist [m]':>9} {'angle':>7}")
+    for r in rows:
+        print(f"{Path(r['file']).name[-36:]:<36} {r['condition']:<10} {num(r['E_L'], '9.3f')} {num(r['E_A'], '9.3f')} "
+              f"{num(r['J_mean'], '9.3f')} {r['distance_m']:9.2f} {r['angle_rad']:7.2f}")
+    return 0
+
+
 def cmd_keys(args) -> int:
     from wander.keys import markdown_table
 
@@ -371,6 +392,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", help="default: FILE.recovered.mcap")
     p.add_argument("--force", action="store_true", help="rewrite even a complete file")
     p.set_defaults(fn=cmd_recover)
+
+    p = sub.add_parser("metrics", help="the paper's metrics (E_L, E_A, J_mean) of recordings")
+    p.add_argument("files", nargs="+", metavar="FILE.mcap")
+    p.add_argument("--by-condition", action="store_true", help="one row per condition_start/stop span")
+    p.add_argument("--jerk-filter-hz", type=float, help="low-pass the accelerations before differentiating")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(fn=cmd_metrics)
 
     p = sub.add_parser("bench", help="benchmarks that print numbers")
     bsub = p.add_subparsers(dest="bench", required=True, metavar="BENCH")

@@ -1,0 +1,79 @@
+"""Reading recordings back: the wrench and odometry streams of an MCAP file,
+split into trials by the /events marks, and their metrics."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from mcap.reader import make_reader
+
+from wander import metrics
+from wander.recorder.mcap_log import EVENTS_TOPIC
+
+
+def load(path: Path) -> dict:
+    """{"meta": session metadata, "events": [...], "wrench": (t, 6 cols), "odom": (t, x, y, yaw, vx, vy, ax, ay)}"""
+    wrench, odom, events, meta = [], [], [], {}
+    with open(path, "rb") as fh:
+        reader = make_reader(fh)
+        for rec in reader.iter_metadata():
+            if rec.name == "session":
+                meta = dict(rec.metadata)
+        with open(path, "rb") as fh2:
+            for _, channel, msg in make_reader(fh2).iter_messages():
+                topic = channel.topic
+                if topic.endswith("/sensor/wrench"):
+                    d = json.loads(msg.data)
+                    f, t = d["force"], d["torque"]
+                    wrench.append((d["stamp"], f["x"], f["y"], f["z"], t["x"], t["y"], t["z"]))
+                elif topic.endswith("/base/odom"):
+                    d = json.loads(msg.data)
+                    odom.append((d["stamp"], d["x"], d["y"], d["yaw"], d["vx"], d["vy"], d.get("ax", 0.0),
+                                 d.get("ay", 0.0)))
+                elif topic == EVENTS_TOPIC:
+                    events.append(json.loads(msg.data))
+    return {"meta": meta, "events": events, "wrench": np.array(wrench).reshape(-1, 7),
+            "odom": np.array(odom).reshape(-1, 8)}
+
+
+def trials(rec: dict) -> list[tuple[str, float, float]]:
+    """(condition, start, end) from condition_start/condition_stop marks; the
+    whole file as the metadata's condition when there are none."""
+    out, open_at = [], {}
+    for ev in sorted(rec["events"], key=lambda e: e["stamp"]):
+        cond = str(ev.get("detail", {}).get("condition", ""))
+        if ev["kind"] == "condition_start":
+            open_at[cond] = ev["stamp"]
+        elif ev["kind"] == "condition_stop" and cond in open_at:
+            out.append((cond, open_at.pop(cond), ev["stamp"]))
+    if not out:
+        w, o = rec["wrench"], rec["odom"]
+        if len(o):
+            out.append((rec["meta"].get("condition", "") or "all", float(o[0, 0]), float(o[-1, 0])))
+    return out
+
+
+def metrics_of(rec: dict, start: float, end: float, jerk_filter_hz: float | None = None) -> metrics.Metrics:
+    w, o = rec["wrench"], rec["odom"]
+    speed = np.hypot(o[:, 4], o[:, 5]) if len(o) else np.zeros(0)
+    bias = metrics.bias_from_rest(w[:, 0], w[:, 1:], o[:, 0], speed)
+    wm = (w[:, 0] >= start) & (w[:, 0] <= end)
+    om = (o[:, 0] >= start) & (o[:, 0] <= end)
+    if wm.sum() < 2 or om.sum() < 3:
+        return metrics.Metrics(None, None, None, 0.0, 0.0, 0.0, 0)
+    tared = w[wm, 1:] - bias
+    return metrics.compute(w[wm, 0], tared[:, :2], tared[:, 5], o[om, 0], o[om, 1:4], o[om, 6:8], jerk_filter_hz)
+
+
+def file_metrics(path: Path, by_condition: bool, jerk_filter_hz: float | None = None) -> list[dict]:
+    rec = load(Path(path))
+    spans = trials(rec)
+    if not by_condition and spans:
+        spans = [("all", min(s for _, s, _ in spans), max(e for _, _, e in spans))]
+    rows = []
+    for cond, start, end in spans:
+        m = metrics_of(rec, start, end, jerk_filter_hz)
+        rows.append({"file": str(path), "condition": cond, **m.as_dict()})
+    return rows
