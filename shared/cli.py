@@ -310,6 +310,18 @@ def cmd_metrics(args) -> int:
     return 0
 
 
+def cmd_study(args) -> int:
+    from wander.study import StudyConfig, run_study
+
+    cfg = config_from_args(args)
+    subjects = tuple(args.subjects) if args.subjects else tuple(range(1, 13))
+    sc = StudyConfig(out_dir=args.out, subjects=subjects, seed=args.seed, comparisons=args.comparisons,
+                     trial_s=args.trial_s, workers=args.workers)
+    study = run_study(sc, cfg)
+    print(f"{len(study['subjects'])} subjects in {study['wall_s']:.1f} s; report: {Path(study['report']).resolve()}")
+    return 0
+
+
 def cmd_keys(args) -> int:
     from wander.keys import markdown_table
 
@@ -399,6 +411,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--jerk-filter-hz", type=float, help="low-pass the accelerations before differentiating")
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=cmd_metrics)
+
+    p = sub.add_parser("study", help="the paper's protocol on simulated subjects, in-process; MCAP recordings and a report")
+    p.add_argument("--out", default="study", help="output folder")
+    p.add_argument("--subjects", type=int, nargs="+", help="Table II subject numbers (default all 12)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--comparisons", type=int, default=15)
+    p.add_argument("--trial-s", type=float, default=6.0, help="seconds on each set during tuning")
+    p.add_argument("--workers", type=int, default=2)
+    add_common(p)
+    p.set_defaults(fn=cmd_study)
 
     p = sub.add_parser("bench", help="benchmarks that print numbers")
     bsub = p.add_subparsers(dest="bench", required=True, metavar="BENCH")

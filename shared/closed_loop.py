@@ -54,6 +54,12 @@ class ClosedLoop:
         self.seen_pose = self.base.pose.copy()
         self.seen_vel = self.base.world_velocity()
 
+    def set_params(self, m: float, d: float) -> None:
+        """Apply (M, D) as the controller's parameter queryable would (Table I rule for the rest)."""
+        from wander.messages import ParamsRequest
+
+        self.pipeline.set_params(ParamsRequest(M=m, D=d))
+
     def step(self) -> tuple[np.ndarray, str]:
         self.t += self.dt
         self.k += 1
@@ -66,13 +72,24 @@ class ClosedLoop:
             torque=Vector3(x=reading[3], y=reading[4], z=reading[5]),
             saturated=saturated,
         )
+        self.last_wrench = w
         cmd = self.pipeline.on_wrench(w, rx=self.t, wall=EPOCH + self.t)
         self.cmd = np.array([cmd.vx, cmd.vy, cmd.wz])
         self.base.step(self.cmd, self.dt)
-        if self.k % self.odom_every == 0:
+        self.odom_due = self.k % self.odom_every == 0
+        if self.odom_due:
             self.seen_pose = self.base.pose.copy()
             self.seen_vel = self.base.world_velocity()
-        return reading, self.pipeline.safety_state(EPOCH + self.t, self.k).state
+        return reading, self.pipeline.safety_key()[0]
+
+    def odometry(self):
+        """The base's state as the base bridge would publish it now."""
+        from wander.messages import Odometry
+
+        x, y, yaw = self.base.pose
+        vx, vy, wz = self.base.vel
+        ax, ay, al = self.base.acc
+        return Odometry(stamp=EPOCH + self.t, seq=self.k, x=x, y=y, yaw=yaw, vx=vx, vy=vy, wz=wz, ax=ax, ay=ay, alpha=al)
 
     def run(self, seconds: float, trace_every: int = 1) -> dict[str, np.ndarray]:
         tr = Trace()

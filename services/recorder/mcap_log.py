@@ -73,32 +73,35 @@ class McapLog:
         self._opened_at = time.monotonic()
         self._seq = 0
 
-    def _channel(self, topic: str, schema_name: str, schema: dict | None) -> int:
+    def _channel(self, topic: str, model: type | None = None, schema: tuple[str, dict] | None = None) -> int:
         cid = self._channels.get(topic)
         if cid is None:
             sid = 0
+            if model is not None:
+                schema = (model.__name__, model.model_json_schema())
             if schema is not None:
-                sid = self._writer.register_schema(schema_name, "jsonschema", json.dumps(schema).encode())
+                sid = self._writer.register_schema(schema[0], "jsonschema", json.dumps(schema[1]).encode())
             cid = self._writer.register_channel(topic, "json", sid)
             self._channels[topic] = cid
         return cid
 
     def write(self, key: str, payload: bytes, log_time_ns: int) -> None:
         """A sample as received. Its stamp (if it has one) is the publish time."""
-        model = model_for_key(key, self.prefix)
         try:
             doc = json.loads(payload)
         except (json.JSONDecodeError, UnicodeDecodeError):
             raise ValueError(f"{key}: not JSON") from None
         stamp = doc.get("stamp") if isinstance(doc, dict) else None
         publish_ns = int(stamp * 1e9) if isinstance(stamp, (int, float)) and stamp > 0 else log_time_ns
-        cid = self._channel(key, model.__name__ if model else "", model.model_json_schema() if model else None)
+        cid = self._channels.get(key)
+        if cid is None:
+            cid = self._channel(key, model_for_key(key, self.prefix))
         self._put(cid, payload, log_time_ns, publish_ns)
 
     def event(self, kind: str, detail: dict, stamp: float | None = None) -> None:
         """A session event (condition start/stop, answer, e-stop) on /events."""
         stamp = time.time() if stamp is None else stamp
-        cid = self._channel(EVENTS_TOPIC, "SessionEvent", EVENT_SCHEMA)
+        cid = self._channel(EVENTS_TOPIC, schema=("SessionEvent", EVENT_SCHEMA))
         data = json.dumps({"stamp": stamp, "kind": kind, "detail": detail}).encode()
         self._put(cid, data, time.time_ns(), int(stamp * 1e9))
 
