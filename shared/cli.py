@@ -246,6 +246,14 @@ def cmd_profiles(args, session, keys) -> int:
     return 0
 
 
+def cmd_bench_recorder(args) -> int:
+    from wander.bench_recorder import bench_recorder
+
+    cfg = config_from_args(args)
+    print(json.dumps(bench_recorder(cfg, args.seconds, progress=not args.json)))
+    return 0
+
+
 def cmd_bench_prior(args) -> int:
     from wander.optimizer.bench_prior import bench_prior
 
@@ -319,6 +327,49 @@ def cmd_study(args) -> int:
                      trial_s=args.trial_s, workers=args.workers)
     study = run_study(sc, cfg)
     print(f"{len(study['subjects'])} subjects in {study['wall_s']:.1f} s; report: {Path(study['report']).resolve()}")
+    return 0
+
+
+@_consoled
+def cmd_protocol(args, session, keys) -> int:
+    from wander.protocol import ask_tlx, pbo_from_profiles, run_protocol
+
+    cfg = config_from_args(args, default_connect=True)
+    pbo = tuple(args.pbo) if args.pbo else pbo_from_profiles(session, keys, args.subject)
+    script = json.loads(Path(args.script).read_text()) if args.script else None
+    if script is None and not sys.stdin.isatty():
+        print("wander protocol: the interactive protocol needs a terminal; use --script FILE", file=sys.stderr)
+        return 2
+
+    def trial(cond):
+        if script:
+            time.sleep(float(script.get("trial_s", 5.0)))
+        else:
+            input(f"  [{cond}] walk the path; press Enter when the trial ends ")
+
+    def tlx(cond):
+        if script:
+            return {k: int(v) for k, v in script["tlx"][cond].items()}
+        print(f"  NASA-TLX after {cond}:")
+        return ask_tlx(input, print)
+
+    run_protocol(session, keys, args.subject, args.mass, args.height, pbo,
+                 Path(cfg.optimizer.data_dir) / "protocol", args.order_index, trial, tlx)
+    return 0
+
+
+def cmd_report(args) -> int:
+    from wander.protocol import study_from_protocols
+    from wander.study_report import write_report
+
+    study = study_from_protocols(Path(args.folder))
+    if len(study["subjects"]) < 2:
+        print(f"wander report: {args.folder} holds {len(study['subjects'])} protocol files; the tests need two or more",
+              file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"report: {write_report(study, out).resolve()}")
     return 0
 
 
@@ -412,6 +463,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=cmd_metrics)
 
+    p = sub.add_parser("protocol", help="the evaluation protocol on the robot: LT1, LT2, PBO, recordings, NASA-TLX")
+    p.add_argument("--subject", required=True)
+    p.add_argument("--mass", type=float, required=True, help="body mass [kg]")
+    p.add_argument("--height", type=float, required=True, help="height [m]")
+    p.add_argument("--pbo", type=float, nargs=2, metavar=("M", "D"), help="default: the subject's stored profile")
+    p.add_argument("--order-index", type=int, help="counterbalancing index (default: subjects run so far)")
+    p.add_argument("--script", metavar="FILE", help="scripted: JSON with trial_s and tlx per condition")
+    add_common(p)
+    p.set_defaults(fn=cmd_protocol)
+
+    p = sub.add_parser("report", help="the study report (statistics, figures) from a folder of protocol files")
+    p.add_argument("folder", help="e.g. wander-data/protocol")
+    p.add_argument("--out", default="report")
+    p.set_defaults(fn=cmd_report)
+
     p = sub.add_parser("study", help="the paper's protocol on simulated subjects, in-process; MCAP recordings and a report")
     p.add_argument("--out", default="study", help="output folder")
     p.add_argument("--subjects", type=int, nargs="+", help="Table II subject numbers (default all 12)")
@@ -440,6 +506,12 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--workers", type=int, default=2, help="parallel processes")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.set_defaults(fn=cmd_bench_pbo)
+
+    b = bsub.add_parser("recorder", help="recorder throughput with no drops, and its CPU share at 1 kHz")
+    b.add_argument("--seconds", type=float, default=10.0, help="the CPU measurement window")
+    b.add_argument("--json", action="store_true")
+    add_common(b)
+    b.set_defaults(fn=cmd_bench_recorder)
 
     b = bsub.add_parser("prior", help="does the population prior reach the same gap in fewer comparisons?")
     b.add_argument("--seeds", type=int, default=5)

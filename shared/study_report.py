@@ -113,7 +113,7 @@ def _figures(study: dict, result: dict, out: Path) -> dict[str, str]:
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_title(f"S{first['subject']:02d}: the robot's path over the three conditions")
+    ax.set_title(f"{_name(first)}: the robot's path")
     fig.tight_layout()
     figs["trajectory"] = "fig_trajectory.png"
     fig.savefig(out / figs["trajectory"])
@@ -121,8 +121,9 @@ def _figures(study: dict, result: dict, out: Path) -> dict[str, str]:
 
     fig, ax = plt.subplots(figsize=(5, 4), dpi=110)
     w = [s["weight_kg"] for s in study["subjects"]]
-    ax.plot(w, [s["tuning"]["best"][0] for s in study["subjects"]], "o", label="simulated PBO M")
-    ax.plot(w, [s["paper_pbo"][0] for s in study["subjects"]], "x", label="paper Table II")
+    ax.plot(w, [s["tuning"]["best"][0] for s in study["subjects"]], "o", label="PBO M")
+    if all(np.isfinite(s["paper_pbo"][0]) for s in study["subjects"]):
+        ax.plot(w, [s["paper_pbo"][0] for s in study["subjects"]], "x", label="paper Table II")
     ax.set_xlabel("body weight [kg]")
     ax.set_ylabel("PBO mass M [kg]")
     ax.legend()
@@ -133,6 +134,17 @@ def _figures(study: dict, result: dict, out: Path) -> dict[str, str]:
     return figs
 
 
+def _rel(path: str, out: Path) -> str:
+    try:
+        return str(Path(path).resolve().relative_to(out.resolve()))
+    except ValueError:
+        return str(path)
+
+
+def _name(s: dict) -> str:
+    return s.get("name") or f"S{s['subject']:02d}"
+
+
 def _p(v) -> str:
     return "-" if v is None or (isinstance(v, float) and not np.isfinite(v)) else f"{v:.4f}"
 
@@ -141,9 +153,11 @@ def write_report(study: dict, out: Path) -> Path:
     out = Path(out)
     result = analyse(study)
     figs = _figures(study, result, out)
-    lines = ["# Simulated study report", "",
-             "> A simulation validates the pipeline (controller, tuning, recording, metrics, statistics), "
-             "not the paper's findings about people: the subjects here are models.", "",
+    simulated = study["config"].get("seed") != "-"
+    lines = ["# Simulated study report" if simulated else "# Study report", "",
+             ("> A simulation validates the pipeline (controller, tuning, recording, metrics, statistics), "
+              "not the paper's findings about people: the subjects here are models." if simulated else
+              "> Computed from the lab's protocol files and the recordings they name."), "",
              f"{len(study['subjects'])} simulated subjects, seed {study['config']['seed']}, "
              f"{study['config']['comparisons']} comparisons each; wall time {study['wall_s']:.1f} s.", "",
              "## Personalised parameters (cf. Table II)", "",
@@ -151,9 +165,9 @@ def write_report(study: dict, out: Path) -> Path:
              "|---|---|---|---|---|---|---|---|---|"]
     for s in study["subjects"]:
         m, d = s["tuning"]["best"]
-        rec = Path(s["evaluation"]["recording"]).relative_to(out)
-        lines.append(f"| S{s['subject']:02d} | {s['height_cm']} | {s['weight_kg']} | {m:.2f} | {d:.2f} | "
-                     f"{s['paper_pbo'][0]:.2f} | {s['paper_pbo'][1]:.2f} | {'-'.join(s['evaluation']['order'])} | "
+        rec = _rel(s["evaluation"]["recording"], out)
+        lines.append(f"| {_name(s)} | {s['height_cm']} | {s['weight_kg']} | {m:.2f} | {d:.2f} | "
+                     f"{_p(s['paper_pbo'][0])} | {_p(s['paper_pbo'][1])} | {'-'.join(s['evaluation']['order'])} | "
                      f"`{rec}` |")
     pr = result["pearson_weight_pbo_mass"]
     lines += ["", f"Pearson correlation of body weight with the PBO mass: r = {pr['r']:.3f}, p = {pr['p']:.4f} "
@@ -162,10 +176,10 @@ def write_report(study: dict, out: Path) -> Path:
               "Each row's numbers come from the named recording, `wander metrics FILE --by-condition`.", "",
               "| subject | condition | E_L [N] | E_A [N m] | J_mean [m/s^3] | recording |", "|---|---|---|---|---|---|"]
     for s in study["subjects"]:
-        rec = Path(s["evaluation"]["recording"]).relative_to(out)
         for c in CONDS:
             r = s["evaluation"]["metrics"][c]
-            lines.append(f"| S{s['subject']:02d} | {c} | {_p(r['E_L'])} | {_p(r['E_A'])} | {_p(r['J_mean'])} | `{rec}` |")
+            rec = _rel(r.get("file", s["evaluation"]["recording"]), out)
+            lines.append(f"| {_name(s)} | {c} | {_p(r['E_L'])} | {_p(r['E_A'])} | {_p(r['J_mean'])} | `{rec}` |")
     lines += ["", "## Statistics (Wilcoxon signed-rank, alpha = 0.05)", "",
               "| metric | pair | W | p | significant |", "|---|---|---|---|---|"]
     for m in METRICS:
