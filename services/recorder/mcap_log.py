@@ -47,6 +47,23 @@ def model_for_key(key: str, robot_prefix: str) -> type[messages.Message] | None:
     return None
 
 
+def _leading_stamp(payload: bytes) -> float | None:
+    """The top-level "stamp" of our messages, which is their first field,
+    without parsing the whole document (this runs for every sample)."""
+    if not payload.startswith(b'{"stamp":'):
+        try:
+            doc = json.loads(payload)
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            return None
+        stamp = doc.get("stamp") if isinstance(doc, dict) else None
+        return float(stamp) if isinstance(stamp, (int, float)) else None
+    end = payload.find(b",", 9)
+    try:
+        return float(payload[9:end if end > 0 else -1])
+    except ValueError:
+        return None
+
+
 class McapLog:
     """One recording: possibly several files (rotation), written in order."""
 
@@ -87,12 +104,10 @@ class McapLog:
 
     def write(self, key: str, payload: bytes, log_time_ns: int) -> None:
         """A sample as received. Its stamp (if it has one) is the publish time."""
-        try:
-            doc = json.loads(payload)
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            raise ValueError(f"{key}: not JSON") from None
-        stamp = doc.get("stamp") if isinstance(doc, dict) else None
-        publish_ns = int(stamp * 1e9) if isinstance(stamp, (int, float)) and stamp > 0 else log_time_ns
+        if payload.lstrip()[:1] not in (b"{", b"["):
+            raise ValueError(f"{key}: not JSON")
+        stamp = _leading_stamp(payload)
+        publish_ns = int(stamp * 1e9) if stamp is not None and stamp > 0 else log_time_ns
         cid = self._channels.get(key)
         if cid is None:
             cid = self._channel(key, model_for_key(key, self.prefix))

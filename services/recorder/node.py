@@ -25,6 +25,9 @@ from wander.runtime import Service
 from wander.session import Unreachable, request
 
 
+POLL_S = 0.02
+
+
 def software_version() -> str:
     try:
         return version("wander")
@@ -96,11 +99,16 @@ class RecorderNode(Service):
 
     # ----- input --------------------------------------------------------------------
     def _drain(self, channel) -> None:
-        while True:
+        # Polled in batches: waking once per sample (2,000+ a second with the
+        # stack running) would cost more than writing them.
+        while not self.stop.is_set():
             try:
-                sample = channel.recv()
+                sample = channel.try_recv()
             except Exception:
                 return
+            if sample is None:
+                self.stop.wait(POLL_S)
+                continue
             key, payload, now = str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()
             self.received += 1
             self._count_gaps(key, payload)
