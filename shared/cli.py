@@ -519,12 +519,21 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--target-gap", type=float, default=0.05)
     b.set_defaults(fn=cmd_bench_prior)
 
+    p = sub.add_parser("netft-sim", help="a simulated ATI Net F/T device (UDP RDT + HTTP config), for tests and demos",
+                       add_help=False)
+    p.add_argument("rest", nargs=argparse.REMAINDER, help="see wander netft-sim --help")
+
     p = sub.add_parser("keys", help="print the key-expression table (Markdown)")
     p.set_defaults(fn=cmd_keys)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["netft-sim"]:  # its own parser, with its own --help
+        from wander.sensor_bridge.netft_sim import main as netft_sim
+
+        return netft_sim(argv[1:])
     args = build_parser().parse_args(argv)
     try:
         return args.fn(args)

@@ -40,8 +40,26 @@ class SensorModelConfig(_Section):
     range_nm: tuple[float, float, float] = (150.0, 150.0, 150.0)
 
 
+class NetFTConfig(_Section):
+    """An ATI Net F/T over UDP (RDT). The calibration comes from the sensor's
+    netftapi2.xml (``config_url``, or a saved ``config_file``), or is given."""
+
+    host: str = "192.168.1.1"
+    port: int = Field(49152, ge=1, le=65535)
+    config_url: str | None = Field(None, description="e.g. http://192.168.1.1/netftapi2.xml")
+    config_file: str | None = None
+    counts_per_force: float | None = Field(None, gt=0.0)
+    counts_per_torque: float | None = Field(None, gt=0.0)
+    force_unit: str = "N"
+    torque_unit: str = "Nmm"
+    decimation: int = Field(1, ge=1, le=100, description="publish the mean of this many records")
+    restart_ms: float = Field(100.0, ge=10.0, le=5000.0, description="re-send start after this much silence")
+    bias_on_start: bool = Field(False, description="send the device's bias command before streaming")
+
+
 class SensorBridgeConfig(_Section):
-    driver: Literal["mock"] = "mock"
+    driver: Literal["mock", "netft"] = Field("mock", description="mock: the simulated person; netft: an ATI Net F/T")
+    netft: NetFTConfig = Field(default_factory=NetFTConfig)
     rate_hz: float = Field(1000.0, ge=10.0, le=10_000.0)
     frame: str = "ft_sensor"
     person: PersonConfig = Field(default_factory=PersonConfig)

@@ -30,17 +30,20 @@ class SensorBridgeNode(Service):
 
     def setup(self) -> None:
         sb = self.cfg.sensor_bridge
+        self.wrench_pub = self.publisher(self.keys.wrench, "wrench", CONTROL)
+        self.seq = 0
+        if sb.driver == "netft":
+            self._setup_netft()
+            return
         p = sb.person
         self.path = WalkingPath(load_path_spec(p.path), loop=p.loop)
         self.person = SimulatedPerson(p, self.path)
         self.sensor = FTSensorModel(sb.sensor, p.mass_kg, p.body_weight_support, p.seed)
         self.lock = threading.Lock()
         self.odom: Odometry | None = None
-        self.seq = 0
         self.t_path = 0.0
         self.last_step: float | None = None
         self.streaming = not sb.wait_for_subscriber
-        self.wrench_pub = self.publisher(self.keys.wrench, "wrench", CONTROL)
         self.subscribe(self.keys.odom, "odom", Odometry, self.on_odom)
         self.every(1.0 / sb.rate_hz, self.step, "sensor")
         self.log.info("simulated person: %.0f kg, %.2f m, path %r (%.1f s%s)",
@@ -92,5 +95,44 @@ class SensorBridgeNode(Service):
             saturated=saturated,
         ))
 
+    # ----- the real sensor ------------------------------------------------------------
+    def _setup_netft(self) -> None:
+        from wander.sensor_bridge.netft_driver import NetFTDriver, load_calibration
+
+        nc = self.cfg.sensor_bridge.netft
+        cal = load_calibration(nc)
+        self.driver = NetFTDriver(nc, cal)
+        self._range = np.array(self.cfg.sensor_bridge.sensor.range_n + self.cfg.sensor_bridge.sensor.range_nm)
+        self._block: list[tuple[int, np.ndarray]] = []
+        self._thread(self._netft_loop, "netft")
+        self.log.info("Net F/T at %s:%d, %g counts/%s, %g counts/%s, decimation %d", nc.host, nc.port,
+                      cal.counts_per_force, cal.force_unit, cal.counts_per_torque, cal.torque_unit, nc.decimation)
+
+    def _netft_loop(self) -> None:
+        n = self.cfg.sensor_bridge.netft.decimation
+        while not self.stop.is_set():
+            for record, si in self.driver.read():
+                self._block.append((record.status, si))
+                if len(self._block) < n:
+                    continue
+                status = 0
+                for st, _ in self._block:
+                    status |= st
+                mean = np.mean([w for _, w in self._block], axis=0)
+                self._block = []
+                self.seq += 1
+                self.wrench_pub.put(Wrench(
+                    stamp=time.time(), seq=self.seq, frame=self.cfg.sensor_bridge.frame,
+                    force=Vector3(x=mean[0], y=mean[1], z=mean[2]), torque=Vector3(x=mean[3], y=mean[4], z=mean[5]),
+                    saturated=bool(np.any(np.abs(mean) >= self._range)), status=status))
+
+    def teardown(self) -> None:
+        if getattr(self, "driver", None) is not None:
+            self.driver.close()
+
     def values(self) -> dict:
+        if self.cfg.sensor_bridge.driver == "netft":
+            d = self.driver
+            return {"sent": self.seq, "records": d.tracker.received, "lost": d.tracker.lost, "stale": d.stale,
+                    "restarts": d.restarts}
         return {"sent": self.seq, "path_time_s": round(self.t_path, 3), "streaming": self.streaming}

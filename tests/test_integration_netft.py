@@ -1,0 +1,68 @@
+"""The sensor bridge on a (simulated) ATI Net F/T over UDP, with the
+controller and base over Zenoh: a status fault stops the robot; an unplugged
+device (no packets) stops it through the watchdog."""
+
+from __future__ import annotations
+
+import math
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+from wander.messages import Odometry, SafetyState, VelocityCommand
+from wander.session import request
+
+pytestmark = pytest.mark.integration
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def netft_device(tmp_path):
+    procs = []
+
+    def start(*args):
+        udp, http = free_udp_port(), free_udp_port()
+        log = open(tmp_path / "netft.log", "w")
+        p = subprocess.Popen([sys.executable, "-m", "wander.cli", "netft-sim", "--port", str(udp), "--http-port",
+                              str(http), *args], stdout=log, stderr=subprocess.STDOUT)
+        procs.append((p, log))
+        time.sleep(1.0)
+        return udp, http
+
+    yield start
+    for p, log in procs:
+        p.terminate()
+        try:
+            p.wait(3)
+        except subprocess.TimeoutExpired:
+            p.kill()
+        log.close()
+
+
+def netft_stack(make_stack, udp, http):
+    return make_stack(sensor_bridge={"driver": "netft", "netft": {
+        "host": "127.0.0.1", "port": udp, "config_url": f"http://127.0.0.1:{http}/netftapi2.xml"}})
+
+
+@pytest.mark.parametrize("fault", ["--fault-after", "--unplug-after"])
+def test_a_status_fault_or_an_unplugged_sensor_stops_the_robot(fault, netft_device, make_stack, make_bus):
+    udp, http = netft_device("--push", "40", "--push-after", "4", fault, "9")
+    stack = netft_stack(make_stack, udp, http)
+    bus = make_bus(stack)
+    cmds = bus.record(bus.keys.cmd_vel, VelocityCommand)
+    odom = bus.record(bus.keys.odom, Odometry)
+    bus.wait_for(lambda: odom and odom[-1].msg.vx > 0.2, 20.0, "the push to move the robot")
+    bus.wait_for(lambda: odom[-1].msg.x > 0.5 and abs(odom[-1].msg.vx) < 1e-3, 20.0, "the robot to stop")
+    st = request(bus.session, bus.keys.safety_get, None, SafetyState)
+    expected = "sensor_status" if fault == "--fault-after" else "wrench_timeout"
+    assert st.state == "fault" and expected in st.faults
+    last = cmds[-1].msg
+    assert math.hypot(last.vx, last.vy) == 0.0
