@@ -21,10 +21,22 @@ services:
   base_bridge:
     <<: *wander
     command: ["wander", "run", "base_bridge"]
+    environment:
+      <<: *wander-env
+      WANDER_BASE_BRIDGE__DRIVER: ${WANDER_BASE_DRIVER:-mock}     # ros2 for a real base
 
   admittance:
     <<: *wander
     command: ["wander", "run", "admittance"]
+
+  optimizer:
+    <<: *wander
+    command: ["wander", "run", "optimizer"]
+
+  recorder:
+    <<: *wander
+    command: ["wander", "run", "recorder"]
+    volumes: ["./recordings:/opt/wander/recordings"]
 
   sensor_bridge:
     <<: *wander
@@ -32,3 +44,5 @@ services:
     environment:
       <<: *wander-env
       WANDER_SENSOR_BRIDGE__PERSON__PATH: ${WANDER_PERSON_PATH:-demo}
+      WANDER_SENSOR_BRIDGE__DRIVER: ${WANDER_SENSOR_DRIVER:-mock}   # netft for an ATI Net F/T
+      WANDER_SENSOR_BRIDGE__NETFT__HOST: ${WANDER_NETFT_HOST:-192.168.1.1}

@@ -149,14 +149,16 @@ class Service:
         self,
         key: str,
         label: str,
-        model: type[Message],
+        model: type[Message] | Callable,
         handler: Callable[[Message], None],
         capacity: int = 4096,
     ) -> None:
-        """Parse every sample on ``key`` as ``model`` and pass it to
+        """Parse every sample on ``key`` as ``model`` (a message model, or a
+        function of the Zenoh sample for foreign encodings) and pass it to
         ``handler`` on a thread of its own. A sample that fails to parse, or
         that the handler refuses with InputRejected, is counted and dropped;
         no exception escapes."""
+        parse = (lambda s: model.from_bytes(s.payload.to_bytes())) if isinstance(model, type) else model
         sub = self.session.declare_subscriber(key, zenoh.handlers.FifoChannel(capacity))
         self._entities.append(sub)
         channel = sub.handler
@@ -169,7 +171,7 @@ class Service:
                     return
                 self.counters.add("received", label)
                 try:
-                    msg = model.from_bytes(sample.payload.to_bytes())
+                    msg = parse(sample)
                     handler(msg)
                 except ValidationError as exc:
                     first = exc.errors()[0]

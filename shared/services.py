@@ -10,6 +10,7 @@ SERVICES: dict[str, str] = {
     "admittance": "wander.admittance.node:AdmittanceNode",
     "base_bridge": "wander.base_bridge.node:BaseBridgeNode",
     "optimizer": "wander.optimizer.node:OptimizerNode",
+    "fake_ros2_base": "wander.base_bridge.fake_ros2_base:FakeRos2BaseNode",
     "recorder": "wander.recorder.node:RecorderNode",
     "simulated_subject": "wander.optimizer.subject_node:SimulatedSubjectNode",
 }

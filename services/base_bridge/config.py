@@ -20,8 +20,19 @@ class BaseModelConfig(_Section):
     w_max: float = Field(3.0, gt=0.0, le=10.0)
 
 
+class Ros2Config(_Section):
+    """A ROS 2 base through Zenoh. Defaults: Robotnik SUMMIT-XL STEEL, ROS 2 stack."""
+
+    mapping: Literal["bridge", "rmw_zenoh"] = Field("bridge", description="zenoh-bridge-ros2dds or rmw_zenoh keys")
+    domain_id: int = Field(0, ge=0, le=232)
+    cmd_topic: str = "robot/robotnik_base_controller/cmd_vel"
+    odom_topic: str = "robot/robotnik_base_controller/odom"
+    rate_hz: float = Field(100.0, ge=10.0, le=1000.0, description="commands are decimated to the base's rate")
+
+
 class BaseBridgeConfig(_Section):
-    driver: Literal["mock"] = "mock"
+    driver: Literal["mock", "ros2"] = Field("mock", description="mock: the simulated base; ros2: a ROS 2 base")
+    ros2: Ros2Config = Field(default_factory=Ros2Config)
     rate_hz: float = Field(200.0, ge=100.0, le=2000.0, description="base step and odometry rate")
     cmd_timeout_ms: float = Field(100.0, ge=10.0, le=2000.0)
     watchdog_decel_xy: float = Field(1.0, gt=0.0, le=10.0, description="m/s^2, ramp on a silent command stream")
