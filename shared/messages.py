@@ -171,6 +171,7 @@ class Diagnostics(Message):
     service: str
     uptime_s: float
     received: dict[str, int] = Field(default_factory=dict)
+    accepted: dict[str, int] = Field(default_factory=dict, description="received and acted on")
     dropped_invalid: dict[str, int] = Field(default_factory=dict)
     dropped_stale: dict[str, int] = Field(default_factory=dict)
     published: dict[str, int] = Field(default_factory=dict)

@@ -44,6 +44,7 @@ class Counters:
         self.dropped_invalid: dict[str, int] = defaultdict(int)
         self.dropped_stale: dict[str, int] = defaultdict(int)
         self.published: dict[str, int] = defaultdict(int)
+        self.accepted: dict[str, int] = defaultdict(int)
         self.last_rejection = ""
 
     def add(self, table: str, label: str) -> None:
@@ -63,6 +64,7 @@ class Counters:
                 dropped_invalid=dict(self.dropped_invalid),
                 dropped_stale=dict(self.dropped_stale),
                 published=dict(self.published),
+                accepted=dict(self.accepted),
                 last_rejection=self.last_rejection,
             )
 
@@ -173,6 +175,7 @@ class Service:
                 try:
                     msg = parse(sample)
                     handler(msg)
+                    self.counters.add("accepted", label)
                 except ValidationError as exc:
                     first = exc.errors()[0]
                     where = ".".join(str(p) for p in first["loc"])
