@@ -1,48 +1,70 @@
-# The local stack, one container per service, configured through the
-# environment (WANDER_* variables; see README "Configuration").
+# The stack, one container per service, from one image, configured through
+# the environment (WANDER_* variables; see README "Configuration").
+# Profiles (mirrored by `wander up --profile`):
+#   sim    everything on one host with the mock drivers
+#   robot  the robot PC: the router (the only entry point from outside), bridges, controller
+#   lab    the lab workstation: optimizer and recorder, reaching the robot through its router
+#          (WANDER_ROBOT_ROUTER=tcp/<robot>:7447); the consoles run with `wander tune`, `wander record`...
+# Real or mock drivers: WANDER_SENSOR_DRIVER (mock | netft), WANDER_BASE_DRIVER (mock | ros2).
 # Checked statically by tests/test_deployment.py (no Docker engine in CI).
 x-wander: &wander
   image: wander:latest
   build: .
   restart: "no"
-  depends_on: [router]
   environment: &wander-env
     WANDER_ROBOT_ID: ${WANDER_ROBOT_ID:-wander1}
     WANDER_ZENOH__MODE: peer
     WANDER_ZENOH__CONNECT: '["tcp/router:7447"]'
     WANDER_LOG_LEVEL: ${WANDER_LOG_LEVEL:-info}
 
+x-lab-env: &lab-env
+  <<: *wander-env
+  WANDER_ZENOH__MODE: client          # through the robot's router only
+  WANDER_ZENOH__CONNECT: '["${WANDER_ROBOT_ROUTER:-tcp/router:7447}"]'
+
 services:
   router:
     image: eclipse/zenoh:1.0.0
     command: ["--no-multicast-scouting", "--listen", "tcp/0.0.0.0:7447"]
     ports: ["7447:7447"]
+    profiles: [sim, robot]
 
   base_bridge:
     <<: *wander
     command: ["wander", "run", "base_bridge"]
+    profiles: [sim, robot]
+    depends_on: [router]
     environment:
       <<: *wander-env
-      WANDER_BASE_BRIDGE__DRIVER: ${WANDER_BASE_DRIVER:-mock}     # ros2 for a real base
+      WANDER_BASE_BRIDGE__DRIVER: ${WANDER_BASE_DRIVER:-mock}
 
   admittance:
     <<: *wander
     command: ["wander", "run", "admittance"]
-
-  optimizer:
-    <<: *wander
-    command: ["wander", "run", "optimizer"]
-
-  recorder:
-    <<: *wander
-    command: ["wander", "run", "recorder"]
-    volumes: ["./recordings:/opt/wander/recordings"]
+    profiles: [sim, robot]
+    depends_on: [router]
 
   sensor_bridge:
     <<: *wander
     command: ["wander", "run", "sensor_bridge"]
+    profiles: [sim, robot]
+    depends_on: [router]
     environment:
       <<: *wander-env
-      WANDER_SENSOR_BRIDGE__PERSON__PATH: ${WANDER_PERSON_PATH:-demo}
-      WANDER_SENSOR_BRIDGE__DRIVER: ${WANDER_SENSOR_DRIVER:-mock}   # netft for an ATI Net F/T
+      WANDER_SENSOR_BRIDGE__DRIVER: ${WANDER_SENSOR_DRIVER:-mock}
       WANDER_SENSOR_BRIDGE__NETFT__HOST: ${WANDER_NETFT_HOST:-192.168.1.1}
+      WANDER_SENSOR_BRIDGE__PERSON__PATH: ${WANDER_PERSON_PATH:-demo}
+
+  optimizer:
+    <<: *wander
+    command: ["wander", "run", "optimizer"]
+    profiles: [sim, lab]
+    volumes: ["./wander-data:/opt/wander/wander-data"]
+    environment: *lab-env
+
+  recorder:
+    <<: *wander
+    command: ["wander", "run", "recorder"]
+    profiles: [sim, lab]
+    volumes: ["./recordings:/opt/wander/recordings"]
+    environment: *lab-env

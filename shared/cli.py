@@ -385,7 +385,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("up", help="start the whole local stack (mock drivers), each service its own process")
-    p.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"router port on 127.0.0.1 (default {DEFAULT_PORT})")
+    p.add_argument("--profile", choices=["sim", "robot", "lab"], default="sim",
+                   help="sim: everything with mock drivers; robot: router, bridges, controller (router open to the "
+                        "network); lab: optimizer and recorder against the robot's router (--connect)")
+    p.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"router port (default {DEFAULT_PORT})")
     p.add_argument("--path", help="the simulated person's path (built-in name or JSON file)")
     p.add_argument("--duration", type=float, help="stop after this many seconds (default: until Ctrl-C)")
     p.add_argument("--quiet", action="store_true", help="no live status line")

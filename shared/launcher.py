@@ -79,30 +79,47 @@ def with_zenoh(cfg: WanderConfig, **zenoh) -> WanderConfig:
     return cfg.model_copy(update={"zenoh": cfg.zenoh.model_copy(update=zenoh)}, deep=True)
 
 
+# What ``wander up --profile`` starts, mirroring docker-compose.yml's profiles.
+PROFILES: dict[str, tuple[str, ...]] = {
+    "sim": ("base_bridge", "admittance", "sensor_bridge", "optimizer", "recorder"),
+    "robot": ("base_bridge", "admittance", "sensor_bridge"),
+    "lab": ("optimizer", "recorder"),
+}
+
+
 @dataclass
 class LocalStack:
     """A router on 127.0.0.1:port and the services as peers connected to it.
     Peers also listen on loopback, so after discovery through the router
-    they exchange data directly (one hop)."""
+    they exchange data directly (one hop). With ``remote`` (the lab profile)
+    no router is started and the services connect to the robot's router."""
 
     cfg: WanderConfig
     port: int
     services: tuple[str, ...] = ("base_bridge", "admittance", "sensor_bridge")
     output: IO | None = None
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
+    router_listen: str | None = None  # default: loopback only
+    remote: str | None = None
 
     @property
     def endpoint(self) -> str:
-        return f"tcp/127.0.0.1:{self.port}"
+        return self.remote or f"tcp/127.0.0.1:{self.port}"
 
     def peer_config(self) -> WanderConfig:
+        if self.remote:
+            # Zenoh clients talk only to the router: the lab never reaches a
+            # robot service directly, so the router's access control holds.
+            return with_zenoh(self.cfg, mode="client", connect=[self.endpoint], listen=[], multicast_scouting=False)
         return with_zenoh(self.cfg, mode="peer", connect=[self.endpoint], listen=["tcp/127.0.0.1:0"],
                           multicast_scouting=False)
 
     def start(self) -> None:
-        router = with_zenoh(self.cfg, mode="router", listen=[self.endpoint], connect=[], multicast_scouting=False)
-        self.procs["router"] = spawn_service("router", router, self.output)
-        wait_for_port(self.port)
+        if self.remote is None:
+            router = with_zenoh(self.cfg, mode="router", listen=[self.router_listen or self.endpoint], connect=[],
+                                multicast_scouting=False)
+            self.procs["router"] = spawn_service("router", router, self.output)
+            wait_for_port(self.port)
         peer = self.peer_config()
         for name in self.services:
             self.procs[name] = spawn_service(name, peer, self.output)
@@ -122,15 +139,22 @@ def up(cfg: WanderConfig, args) -> int:
 
     setup_logging(cfg.log_level)
     cfg = cfg.model_copy(deep=True)
-    services = LocalStack.services
+    services = PROFILES[args.profile]
+    remote = None
+    if args.profile == "lab":
+        if not cfg.zenoh.connect:
+            print("wander up --profile lab: name the robot's router, e.g. --connect tcp/ROBOT:7447", file=sys.stderr)
+            return 2
+        remote = cfg.zenoh.connect[0]
     if args.tune:
-        services = services + ("optimizer", "simulated_subject")
+        services = tuple(dict.fromkeys(PROFILES["sim"] + ("simulated_subject",)))
         cfg.sensor_bridge.person.path = "tuning"
         if not args.log_level:
             cfg.log_level = "warning"  # the console's progress, not every service's chatter
     if args.path:
         cfg.sensor_bridge.person.path = args.path
-    stack = LocalStack(cfg, args.port, services)
+    router_listen = f"tcp/0.0.0.0:{args.port}" if args.profile == "robot" else None
+    stack = LocalStack(cfg, args.port, services, router_listen=router_listen, remote=remote)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
@@ -140,11 +164,13 @@ def up(cfg: WanderConfig, args) -> int:
         print(f"wander up: the router did not start: {exc} (is port {args.port} taken? use --port)", file=sys.stderr)
         stack.stop()
         return 1
-    print(f"\nWANDER stack for robot {cfg.robot_id!r}, Zenoh router at {stack.endpoint}:")
+    where = f"Zenoh router at {stack.router_listen or stack.endpoint}" if remote is None else f"robot router {remote}"
+    print(f"\nWANDER {args.profile} profile for robot {cfg.robot_id!r}, {where}:")
     for name, p in stack.procs.items():
-        print(f"  {name:<14} pid {p.pid:<8} {'router, listen ' + stack.endpoint if name == 'router' else 'peer -> ' + stack.endpoint}")
+        role = "router, listen " + (stack.router_listen or stack.endpoint) if name == "router" else "peer -> " + stack.endpoint
+        print(f"  {name:<17} pid {p.pid:<8} {role}")
     print("Consoles on this machine reach it with no flags (wander status, wander estop); Ctrl-C stops everything.\n")
-    monitor = None if (args.quiet or args.tune) else _Monitor(stack)
+    monitor = None if (args.quiet or args.tune or args.profile == "lab") else _Monitor(stack)
     tuning = _start_tuning(stack, args, stop) if args.tune else None
     started = time.monotonic()
     reported: set[str] = set()

@@ -21,9 +21,18 @@ def test_compose_parses_and_every_command_exists_in_the_cli():
         cmd = svc["command"]
         assert cmd[:2] == ["wander", "run"] and cmd[2] in SERVICES, name
         parser.parse_args(cmd[1:])  # exits on an unknown command
-        env = svc["environment"]
-        assert env["WANDER_ZENOH__CONNECT"] == '["tcp/router:7447"]'
+        assert "tcp/router:7447" in svc["environment"]["WANDER_ZENOH__CONNECT"]
     assert "router" in services
+
+
+def test_compose_profiles_mirror_wander_up():
+    from wander.launcher import PROFILES
+
+    services = yaml.safe_load((ROOT / "docker-compose.yml").read_text())["services"]
+    for profile, names in PROFILES.items():
+        in_compose = {n for n, s in services.items() if profile in s.get("profiles", []) and n != "router"}
+        assert in_compose == set(names), profile
+    assert "lab" not in services["router"]["profiles"]  # the lab reaches the robot only through its router
 
 
 def test_readme_key_table_matches_the_keys_module():

@@ -13,7 +13,7 @@ import pytest
 
 from wander.config import ZenohConfig
 from wander.keys import Keys
-from wander.launcher import free_port
+from wander.launcher import PROFILES, free_port
 from wander.session import alive_services, open_session
 
 pytestmark = pytest.mark.integration
@@ -27,7 +27,7 @@ def up_process(tmp_path):
         port = free_port()
         out = open(tmp_path / "up.log", "w+")
         p = subprocess.Popen([sys.executable, "-m", "wander.cli", "up", "--port", str(port), *args],
-                             stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+                             stdout=out, stderr=subprocess.STDOUT, start_new_session=True, cwd=tmp_path)
         procs.append((p, out))
         return p, out, port
 
@@ -75,7 +75,7 @@ def test_up_reports_a_crash_and_ctrl_c_stops_everything_within_2_s(up_process, c
     time.sleep(1.0)
     session = console(port)
     deadline = time.monotonic() + 30
-    want = {"router", "sensor_bridge", "admittance", "base_bridge"}
+    want = {"router", *PROFILES["sim"]}
     alive: set[str] = set()
     while time.monotonic() < deadline and not want <= alive:
         time.sleep(0.3)
@@ -98,3 +98,24 @@ def test_up_reports_a_crash_and_ctrl_c_stops_everything_within_2_s(up_process, c
     assert elapsed < 2.0
     assert not any(_pid_alive(pid) for pid in pids.values())
     assert "stopped all services" in open(out.name).read()
+
+
+def test_robot_and_lab_profiles_meet_through_the_robot_router(up_process, console):
+    robot, robot_out, port = up_process("--profile", "robot", "--quiet")
+    lab = subprocess.Popen([sys.executable, "-m", "wander.cli", "up", "--profile", "lab", "--connect",
+                            f"tcp/127.0.0.1:{port}"], stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
+                           start_new_session=True, cwd=os.path.dirname(robot_out.name))
+    try:
+        time.sleep(1.0)
+        session = console(port)
+        want = {"router", "sensor_bridge", "admittance", "base_bridge", "optimizer", "recorder"}
+        deadline = time.monotonic() + 30
+        alive: set[str] = set()
+        while time.monotonic() < deadline and not want <= alive:
+            time.sleep(0.3)
+            alive = _alive(session)
+        assert want <= alive
+        assert "0.0.0.0" in open(robot_out.name).read()  # the robot's router is its network entry point
+    finally:
+        lab.send_signal(signal.SIGINT)
+        lab.wait(5)
