@@ -276,8 +276,26 @@ class Service:
             **self.counters.snapshot(),
         )
 
+    def _open_session(self) -> bool:
+        """Open the session. A client (the lab side) waits for its router,
+        retrying, since Zenoh clients give up at once; False if stopped first."""
+        warned = False
+        while True:
+            try:
+                self.session = open_session(self.cfg.zenoh)
+                return True
+            except zenoh.ZError as exc:
+                if self.cfg.zenoh.mode != "client":
+                    raise
+                if not warned:
+                    self.log.warning("cannot reach the router (%s); retrying every second", exc)
+                    warned = True
+                if self.stop.wait(1.0):
+                    return False
+
     def start(self) -> None:
-        self.session = open_session(self.cfg.zenoh)
+        if not self._open_session():
+            return
         diag = self.publisher(self.keys.diagnostics(self.name), "diagnostics", TELEMETRY)
         self.setup()
         self.every(self.cfg.diagnostics_period_s, lambda: diag.put(self.diagnostics()), "diagnostics")
@@ -315,6 +333,8 @@ class Service:
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: self.stop.set())
         self.start()
+        if self.session is None:
+            return 0
         try:
             while not self.stop.wait(0.2):
                 pass

@@ -103,7 +103,7 @@ def test_up_reports_a_crash_and_ctrl_c_stops_everything_within_2_s(up_process, c
 def test_robot_and_lab_profiles_meet_through_the_robot_router(up_process, console):
     robot, robot_out, port = up_process("--profile", "robot", "--quiet")
     lab = subprocess.Popen([sys.executable, "-m", "wander.cli", "up", "--profile", "lab", "--connect",
-                            f"tcp/127.0.0.1:{port}"], stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
+                            f"tcp/127.0.0.1:{port}"], stdout=open(robot_out.name + ".lab", "w"), stderr=subprocess.STDOUT,
                            start_new_session=True, cwd=os.path.dirname(robot_out.name))
     try:
         time.sleep(1.0)
@@ -114,7 +114,7 @@ def test_robot_and_lab_profiles_meet_through_the_robot_router(up_process, consol
         while time.monotonic() < deadline and not want <= alive:
             time.sleep(0.3)
             alive = _alive(session)
-        assert want <= alive
+        assert want <= alive, open(robot_out.name + ".lab").read()
         assert "0.0.0.0" in open(robot_out.name).read()  # the robot's router is its network entry point
     finally:
         lab.send_signal(signal.SIGINT)
