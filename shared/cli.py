@@ -373,6 +373,14 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_certs(args) -> int:
+    from wander.certs import make_certs
+
+    for path in make_certs(Path(args.out), args.robot_host, args.workstation):
+        print(path)
+    return 0
+
+
 def cmd_keys(args) -> int:
     from wander.keys import markdown_table
 
@@ -525,6 +533,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("netft-sim", help="a simulated ATI Net F/T device (UDP RDT + HTTP config), for tests and demos",
                        add_help=False)
     p.add_argument("rest", nargs=argparse.REMAINDER, help="see wander netft-sim --help")
+
+    p = sub.add_parser("certs", help="make a lab CA, a robot certificate and workstation certificates (openssl)")
+    p.add_argument("--out", default="certs")
+    p.add_argument("--robot-host", action="append", default=[], help="the robot's address or name (repeatable)")
+    p.add_argument("--workstation", action="append", default=[], help="a workstation identity (repeatable)")
+    p.set_defaults(fn=cmd_certs)
 
     p = sub.add_parser("keys", help="print the key-expression table (Markdown)")
     p.set_defaults(fn=cmd_keys)

@@ -35,12 +35,39 @@ class Section(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
+class TlsConfig(Section):
+    """TLS on the links (``tls/host:port`` endpoints), mutual when ``mtls``."""
+
+    root_ca: str = Field(description="the lab CA certificate (PEM)")
+    cert: str | None = Field(None, description="this host's certificate (PEM)")
+    key: str | None = Field(None, description="this host's private key (PEM)")
+    mtls: bool = True
+
+
+class SecurityConfig(Section):
+    """Access control on the robot's router, default deny. Identities are
+    certificate common names (mutual TLS) or usernames (user/password)."""
+
+    enabled: bool = False
+    control: list[str] = Field(default_factory=list,
+                               description="may set parameters, release the e-stop, run sessions and recordings")
+    telemetry: list[str] = Field(default_factory=list, description="may subscribe to telemetry and engage the e-stop")
+    users_file: str | None = Field(None, description="router: 'user:password' lines")
+    robot: list[str] = Field(default_factory=list, description="identities of the robot's own services: trusted")
+    trusted_interfaces: list[str] = Field(default_factory=lambda: ["lo"],
+                                          description="the robot's own services connect here; they are trusted")
+
+
 class ZenohConfig(Section):
     mode: Literal["peer", "client", "router"] = "peer"
     connect: list[str] = Field(default_factory=list, description="endpoints to connect to, e.g. tcp/10.0.0.2:7447")
     listen: list[str] = Field(default_factory=list, description="endpoints to listen on")
     multicast_scouting: bool = Field(False, description="off by default: a lab network names its endpoints")
     config_file: str | None = Field(None, description="a native Zenoh JSON5 configuration applied first")
+    tls: TlsConfig | None = None
+    user: str | None = Field(None, description="user/password authentication")
+    password: str | None = None
+    security: SecurityConfig = Field(default_factory=SecurityConfig)
 
 
 class WanderConfig(Section):

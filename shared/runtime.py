@@ -282,7 +282,7 @@ class Service:
         warned = False
         while True:
             try:
-                self.session = open_session(self.cfg.zenoh)
+                self.session = open_session(self.cfg.zenoh, self.keys)
                 return True
             except zenoh.ZError as exc:
                 if self.cfg.zenoh.mode != "client":

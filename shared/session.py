@@ -30,8 +30,25 @@ class Unreachable(Exception):
     """No reply arrived: the service is not running or not reachable."""
 
 
-def zenoh_config(cfg: ZenohConfig) -> zenoh.Config:
+def zenoh_config(cfg: ZenohConfig, keys=None) -> zenoh.Config:
     conf = zenoh.Config.from_file(cfg.config_file) if cfg.config_file else zenoh.Config()
+    if cfg.tls is not None:
+        t = cfg.tls
+        conf.insert_json5("transport/link/tls/root_ca_certificate", json.dumps(t.root_ca))
+        conf.insert_json5("transport/link/tls/enable_mtls", json.dumps(t.mtls))
+        if t.cert and t.key:
+            side = "listen" if cfg.mode == "router" else "connect"
+            conf.insert_json5(f"transport/link/tls/{side}_certificate", json.dumps(t.cert))
+            conf.insert_json5(f"transport/link/tls/{side}_private_key", json.dumps(t.key))
+    if cfg.user is not None:
+        conf.insert_json5("transport/auth/usrpwd/user", json.dumps(cfg.user))
+        conf.insert_json5("transport/auth/usrpwd/password", json.dumps(cfg.password or ""))
+    if cfg.security.users_file:
+        conf.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(cfg.security.users_file))
+    if cfg.security.enabled and keys is not None:
+        from wander.security import access_control
+
+        conf.insert_json5("access_control", json.dumps(access_control(cfg.security, keys)))
     conf.insert_json5("mode", json.dumps(cfg.mode))
     if cfg.connect:
         conf.insert_json5("connect/endpoints", json.dumps(cfg.connect))
@@ -41,8 +58,9 @@ def zenoh_config(cfg: ZenohConfig) -> zenoh.Config:
     return conf
 
 
-def open_session(cfg: ZenohConfig) -> zenoh.Session:
-    return zenoh.open(zenoh_config(cfg))
+def open_session(cfg: ZenohConfig, keys=None) -> zenoh.Session:
+    """``keys`` (the robot's) is needed where access control is enforced: the router."""
+    return zenoh.open(zenoh_config(cfg, keys))
 
 
 def request(
