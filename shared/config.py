@@ -64,6 +64,8 @@ class ZenohConfig(Section):
     listen: list[str] = Field(default_factory=list, description="endpoints to listen on")
     multicast_scouting: bool = Field(False, description="off by default: a lab network names its endpoints")
     config_file: str | None = Field(None, description="a native Zenoh JSON5 configuration applied first")
+    lease_ms: int | None = Field(None, ge=200, le=60_000,
+                                 description="how soon a silent peer is declared gone (Zenoh default 10 s)")
     tls: TlsConfig | None = None
     user: str | None = Field(None, description="user/password authentication")
     password: str | None = None

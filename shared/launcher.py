@@ -45,10 +45,12 @@ def _die_with_parent() -> None:
         pass
 
 
-def spawn_service(name: str, cfg: WanderConfig, output: IO | None = None) -> subprocess.Popen:
+def spawn_service(name: str, cfg: WanderConfig, output: IO | None = None,
+                  prefix: tuple[str, ...] = ()) -> subprocess.Popen:
+    """``prefix`` runs it under another command, e.g. ("ip", "netns", "exec", NS)."""
     env = dict(os.environ, WANDER_CONFIG_JSON=cfg.model_dump_json(), PYTHONUNBUFFERED="1")
     return subprocess.Popen(
-        [sys.executable, "-m", "wander.cli", "run", name],
+        [*prefix, sys.executable, "-m", "wander.cli", "run", name],
         env=env,
         stdout=output,
         stderr=subprocess.STDOUT if output is not None else None,

@@ -32,6 +32,10 @@ class Unreachable(Exception):
 
 def zenoh_config(cfg: ZenohConfig, keys=None) -> zenoh.Config:
     conf = zenoh.Config.from_file(cfg.config_file) if cfg.config_file else zenoh.Config()
+    if cfg.lease_ms is not None:
+        # Keep-alives every lease / 4: three may be lost before the link is dropped.
+        conf.insert_json5("transport/link/tx/lease", json.dumps(cfg.lease_ms))
+        conf.insert_json5("transport/link/tx/keep_alive", "4")
     if cfg.tls is not None:
         t = cfg.tls
         conf.insert_json5("transport/link/tls/root_ca_certificate", json.dumps(t.root_ca))

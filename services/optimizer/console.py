@@ -63,7 +63,20 @@ class TuningConsole:
         self.z, self.keys, self.cfg, self.out = session, keys, cfg, out
 
     def _q(self, key, payload, model, timeout=None):
-        return request(self.z, key, payload, model, timeout_s=timeout or self.cfg.optimizer.apply_timeout_s + 2.0)
+        """A request, retried with the same payload while the service is
+        unreachable (a Wi-Fi drop): answers carry their id, so a retry of one
+        that did arrive is not applied twice."""
+        deadline = time.monotonic() + self.cfg.optimizer.console_retry_s
+        while True:
+            try:
+                return request(self.z, key, payload, model, timeout_s=timeout or self.cfg.optimizer.apply_timeout_s + 2.0)
+            except (Unreachable, RequestRejected) as exc:
+                # the optimizer itself unreachable, or it could not reach the robot
+                transient = isinstance(exc, Unreachable) or exc.reason.startswith("robot unreachable")
+                if not transient or time.monotonic() >= deadline:
+                    raise
+                self.out(f"  (no reply: {getattr(exc, 'reason', exc)}; retrying)")
+                time.sleep(1.0)
 
     def status(self) -> SessionState:
         return self._q(self.keys.session_status, None, SessionState)

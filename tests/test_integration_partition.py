@@ -1,0 +1,111 @@
+"""A 10 s network partition between the robot and the lab (two Linux network
+namespaces joined by a veth pair) during a tuning session: the control loop
+on the robot carries on, the session resumes when the link returns, and no
+answer is lost or applied twice. Needs root (CI runs as root)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from wander.config import load_config
+from wander.launcher import spawn_service, stop_processes, with_zenoh
+
+pytestmark = [
+    pytest.mark.integration,
+    pytest.mark.skipif(os.geteuid() != 0 or shutil.which("ip") is None, reason="needs root and iproute2"),
+]
+
+ROBOT_IP, LAB_IP = "10.77.0.1", "10.77.0.2"
+
+
+def sh(*args: str) -> None:
+    subprocess.run(args, check=True, capture_output=True)
+
+
+@pytest.fixture
+def netns():
+    tag = str(os.getpid() % 100000)
+    robot, lab, vr, vl = f"wr{tag}", f"wl{tag}", f"vr{tag}", f"vl{tag}"
+    sh("ip", "netns", "add", robot)
+    sh("ip", "netns", "add", lab)
+    try:
+        sh("ip", "link", "add", vr, "type", "veth", "peer", "name", vl)
+        sh("ip", "link", "set", vr, "netns", robot)
+        sh("ip", "link", "set", vl, "netns", lab)
+        sh("ip", "-n", robot, "addr", "add", f"{ROBOT_IP}/24", "dev", vr)
+        sh("ip", "-n", lab, "addr", "add", f"{LAB_IP}/24", "dev", vl)
+        for ns, dev in ((robot, vr), (lab, vl)):
+            sh("ip", "-n", ns, "link", "set", dev, "up")
+            sh("ip", "-n", ns, "link", "set", "lo", "up")
+        yield {"robot": robot, "lab": lab, "robot_dev": vr}
+    finally:
+        subprocess.run(["ip", "netns", "del", robot], capture_output=True)
+        subprocess.run(["ip", "netns", "del", lab], capture_output=True)
+
+
+def test_partition_during_a_tuning_session(netns, tmp_path):
+    port = 7447
+    base = load_config(env={}, overrides={
+        "sensor_bridge": {"person": {"path": "tuning"}},
+        "optimizer": {"data_dir": str(tmp_path / "lab"), "trial_s": 0.6, "settle_s": 0.0},
+        "recorder": {"folder": str(tmp_path / "rec"), "keys": ["admittance/cmd_vel"]}})
+    in_robot, in_lab = ("ip", "netns", "exec", netns["robot"]), ("ip", "netns", "exec", netns["lab"])
+    endpoint = f"tcp/{ROBOT_IP}:{port}"
+    log = open(tmp_path / "services.log", "w")
+    procs = []
+    try:
+        router = with_zenoh(base, mode="router", listen=[endpoint], connect=[], lease_ms=1000)
+        procs.append(spawn_service("router", router, log, in_robot))
+        time.sleep(1.0)
+        peer = with_zenoh(base, mode="peer", connect=[endpoint], listen=["tcp/127.0.0.1:0"])
+        for name in ("base_bridge", "admittance", "sensor_bridge", "recorder"):
+            procs.append(spawn_service(name, peer, log, in_robot))
+        client = with_zenoh(base, mode="client", connect=[endpoint], listen=[], lease_ms=1000)
+        procs.append(spawn_service("optimizer", client, log, in_lab))
+        time.sleep(3.0)
+        answers = ["B", "A", "B", "same", "B", "A", "B", "A", "B"]
+        (tmp_path / "answers.txt").write_text("\n".join(answers) + "\n")
+        env = dict(os.environ, WANDER_CONFIG_JSON=client.model_dump_json())
+        console = subprocess.Popen([*in_lab, sys.executable, "-m", "wander.cli", "tune", "--subject", "p1",
+                                    "--mass", "70", "--max-evals", "10", "--answers", str(tmp_path / "answers.txt"),
+                                    "--png", str(tmp_path / "s.png")], stdout=subprocess.PIPE,
+                                   stderr=subprocess.STDOUT, text=True, env=env)
+        procs.append(console)
+        time.sleep(4.0)
+        t_cut = time.time()
+        sh("ip", "-n", netns["robot"], "link", "set", netns["robot_dev"], "down")
+        time.sleep(10.0)
+        sh("ip", "-n", netns["robot"], "link", "set", netns["robot_dev"], "up")
+        t_heal = time.time()
+        out, _ = console.communicate(timeout=120)
+        assert console.returncode == 0, out
+    finally:
+        stop_processes(procs, grace_s=5.0)
+        log.close()
+    # no answer lost or applied twice
+    (session_log,) = (tmp_path / "lab" / "sessions").glob("*.jsonl")
+    events = [json.loads(line) for line in session_log.read_text().splitlines()]
+    given = [e for e in events if e["type"] == "answer"]
+    assert [e["pi"] for e in given] == [{"A": 1, "same": 0, "B": -1}[a] for a in answers]
+    assert len({e["answer_id"] for e in given}) == len(given)
+    assert any(e["time"] > t_heal for e in given)  # the session went on after the link returned
+    # the control loop on the robot carried on through the partition
+    (rec,) = (tmp_path / "rec").glob("*.mcap")
+    with open(rec, "rb") as fh:
+        stamps = sorted(m.log_time / 1e9 for _, _, m in make_reader(fh).iter_messages())
+    during = [t for t in stamps if t_cut + 0.5 < t < t_heal - 0.5]
+    gaps = [b - a for a, b in zip(during, during[1:])]
+    print(f"\npartition of {t_heal - t_cut:.1f} s: {len(during)} commands on the robot meanwhile "
+          f"(max gap {1e3 * max(gaps):.1f} ms); {len(given)} answers, none lost or doubled; "
+          f"retries seen by the console: {out.count('retrying')}")
+    assert len(during) > 0.8 * 1000 * (t_heal - t_cut - 1.0)
+    assert max(gaps) < 0.05
