@@ -160,7 +160,7 @@ def test_kill_9_of_the_controller_the_base_stops_on_its_own_watchdog(make_stack,
     print(f"\ncontroller killed at {v_kill:.2f} m/s: base ramp began after {1e3 * (ramp_start.rx - t_kill):.0f} ms, "
           f"stopped after {1e3 * (stopped.rx - t_kill):.0f} ms")
     cfg = stack.cfg.base_bridge
-    assert ramp_start.rx - t_kill <= cfg.cmd_timeout_ms * 1e-3 + 0.03
+    assert ramp_start.rx - t_kill <= 0.100  # the base is being stopped within 100 ms
     # timeout, the linear ramp, then the base's own lag settling below 1 mm/s
     lag_tail = cfg.model.lag_s * math.log(max(v_kill, 1e-3) / 1e-3)
     assert stopped.rx - t_kill <= cfg.cmd_timeout_ms * 1e-3 + v_kill / cfg.watchdog_decel_xy + lag_tail

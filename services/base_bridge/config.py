@@ -34,7 +34,8 @@ class BaseBridgeConfig(_Section):
     driver: Literal["mock", "ros2"] = Field("mock", description="mock: the simulated base; ros2: a ROS 2 base")
     ros2: Ros2Config = Field(default_factory=Ros2Config)
     rate_hz: float = Field(200.0, ge=100.0, le=2000.0, description="base step and odometry rate")
-    cmd_timeout_ms: float = Field(100.0, ge=10.0, le=2000.0)
+    # 80 ms, so that the ramp has begun by 100 ms after the last command, jitter included
+    cmd_timeout_ms: float = Field(80.0, ge=10.0, le=2000.0)
     watchdog_decel_xy: float = Field(1.0, gt=0.0, le=10.0, description="m/s^2, ramp on a silent command stream")
     watchdog_decel_w: float = Field(2.0, gt=0.0, le=20.0)
     model: BaseModelConfig = Field(default_factory=BaseModelConfig)
