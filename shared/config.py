@@ -76,6 +76,10 @@ class WanderConfig(Section):
     robot_id: str = "wander1"
     log_level: Literal["debug", "info", "warning", "error"] = "info"
     diagnostics_period_s: float = Field(1.0, ge=0.1, le=60.0)
+    realtime_priority: int | None = Field(
+        None, ge=1, le=99,
+        description="run the service under SCHED_FIFO at this priority (needs root or CAP_SYS_NICE); "
+                    "for the control loop's processes on the robot")
     zenoh: ZenohConfig = Field(default_factory=ZenohConfig)
     admittance: AdmittanceConfig = Field(default_factory=AdmittanceConfig)
     sensor_bridge: SensorBridgeConfig = Field(default_factory=SensorBridgeConfig)

@@ -10,6 +10,7 @@ runs inside a Zenoh callback, and a slow handler only backs up its own input.
 from __future__ import annotations
 
 import logging
+import os
 import signal
 import statistics
 import threading
@@ -328,8 +329,20 @@ class Service:
                 self.session.close()
         self.log.info("%s stopped", self.name)
 
+    def _set_priority(self) -> None:
+        """Before any thread starts, so that every thread (Zenoh's included) inherits it."""
+        prio = self.cfg.realtime_priority
+        if prio is None:
+            return
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+            self.log.info("running under SCHED_FIFO priority %d", prio)
+        except (PermissionError, OSError) as exc:
+            self.log.warning("cannot run under SCHED_FIFO priority %d (%s); normal scheduling", prio, exc)
+
     def run(self) -> int:
         """Start, wait for SIGINT/SIGTERM, shut down. Returns the exit code."""
+        self._set_priority()
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: self.stop.set())
         self.start()

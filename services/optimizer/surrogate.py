@@ -87,16 +87,19 @@ def _violation(a: np.ndarray, lo: np.ndarray, hi: np.ndarray, z: np.ndarray, h: 
     return max(worst, float(np.max(-z[len(z) - h:], initial=0.0)))
 
 
-def _solve_osqp(phi, prefs, lam_n, a, lo, hi) -> np.ndarray | None:
+def _solve_osqp(phi, prefs, lam_n, a, lo, hi, tol: float = 1e-9) -> np.ndarray | None:
     n, h = phi.shape[1], len(prefs)
-    p = sp.block_diag([lam_n * sp.eye(n), sp.csc_matrix((h, h))], format="csc")
+    # Small dense blocks: building them dense and converting once is far
+    # cheaper than scipy's sparse stacking (this runs hundreds of times in
+    # a cross-validation).
+    p = sp.csc_matrix(np.diag(np.concatenate([np.full(n, lam_n), np.zeros(h)])))
     q = np.concatenate([np.zeros(n), np.ones(h)])
-    a_all = sp.vstack([sp.csc_matrix(a), sp.hstack([sp.csc_matrix((h, n)), sp.eye(h)])], format="csc")
+    a_all = sp.csc_matrix(np.vstack([a, np.hstack([np.zeros((h, n)), np.eye(h)])]))
     l_all = np.concatenate([lo, np.zeros(h)])
     u_all = np.concatenate([hi, np.full(h, np.inf)])
-    solver = osqp.OSQP()
-    solver.setup(p, q, a_all, l_all, u_all, verbose=False, eps_abs=1e-9, eps_rel=1e-9,
-                 max_iter=20_000, polishing=True, adaptive_rho=True)
+    solver = osqp.OSQP(algebra="builtin")  # naming the backend skips its discovery on every call
+    solver.setup(p, q, a_all, l_all, u_all, verbose=False, eps_abs=tol, eps_rel=tol,
+                 max_iter=20_000 if tol < 1e-6 else 4_000, polishing=tol < 1e-6, adaptive_rho=True)
     res = solver.solve(raise_error=False)  # a failed solve is our cue for HiGHS
     if res.x is None or res.info.status not in ("solved", "solved inaccurate"):
         return None
@@ -128,16 +131,18 @@ class Fit:
     solver: str  # "osqp" or "highs"
 
 
-def fit_surrogate(phi: np.ndarray, prefs: list[Preference], sigma: float, lam: float) -> Fit:
-    """beta of eq. 11 for the RBF matrix phi (samples x samples)."""
+def fit_surrogate(phi: np.ndarray, prefs: list[Preference], sigma: float, lam: float, rough: bool = False) -> Fit:
+    """beta of eq. 11 for the RBF matrix phi (samples x samples). ``rough``
+    (for cross-validation, which only counts orderings) solves to 1e-6
+    without polishing and takes OSQP's answer unless it failed outright."""
     n = phi.shape[1]
     if not prefs:
         return Fit(np.zeros(n), np.zeros(0), "none")
     lam_n = lam * sigma  # the normalised problem's regularisation (sigma = 1)
     a, lo, hi = _constraints(phi, prefs)
-    z = _solve_osqp(phi, prefs, lam_n, a, lo, hi)
+    z = _solve_osqp(phi, prefs, lam_n, a, lo, hi, tol=1e-6 if rough else 1e-9)
     solver = "osqp"
-    if z is None or _violation(a, lo, hi, z, len(prefs)) > CHECK_TOL:
+    if z is None or (not rough and _violation(a, lo, hi, z, len(prefs)) > CHECK_TOL):
         z = _solve_highs(phi, prefs, lam_n, a, lo, hi)
         solver = "highs"
     return Fit(sigma * z[:n], sigma * np.maximum(z[n:], 0.0), solver)
@@ -177,7 +182,7 @@ def loo_success(x: np.ndarray, prefs: list[Preference], best: int, gamma: float,
         tested = [p for p in prefs if drop in (p.i, p.j)]
         if not tested:
             continue
-        fit = fit_surrogate(phi_all[np.ix_(keep, keep)], kept, sigma, lam)
+        fit = fit_surrogate(phi_all[np.ix_(keep, keep)], kept, sigma, lam, rough=True)
         values = phi_all[:, keep] @ fit.beta
         ok += sum(satisfied(values, tested, sigma))
         total += len(tested)
