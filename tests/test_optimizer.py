@@ -81,7 +81,7 @@ def test_comparable_answers_bound_the_difference():
 
 
 def test_highs_fallback_when_osqp_answer_is_wrong(monkeypatch):
-    def broken(phi, prefs, lam_n, a, lo, hi):
+    def broken(phi, prefs, lam_n, a, lo, hi, tol=1e-9):
         return np.zeros(a.shape[1])  # violates every strict preference
     monkeypatch.setattr(surrogate_mod, "_solve_osqp", broken)
     x = np.array([[0.1, 0.2], [0.8, 0.3], [0.5, 0.9]])
