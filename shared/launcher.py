@@ -81,6 +81,13 @@ def with_zenoh(cfg: WanderConfig, **zenoh) -> WanderConfig:
     return cfg.model_copy(update={"zenoh": cfg.zenoh.model_copy(update=zenoh)}, deep=True)
 
 
+# Services that ``wander up`` restarts after a crash: they are off the control
+# loop and resume from disk (session logs, recordings). The control loop's
+# services are not restarted behind the operator's back: their crash stops
+# the robot and is reported.
+RESTARTED = ("optimizer", "recorder", "simulated_subject")
+MAX_RESTARTS = 5
+
 # What ``wander up --profile`` starts, mirroring docker-compose.yml's profiles.
 PROFILES: dict[str, tuple[str, ...]] = {
     "sim": ("base_bridge", "admittance", "sensor_bridge", "optimizer", "recorder"),
@@ -176,12 +183,21 @@ def up(cfg: WanderConfig, args) -> int:
     tuning = _start_tuning(stack, args, stop) if args.tune else None
     started = time.monotonic()
     reported: set[str] = set()
+    restarts: dict[str, int] = {}
     try:
         while not stop.wait(0.2):
             if tuning is not None and not tuning.is_alive():
                 break
-            for name, p in stack.procs.items():
-                if p.poll() is not None and name not in reported:
+            for name, p in list(stack.procs.items()):
+                if p.poll() is None:
+                    continue
+                if name in RESTARTED and restarts.get(name, 0) < MAX_RESTARTS:
+                    # Off the control loop and resumable from disk: bring it back.
+                    restarts[name] = restarts.get(name, 0) + 1
+                    print(f"\n!!! {name} exited with code {p.returncode}; restarting it "
+                          f"({restarts[name]} of {MAX_RESTARTS}) !!!\n", file=sys.stderr, flush=True)
+                    stack.restart(name)
+                elif name not in reported:
                     reported.add(name)
                     print(f"\n!!! {name} exited with code {p.returncode}. The others hold safety: "
                           f"the controller and the base stop motion on silence. !!!\n", file=sys.stderr, flush=True)

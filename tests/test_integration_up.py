@@ -90,6 +90,15 @@ def test_up_reports_a_crash_and_ctrl_c_stops_everything_within_2_s(up_process, c
         time.sleep(0.1)
     assert "!!! sensor_bridge exited with code -9" in open(out.name).read()
     assert p.poll() is None  # the launcher carries on; the watchdogs hold safety
+    # the optimizer is off the control loop and resumes from disk: it is restarted
+    os.kill(pids["optimizer"], signal.SIGKILL)
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and "optimizer" not in (_alive(session) if "restarting" in
+                                                              open(out.name).read() else set()):
+        time.sleep(0.2)
+    assert "optimizer exited with code -9; restarting it" in open(out.name).read()
+    assert "optimizer" in _alive(session)
+    pids.update({n: int(pid) for n, pid in re.findall(r"^\s+(\w+)\s+pid (\d+)", open(out.name).read(), re.M)})
     t0 = time.monotonic()
     p.send_signal(signal.SIGINT)
     p.wait(timeout=5)
