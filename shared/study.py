@@ -39,7 +39,6 @@ from wander.optimizer.population import TABLE_II
 from wander.optimizer.preference_optimizer import PreferenceOptimizer
 from wander.recorder.mcap_log import McapLog
 from wander.recorder.reading import file_metrics
-from wander.sensor_bridge.paths import WalkingPath, load_path_spec
 
 CONDITIONS = {"LT1": (10.0, 120.0), "LT2": (33.0, 72.6)}  # Section IV-A
 ORDERS = list(itertools.permutations(["LT1", "LT2", "PBO"]))

@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from wander.messages import Diagnostics, EStop, Odometry, SafetyState, VelocityCommand
+from wander.messages import Diagnostics, Odometry, SafetyState, VelocityCommand
 from wander.session import request
 
 pytestmark = pytest.mark.integration

@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import math
-import os
 import signal
 import time
 
-import numpy as np
 import pytest
 
 from wander.errors import RequestRejected

@@ -15,7 +15,7 @@ from wander.errors import RequestRejected
 from wander.keys import Keys
 from wander.launcher import free_port, spawn_service, stop_processes, wait_for_port, with_zenoh
 from wander.messages import AdmittanceParams, EStop, EStopRelease, ParamsRequest, SafetyState
-from wander.session import CONTROL, Unreachable, open_session, request, wait_alive
+from wander.session import Unreachable, open_session, request, wait_alive
 
 pytestmark = pytest.mark.integration
 

@@ -1,6 +1,5 @@
 """Message models, configuration validation and the command line."""
 
-import json
 import os
 import subprocess
 import sys

@@ -1,6 +1,5 @@
 """ATI Net F/T RDT: byte layouts, calibration, loss detection, and the driver against the simulated device."""
 
-import struct
 import time
 
 import numpy as np

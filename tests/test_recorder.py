@@ -3,7 +3,6 @@
 import json
 import time
 
-import pytest
 from mcap.reader import make_reader
 
 from wander import messages as m

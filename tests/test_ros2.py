@@ -1,6 +1,5 @@
 """ROS 2 CDR through rosbags, byte fixtures, key mappings and the rmw_zenoh attachment."""
 
-import math
 import struct
 
 import pytest

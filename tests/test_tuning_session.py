@@ -1,6 +1,5 @@
 """Tuning sessions: the event log, replay, idempotent answers, undo, profiles."""
 
-import json
 
 import numpy as np
 import pytest

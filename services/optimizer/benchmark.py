@@ -13,7 +13,6 @@ import contextlib
 import importlib.util
 import io
 import math
-import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor

@@ -12,7 +12,6 @@ rest) and r resume (release); f finish (after the last comparison); q quit
 
 from __future__ import annotations
 
-import os
 import select
 import sys
 import termios
@@ -20,7 +19,7 @@ import time
 import tty
 import uuid
 from pathlib import Path
-from typing import Callable, Iterable, Iterator
+from typing import Callable, Iterator
 
 from wander.errors import RequestRejected
 from wander.messages import (

@@ -25,7 +25,6 @@ linear program (L1 regularisation) by HiGHS, which is exact at vertices.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np

@@ -49,7 +49,7 @@ def trials(rec: dict) -> list[tuple[str, float, float]]:
         elif ev["kind"] == "condition_stop" and cond in open_at:
             out.append((cond, open_at.pop(cond), ev["stamp"]))
     if not out:
-        w, o = rec["wrench"], rec["odom"]
+        o = rec["odom"]
         if len(o):
             out.append((rec["meta"].get("condition", "") or "all", float(o[0, 0]), float(o[-1, 0])))
     return out
