@@ -14,7 +14,7 @@ import numpy as np
 from wander.admittance.pipeline import AdmittancePipeline
 from wander.base_bridge.base_model import OmniBase
 from wander.config import WanderConfig
-from wander.messages import Vector3, Wrench
+from wander.messages import Wrench
 from wander.sensor_bridge.ft_sensor import FTSensorModel
 from wander.sensor_bridge.paths import WalkingPath, load_path_spec
 from wander.sensor_bridge.person import SimulatedPerson
@@ -65,13 +65,7 @@ class ClosedLoop:
         self.k += 1
         planar = self.person.step(self.t, self.dt, self.seen_pose, self.seen_vel)
         reading, saturated = self.sensor.measure(planar, self.seen_pose[2])
-        w = Wrench(
-            stamp=EPOCH + self.t,
-            seq=self.k,
-            force=Vector3(x=reading[0], y=reading[1], z=reading[2]),
-            torque=Vector3(x=reading[3], y=reading[4], z=reading[5]),
-            saturated=saturated,
-        )
+        w = Wrench.of(EPOCH + self.t, self.k, reading, saturated=saturated)
         self.last_wrench = w
         cmd = self.pipeline.on_wrench(w, rx=self.t, wall=EPOCH + self.t)
         self.cmd = np.array([cmd.vx, cmd.vy, cmd.wz])
@@ -84,12 +78,7 @@ class ClosedLoop:
 
     def odometry(self):
         """The base's state as the base bridge would publish it now."""
-        from wander.messages import Odometry
-
-        x, y, yaw = self.base.pose
-        vx, vy, wz = self.base.vel
-        ax, ay, al = self.base.acc
-        return Odometry(stamp=EPOCH + self.t, seq=self.k, x=x, y=y, yaw=yaw, vx=vx, vy=vy, wz=wz, ax=ax, ay=ay, alpha=al)
+        return self.base.odometry(EPOCH + self.t, self.k)
 
     def run(self, seconds: float, trace_every: int = 1) -> dict[str, np.ndarray]:
         tr = Trace()

@@ -54,6 +54,12 @@ class Wrench(Message):
     saturated: bool = Field(False, description="an axis reached the sensor's range")
     status: int = Field(0, ge=0, description="device status word; non-zero is a fault")
 
+    @classmethod
+    def of(cls, stamp: float, seq: int, values, **fields) -> "Wrench":
+        """From a 6-vector (Fx, Fy, Fz, Tx, Ty, Tz), as the drivers produce it."""
+        fx, fy, fz, tx, ty, tz = (float(v) for v in values)
+        return cls(stamp=stamp, seq=seq, force=Vector3(x=fx, y=fy, z=fz), torque=Vector3(x=tx, y=ty, z=tz), **fields)
+
 
 class VelocityCommand(Message):
     """A base velocity in the robot's body frame."""

@@ -38,6 +38,13 @@ def setup_logging(level: str) -> None:
     )
 
 
+def _first_error(exc: ValidationError) -> tuple[str | None, str]:
+    """(the dotted field, "field: message") of a validation error's first problem."""
+    first = exc.errors()[0]
+    where = ".".join(str(p) for p in first["loc"]) or None
+    return where, f"{where}: {first['msg']}" if where else first["msg"]
+
+
 class Counters:
     def __init__(self) -> None:
         self._lock = threading.Lock()
@@ -178,9 +185,7 @@ class Service:
                     handler(msg)
                     self.counters.add("accepted", label)
                 except ValidationError as exc:
-                    first = exc.errors()[0]
-                    where = ".".join(str(p) for p in first["loc"])
-                    self.counters.reject(label, "invalid", f"{where}: {first['msg']}")
+                    self.counters.reject(label, "invalid", _first_error(exc)[1])
                 except InputRejected as exc:
                     self.counters.reject(label, exc.kind, exc.reason)
                 except Exception as exc:  # a bug must not kill the input thread
@@ -217,9 +222,7 @@ class Service:
                     self.counters.reject(label, "invalid", exc.reason)
                     query.reply_err(Rejection(reason=exc.reason, field=exc.field).to_bytes())
                 except ValidationError as exc:
-                    first = exc.errors()[0]
-                    where = ".".join(str(p) for p in first["loc"]) or None
-                    reason = f"{where}: {first['msg']}" if where else first["msg"]
+                    where, reason = _first_error(exc)
                     self.counters.reject(label, "invalid", reason)
                     query.reply_err(Rejection(reason=f"invalid request: {reason}", field=where).to_bytes())
                 except Exception as exc:

@@ -47,6 +47,13 @@ class OmniBase:
         self.acc = dv / dt
         self.vel = new_vel
 
+    def odometry(self, stamp: float, seq: int):
+        """Its state as the base bridge publishes it."""
+        from wander.messages import Odometry
+
+        (x, y, yaw), (vx, vy, wz), (ax, ay, al) = self.pose, self.vel, self.acc
+        return Odometry(stamp=stamp, seq=seq, x=x, y=y, yaw=yaw, vx=vx, vy=vy, wz=wz, ax=ax, ay=ay, alpha=al)
+
     def world_velocity(self) -> np.ndarray:
         cy, sy = math.cos(self.pose[2]), math.sin(self.pose[2])
         vx, vy, wz = self.vel

@@ -107,11 +107,7 @@ class BaseBridgeNode(Service):
         target, _mode = self._target(dt)
         self.base.step(target, dt)
         self.seq += 1
-        x, y, yaw = self.base.pose
-        vx, vy, wz = self.base.vel
-        ax, ay, al = self.base.acc
-        self.odom_pub.put(Odometry(stamp=time.time(), seq=self.seq, x=x, y=y, yaw=yaw,
-                                   vx=vx, vy=vy, wz=wz, ax=ax, ay=ay, alpha=al))
+        self.odom_pub.put(self.base.odometry(time.time(), self.seq))
 
     # ----- a ROS 2 base ----------------------------------------------------------------
     def _setup_ros2(self) -> None:

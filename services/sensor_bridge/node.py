@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from wander.errors import InputRejected
-from wander.messages import Odometry, Vector3, Wrench
+from wander.messages import Odometry, Wrench
 from wander.runtime import Service
 from wander.sensor_bridge.ft_sensor import FTSensorModel
 from wander.sensor_bridge.paths import WalkingPath, load_path_spec
@@ -86,14 +86,7 @@ class SensorBridgeNode(Service):
         self.seq += 1
         # Stamped as it leaves: a real sensor's sample is stamped on arrival,
         # not before the driver has finished decoding it.
-        self.wrench_pub.put(Wrench(
-            stamp=time.time(),
-            seq=self.seq,
-            frame=sb.frame,
-            force=Vector3(x=reading[0], y=reading[1], z=reading[2]),
-            torque=Vector3(x=reading[3], y=reading[4], z=reading[5]),
-            saturated=saturated,
-        ))
+        self.wrench_pub.put(Wrench.of(time.time(), self.seq, reading, frame=sb.frame, saturated=saturated))
 
     # ----- the real sensor ------------------------------------------------------------
     def _setup_netft(self) -> None:
@@ -121,10 +114,8 @@ class SensorBridgeNode(Service):
                 mean = np.mean([w for _, w in self._block], axis=0)
                 self._block = []
                 self.seq += 1
-                self.wrench_pub.put(Wrench(
-                    stamp=time.time(), seq=self.seq, frame=self.cfg.sensor_bridge.frame,
-                    force=Vector3(x=mean[0], y=mean[1], z=mean[2]), torque=Vector3(x=mean[3], y=mean[4], z=mean[5]),
-                    saturated=bool(np.any(np.abs(mean) >= self._range)), status=status))
+                self.wrench_pub.put(Wrench.of(time.time(), self.seq, mean, frame=self.cfg.sensor_bridge.frame,
+                                              saturated=bool(np.any(np.abs(mean) >= self._range)), status=status))
 
     def teardown(self) -> None:
         if getattr(self, "driver", None) is not None:
