@@ -21,7 +21,8 @@ def test_person_pushes_and_the_ros2_base_follows(mapping, make_stack, make_bus):
     bus.wait_for(lambda: odom[-1].msg.x > 0.9 and all(abs(h.msg.vx) < 1e-3 for h in odom[-50:]), 15.0,
                  "the ROS 2 base to come to rest")
     assert odom[-1].msg.x == pytest.approx(1.0, abs=0.06)
-    d = bus.wait_for(lambda: diags and diags[-1].msg, 3.0, "the fake base's diagnostics").values
-    assert d["twists"] > 500
+    # the newest diagnostics (1 Hz) after the walk, not whichever came first
+    d = bus.wait_for(lambda: diags and diags[-1].msg.values["twists"] > 500 and diags[-1].msg, 3.0,
+                     "the fake base to have received > 500 Twists").values
     if mapping == "rmw_zenoh":
         assert d["attachments_ok"] == d["twists"]
