@@ -55,14 +55,20 @@ class Counters:
         self.accepted: dict[str, int] = defaultdict(int)
         self.last_rejection = ""
 
-    def add(self, table: str, label: str) -> None:
+    def add(self, table: str, label: str, settled: bool = False) -> None:
+        """``settled``: also count the sample as received, under the same lock,
+        so a snapshot never sees a sample received but not yet settled."""
         with self._lock:
             getattr(self, table)[label] += 1
+            if settled:
+                self.received[label] += 1
 
-    def reject(self, label: str, kind: str, reason: str) -> None:
+    def reject(self, label: str, kind: str, reason: str, settled: bool = False) -> None:
         table = "dropped_stale" if kind == "stale" else "dropped_invalid"
         with self._lock:
             getattr(self, table)[label] += 1
+            if settled:
+                self.received[label] += 1
             self.last_rejection = f"{label}: {reason}"[:300]
 
     def snapshot(self) -> dict:
@@ -179,17 +185,16 @@ class Service:
                     sample = channel.recv()
                 except Exception:  # channel closed: the subscriber was undeclared
                     return
-                self.counters.add("received", label)
                 try:
                     msg = parse(sample)
                     handler(msg)
-                    self.counters.add("accepted", label)
+                    self.counters.add("accepted", label, settled=True)
                 except ValidationError as exc:
-                    self.counters.reject(label, "invalid", _first_error(exc)[1])
+                    self.counters.reject(label, "invalid", _first_error(exc)[1], settled=True)
                 except InputRejected as exc:
-                    self.counters.reject(label, exc.kind, exc.reason)
+                    self.counters.reject(label, exc.kind, exc.reason, settled=True)
                 except Exception as exc:  # a bug must not kill the input thread
-                    self.counters.reject(label, "invalid", f"handler error: {exc!r}")
+                    self.counters.reject(label, "invalid", f"handler error: {exc!r}", settled=True)
                     self.log.exception("handler for %s failed", label)
 
         self._thread(drain, label)
