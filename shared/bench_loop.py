@@ -20,7 +20,7 @@ import numpy as np
 
 from wander.config import WanderConfig
 from wander.keys import Keys
-from wander.launcher import free_port, spawn_service, stop_processes, wait_for_port, with_zenoh
+from wander.launcher import free_port, robot_tuned, spawn_service, stop_processes, wait_for_port, with_zenoh
 from wander.messages import Diagnostics
 from wander.session import open_session, wait_alive
 
@@ -31,7 +31,11 @@ def _progress(done: int, total: int, width: int = 40) -> None:
     print(f"\r[{bar:<{width}}] {100 * frac:5.1f}% {done}/{total} samples", end="", file=sys.stderr, flush=True)
 
 
-def bench_loop(cfg: WanderConfig, seconds: float, rate_hz: float, progress: bool = True) -> dict:
+def bench_loop(cfg: WanderConfig, seconds: float, rate_hz: float, progress: bool = True,
+               robot_tuning: bool = True) -> dict:
+    """``robot_tuning``: the robot profile's real-time settings (launcher.robot_tuned)."""
+    if robot_tuning:
+        cfg = robot_tuned(cfg)
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     total = int(round(seconds * rate_hz))
@@ -102,4 +106,6 @@ def bench_loop(cfg: WanderConfig, seconds: float, rate_hz: float, progress: bool
         "received": len(by_seq),
         "lost": max(sent - len(by_seq), 0),
         "step_us_median": round(float(adm.values.get("step_us_median", float("nan"))), 2) if adm else None,
+        "realtime_priority": cfg.realtime_priority,
+        "cpu_wakeup_latency_us": cfg.cpu_wakeup_latency_us,
     }

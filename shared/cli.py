@@ -170,7 +170,8 @@ def cmd_bench(args) -> int:
     from wander.bench_loop import bench_loop
 
     cfg = config_from_args(args)
-    result = bench_loop(cfg, seconds=args.seconds, rate_hz=args.rate, progress=not args.json)
+    result = bench_loop(cfg, seconds=args.seconds, rate_hz=args.rate, progress=not args.json,
+                        robot_tuning=not args.no_robot_tuning)
     if args.json:
         print(json.dumps(result))
     else:
@@ -505,6 +506,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--seconds", type=float, default=30.0)
     b.add_argument("--rate", type=float, default=1000.0, help="sensor rate in Hz")
     b.add_argument("--json", action="store_true", help="print one JSON object")
+    b.add_argument("--no-robot-tuning", action="store_true",
+                   help="leave scheduling and idle states as configured (default: the robot profile's "
+                        "SCHED_FIFO priority 10 and polling idle cores, where the configuration names none)")
     add_common(b)
     b.set_defaults(fn=cmd_bench)
 

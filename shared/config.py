@@ -78,8 +78,13 @@ class WanderConfig(Section):
     diagnostics_period_s: float = Field(1.0, ge=0.1, le=60.0)
     realtime_priority: int | None = Field(
         None, ge=1, le=99,
-        description="run the service under SCHED_FIFO at this priority (needs root or CAP_SYS_NICE); "
-                    "for the control loop's processes on the robot")
+        description="run the control loop's services (sensor bridge, admittance, base bridge) under "
+                    "SCHED_FIFO at this priority (needs root or CAP_SYS_NICE); the robot profile uses 10")
+    cpu_wakeup_latency_us: int | None = Field(
+        None, ge=0, le=10_000,
+        description="while a control-loop service runs, ask Linux (PM QoS, /dev/cpu_dma_latency) to keep idle "
+                    "cores in states that wake within this many microseconds; 0 keeps them polling. Costs "
+                    "power; for the robot's computer (needs root); the robot profile uses 0")
     zenoh: ZenohConfig = Field(default_factory=ZenohConfig)
     admittance: AdmittanceConfig = Field(default_factory=AdmittanceConfig)
     sensor_bridge: SensorBridgeConfig = Field(default_factory=SensorBridgeConfig)

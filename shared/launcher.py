@@ -88,6 +88,24 @@ def with_zenoh(cfg: WanderConfig, **zenoh) -> WanderConfig:
 RESTARTED = ("optimizer", "recorder", "simulated_subject")
 MAX_RESTARTS = 5
 
+# The control loop's SCHED_FIFO priority on the robot: above every ordinary
+# process, well below the kernel's own real-time threads (priority 50 and up).
+ROBOT_RT_PRIORITY = 10
+
+
+def robot_tuned(cfg: WanderConfig) -> WanderConfig:
+    """The robot computer's real-time settings, where the configuration names
+    none: the control loop's processes under SCHED_FIFO, and idle cores kept
+    polling (a halted core takes tens of microseconds to wake, on each hop).
+    ``wander up --profile robot`` and ``wander bench loop`` use it."""
+    update = {}
+    if cfg.realtime_priority is None:
+        update["realtime_priority"] = ROBOT_RT_PRIORITY
+    if cfg.cpu_wakeup_latency_us is None:
+        update["cpu_wakeup_latency_us"] = 0
+    return cfg.model_copy(update=update, deep=True)
+
+
 # What ``wander up --profile`` starts, mirroring docker-compose.yml's profiles.
 PROFILES: dict[str, tuple[str, ...]] = {
     "sim": ("base_bridge", "admittance", "sensor_bridge", "optimizer", "recorder"),
@@ -162,7 +180,10 @@ def up(cfg: WanderConfig, args) -> int:
             cfg.log_level = "warning"  # the console's progress, not every service's chatter
     if args.path:
         cfg.sensor_bridge.person.path = args.path
-    router_listen = f"tcp/0.0.0.0:{args.port}" if args.profile == "robot" else None
+    router_listen = None
+    if args.profile == "robot":
+        router_listen = f"tcp/0.0.0.0:{args.port}"
+        cfg = robot_tuned(cfg)
     stack = LocalStack(cfg, args.port, services, router_listen=router_listen, remote=remote)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):

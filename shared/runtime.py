@@ -133,6 +133,7 @@ class Service:
     outputs and loops) and may override ``teardown()`` and ``values()``."""
 
     name = "service"
+    control_loop = False  # on the wrench -> command -> base path (cpu_wakeup_latency_us)
 
     def __init__(self, cfg: WanderConfig):
         self.cfg = cfg
@@ -166,14 +167,16 @@ class Service:
         key: str,
         label: str,
         model: type[Message] | Callable,
-        handler: Callable[[Message], None],
+        handler: Callable[..., None],
         capacity: int = 4096,
+        with_receipt: bool = False,
     ) -> None:
         """Parse every sample on ``key`` as ``model`` (a message model, or a
         function of the Zenoh sample for foreign encodings) and pass it to
         ``handler`` on a thread of its own. A sample that fails to parse, or
         that the handler refuses with InputRejected, is counted and dropped;
-        no exception escapes."""
+        no exception escapes. ``with_receipt``: the handler also gets the wall
+        time at which the sample left the channel, before it was parsed."""
         parse = (lambda s: model.from_bytes(s.payload.to_bytes())) if isinstance(model, type) else model
         sub = self.session.declare_subscriber(key, zenoh.handlers.FifoChannel(capacity))
         self._entities.append(sub)
@@ -185,9 +188,13 @@ class Service:
                     sample = channel.recv()
                 except Exception:  # channel closed: the subscriber was undeclared
                     return
+                received_at = time.time()
                 try:
                     msg = parse(sample)
-                    handler(msg)
+                    if with_receipt:
+                        handler(msg, received_at)
+                    else:
+                        handler(msg)
                     self.counters.add("accepted", label, settled=True)
                 except ValidationError as exc:
                     self.counters.reject(label, "invalid", _first_error(exc)[1], settled=True)
@@ -340,7 +347,7 @@ class Service:
     def _set_priority(self) -> None:
         """Before any thread starts, so that every thread (Zenoh's included) inherits it."""
         prio = self.cfg.realtime_priority
-        if prio is None:
+        if prio is None or not self.control_loop:
             return
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
@@ -348,9 +355,23 @@ class Service:
         except (PermissionError, OSError) as exc:
             self.log.warning("cannot run under SCHED_FIFO priority %d (%s); normal scheduling", prio, exc)
 
+    def _hold_wakeup_latency(self) -> None:
+        """The Linux PM QoS request holds while the file stays open: until this process exits."""
+        us = self.cfg.cpu_wakeup_latency_us
+        if us is None or not self.control_loop:
+            return
+        try:
+            fd = os.open("/dev/cpu_dma_latency", os.O_WRONLY)
+            os.write(fd, us.to_bytes(4, "little", signed=True))
+            self._pm_qos_fd = fd
+            self.log.info("idle cores held to a %d us wake-up latency", us)
+        except OSError as exc:
+            self.log.warning("cannot hold the CPU wake-up latency at %d us (%s); default idle states", us, exc)
+
     def run(self) -> int:
         """Start, wait for SIGINT/SIGTERM, shut down. Returns the exit code."""
         self._set_priority()
+        self._hold_wakeup_latency()
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: self.stop.set())
         self.start()

@@ -41,7 +41,7 @@ def test_lowpass_is_exact_first_order():
 def test_deadband_zeroes_small_inputs_and_does_not_chatter():
     dt = 1e-3
     db = DeadBand(force_n=1.0, torque_nm=0.1, hysteresis=0.25, release_s=0.02)
-    assert not db(np.array([0.9, 0.0, 0.0]), dt).any()
+    assert not any(db(np.array([0.9, 0.0, 0.0]), dt))
     assert db(np.array([1.1, 0.0, 0.0]), dt)[0] == 1.1
     # sensor noise right at the threshold: it switches on once and stays on
     rng = np.random.default_rng(0)

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -41,6 +42,13 @@ class Gains:
     @property
     def damping(self) -> np.ndarray:
         return np.array([self.D, self.D, self.Dz])
+
+    @cached_property
+    def scalars(self) -> tuple[float, float, float, float, float, float, float]:
+        """(a, b, c, sqrt a, sqrt b, sqrt(M D), sqrt(Jz Dz)) for zoh_step, computed once per parameter set."""
+        a, b = self.D / self.M, self.Dz / self.Jz
+        return (a, b, 1.0 - self.eta, math.sqrt(a), math.sqrt(b),
+                math.sqrt(self.M * self.D), math.sqrt(self.Jz * self.Dz))
 
 
 def direction_projection(t_ext: np.ndarray) -> np.ndarray:
@@ -63,7 +71,12 @@ def _decay_and_gain(lam: float, dt: float) -> tuple[float, float]:
     return math.exp(-lam * dt), -math.expm1(-lam * dt) / lam
 
 
-def zoh_step(gains: Gains, v: np.ndarray, t_ext: np.ndarray, dt: float) -> np.ndarray:
+def zoh_step(gains: Gains, v, t_ext, dt: float) -> np.ndarray:
+    """zoh_step_scalars as an array."""
+    return np.array(zoh_step_scalars(gains, v, t_ext, dt))
+
+
+def zoh_step_scalars(gains: Gains, v, t_ext, dt: float) -> tuple[float, float, float]:
     """Advance the velocity by dt under eq. 6 with T_ext held constant.
 
     Closed form of the decomposition above, in scalar arithmetic (this runs
@@ -74,10 +87,8 @@ def zoh_step(gains: Gains, v: np.ndarray, t_ext: np.ndarray, dt: float) -> np.nd
     block coupling the along-push and yaw axes, diagonalized by a rotation.
     """
     if dt <= 0.0:
-        return np.array(v, dtype=float)
-    a, b, c = gains.D / gains.M, gains.Dz / gains.Jz, 1.0 - gains.eta
-    g_xy, g_z = math.sqrt(a), math.sqrt(b)
-    w_xy, w_z = math.sqrt(gains.M * gains.D), math.sqrt(gains.Jz * gains.Dz)
+        return float(v[0]), float(v[1]), float(v[2])
+    a, b, c, g_xy, g_z, w_xy, w_z = gains.scalars
     tx, ty, tz = float(t_ext[0]), float(t_ext[1]), float(t_ext[2])
     # state and input in the symmetric coordinates u = W v, h = G T
     u1, u2, u3 = w_xy * float(v[0]), w_xy * float(v[1]), w_z * float(v[2])
@@ -108,7 +119,7 @@ def zoh_step(gains: Gains, v: np.ndarray, t_ext: np.ndarray, dt: float) -> np.nd
     x1, x2 = d1 * x1 + g1 * k1, d2 * x2 + g2 * k2
     u_par, u3 = ct * x1 - st * x2, st * x1 + ct * x2
     u1, u2 = e1 * u_par - e2 * u_perp, e2 * u_par + e1 * u_perp
-    return np.array([u1 / w_xy, u2 / w_xy, u3 / w_z])
+    return u1 / w_xy, u2 / w_xy, u3 / w_z
 
 
 def steady_velocity(gains: Gains, t_ext: np.ndarray) -> np.ndarray:

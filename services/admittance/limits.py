@@ -27,7 +27,7 @@ def _clip(x: float, limit: float) -> float:
     return limit if x > limit else -limit if x < -limit else x
 
 
-def limit_command(lim: MotionLimits, v_prev: np.ndarray, v_des: np.ndarray, dt: float) -> np.ndarray:
+def limit_command(lim: MotionLimits, v_prev, v_des, dt: float) -> np.ndarray:
     """The command closest to v_des reachable from v_prev within the limits
     (scalar arithmetic: this runs at 1 kHz)."""
     px, py, pw = float(v_prev[0]), float(v_prev[1]), float(v_prev[2])
@@ -39,7 +39,7 @@ def limit_command(lim: MotionLimits, v_prev: np.ndarray, v_des: np.ndarray, dt: 
 
 def decelerate(lim: MotionLimits, v: np.ndarray, dt: float) -> np.ndarray:
     """One step of a stop at the deceleration limits."""
-    return limit_command(lim, v, np.zeros(3), dt)
+    return limit_command(lim, v, (0.0, 0.0, 0.0), dt)
 
 
 def within_limits(lim: MotionLimits, v: np.ndarray, tol: float = 1e-9) -> bool:

@@ -30,6 +30,7 @@ SAFETY_REPEAT_S = 1.0
 
 class AdmittanceNode(Service):
     name = "admittance"
+    control_loop = True
 
     def setup(self) -> None:
         k = self.keys

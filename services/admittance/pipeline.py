@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from wander.admittance.config import AdmittanceConfig
-from wander.admittance.law import Gains, zoh_step
+from wander.admittance.law import Gains, zoh_step_scalars
 from wander.admittance.limits import decelerate, limit_command
 from wander.admittance.supervisor import Supervisor
 from wander.admittance.wrench_filter import WrenchFilter
@@ -46,7 +46,6 @@ class AdmittancePipeline:
         self.last_idle_pub_rx = -math.inf
         self.seq = 0
         self.allowed = False
-        self.last_t_ext = np.zeros(3)
         self.tare_outcome: tuple[bool, str, np.ndarray, int] | None = None
         if cfg.tare_on_start:
             self.filter.tare.start(cfg.tare_samples)
@@ -54,17 +53,20 @@ class AdmittancePipeline:
             self.filter.tare.done = True
 
     # ----- inputs -------------------------------------------------------------
-    def validate(self, w: Wrench, wall: float) -> np.ndarray:
-        values = (w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z)
-        over = [abs(x) > r for x, r in zip(values, self._range)]
-        if any(over):
-            axes = ",".join(n for n, o in zip(("Fx", "Fy", "Fz", "Tx", "Ty", "Tz"), over) if o)
-            raise InputRejected("invalid", f"wrench beyond the sensor range on {axes}")
+    def validate(self, w: Wrench, wall: float) -> tuple[float, ...]:
+        """The six values, or InputRejected (range, future stamp, stale stamp)."""
+        f, t = w.force, w.torque
+        values = (f.x, f.y, f.z, t.x, t.y, t.z)
+        for x, r in zip(values, self._range):
+            if abs(x) > r:
+                axes = ",".join(n for n, v, r in zip(("Fx", "Fy", "Fz", "Tx", "Ty", "Tz"), values, self._range)
+                                if abs(v) > r)
+                raise InputRejected("invalid", f"wrench beyond the sensor range on {axes}")
         if w.stamp > wall + self.cfg.max_clock_skew_s:
             raise InputRejected("invalid", f"wrench stamp {w.stamp - wall:.3f} s in the future")
         if self.last_stamp is not None and w.stamp <= self.last_stamp:
             raise InputRejected("stale", "wrench stamp not after the last one")
-        return np.array(values)
+        return values
 
     def on_wrench(self, w: Wrench, rx: float, wall: float) -> VelocityCommand:
         raw = self.validate(w, wall)
@@ -82,7 +84,6 @@ class AdmittancePipeline:
             sup.clear_fault("sensor_status", wall)
         self._feed_tare(raw)
         t_ext = self.filter(raw, dt)
-        self.last_t_ext = t_ext
         self._advance(t_ext, dt)
         return self._command(wall, w.seq, w.stamp)
 
@@ -97,14 +98,14 @@ class AdmittancePipeline:
         self.supervisor.raise_fault(
             "wrench_timeout", f"no valid wrench for more than {self.cfg.wrench_timeout_ms:g} ms", wall
         )
-        self._advance(np.zeros(3), dt)
+        self._advance((0.0, 0.0, 0.0), dt)
         if not self.v.any() and rx - self.last_idle_pub_rx < IDLE_REPEAT_S:
             return None
         self.last_idle_pub_rx = rx
         return self._command(wall, None, None)
 
     # ----- the law under supervision -----------------------------------------
-    def _advance(self, t_ext: np.ndarray, dt: float) -> None:
+    def _advance(self, t_ext: tuple[float, float, float], dt: float) -> None:
         tare = self.filter.tare
         self.allowed = self.supervisor.motion_allowed(
             ready=tare.done and not tare.pending, at_rest=self.filter.deadband.at_rest
@@ -114,7 +115,7 @@ class AdmittancePipeline:
         elif self.allowed:
             # The limited command is the law's state (no wind-up), so a
             # limit releasing never makes the command jump.
-            self.v = limit_command(self.cfg.limits, self.v, zoh_step(self.gains, self.v, t_ext, dt), dt)
+            self.v = limit_command(self.cfg.limits, self.v, zoh_step_scalars(self.gains, self.v, t_ext, dt), dt)
         else:
             self.v = decelerate(self.cfg.limits, self.v, dt)
 
@@ -136,7 +137,7 @@ class AdmittancePipeline:
         self.tare_outcome = None
         self.filter.tare.start(samples)
 
-    def _feed_tare(self, raw: np.ndarray) -> None:
+    def _feed_tare(self, raw: tuple[float, ...]) -> None:
         tare = self.filter.tare
         block = tare.feed(raw)
         if block is None:

@@ -23,18 +23,38 @@ def rotation_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
 
 class SensorToBase:
     """Expresses a wrench measured at the sensor in the base frame, about the
-    base origin: F_b = R F_s, tau_b = R tau_s + p x F_b."""
+    base origin: F_b = R F_s, tau_b = R tau_s + p x F_b.
+
+    Written out in scalars: at 1 kHz, numpy's per-call overhead on 3-vectors
+    costs more than the arithmetic."""
 
     def __init__(self, mount: SensorMount):
         self.rotation = rotation_rpy(*np.radians(mount.rpy_deg))
         self.lever_arm = np.asarray(mount.lever_arm_m, dtype=float)
+        self._r = tuple(float(x) for x in self.rotation.ravel())
+        self._p = tuple(float(x) for x in self.lever_arm)
 
-    def __call__(self, force: np.ndarray, torque: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        f_b = self.rotation @ force
-        r = self.lever_arm
-        # r x F_b, written out: np.cross costs tens of microseconds per call
-        moment = np.array([r[1] * f_b[2] - r[2] * f_b[1], r[2] * f_b[0] - r[0] * f_b[2], r[0] * f_b[1] - r[1] * f_b[0]])
-        return f_b, self.rotation @ torque + moment
+    def _force(self, fx: float, fy: float, fz: float) -> tuple[float, float, float]:
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = self._r
+        return (r00 * fx + r01 * fy + r02 * fz, r10 * fx + r11 * fy + r12 * fz, r20 * fx + r21 * fy + r22 * fz)
+
+    def __call__(self, force, torque) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = self._r
+        px, py, pz = self._p
+        bx, by, bz = self._force(float(force[0]), float(force[1]), float(force[2]))
+        tx, ty, tz = float(torque[0]), float(torque[1]), float(torque[2])
+        return (bx, by, bz), (
+            r00 * tx + r01 * ty + r02 * tz + py * bz - pz * by,
+            r10 * tx + r11 * ty + r12 * tz + pz * bx - px * bz,
+            r20 * tx + r21 * ty + r22 * tz + px * by - py * bx,
+        )
+
+    def planar(self, fx: float, fy: float, fz: float, tx: float, ty: float, tz: float) -> tuple[float, float, float]:
+        """Only what eq. 1 uses, [Fx, Fy, tau_z] in the base frame."""
+        r20, r21, r22 = self._r[6:]
+        px, py, _ = self._p
+        bx, by, _ = self._force(fx, fy, fz)
+        return bx, by, r20 * tx + r21 * ty + r22 * tz + px * by - py * bx
 
 
 class Tare:
@@ -80,14 +100,14 @@ class LowPass:
         self.cutoff_hz = cutoff_hz
         self.state: np.ndarray | None = None
 
-    def __call__(self, x: np.ndarray, dt: float) -> np.ndarray:
+    def __call__(self, x, dt: float):
         if self.cutoff_hz is None:
             return x
         if self.state is None:
-            self.state = x.copy()
+            self.state = tuple(float(v) for v in x)
         else:
             alpha = -math.expm1(-2.0 * math.pi * self.cutoff_hz * dt)
-            self.state = self.state + alpha * (x - self.state)
+            self.state = tuple(y + alpha * (float(v) - y) for y, v in zip(self.state, x))
         return self.state
 
 
@@ -117,13 +137,13 @@ class DeadBand:
             self._below[i] = 0.0
         return self.active[i]
 
-    def __call__(self, t: np.ndarray, dt: float) -> np.ndarray:
-        out = t.copy()
-        if not self._update(0, float(np.hypot(t[0], t[1])), dt):
-            out[:2] = 0.0
-        if not self._update(1, abs(float(t[2])), dt):
-            out[2] = 0.0
-        return out
+    def __call__(self, t, dt: float) -> tuple[float, float, float]:
+        fx, fy, tz = float(t[0]), float(t[1]), float(t[2])
+        if not self._update(0, math.hypot(fx, fy), dt):
+            fx = fy = 0.0
+        if not self._update(1, abs(tz), dt):
+            tz = 0.0
+        return fx, fy, tz
 
     @property
     def at_rest(self) -> bool:
@@ -139,8 +159,9 @@ class WrenchFilter:
         self.lowpass = LowPass(cfg.lowpass_hz)
         self.deadband = DeadBand(cfg.force_deadband_n, cfg.torque_deadband_nm, cfg.deadband_hysteresis)
 
-    def __call__(self, raw: np.ndarray, dt: float) -> np.ndarray:
-        tared = raw - self.tare.bias
-        f_b, tau_b = self.transform(tared[:3], tared[3:])
-        t_ext = np.array([f_b[0], f_b[1], tau_b[2]])
+    def __call__(self, raw, dt: float) -> tuple[float, float, float]:
+        """``raw``: the six sensor values (Fx, Fy, Fz, Tx, Ty, Tz)."""
+        b0, b1, b2, b3, b4, b5 = self.tare.bias.tolist()
+        fx, fy, fz, tx, ty, tz = raw
+        t_ext = self.transform.planar(fx - b0, fy - b1, fz - b2, tx - b3, ty - b4, tz - b5)
         return self.deadband(self.lowpass(t_ext, dt), dt)

@@ -31,6 +31,7 @@ def ramp_to_zero(v: np.ndarray, step_xy: float, step_w: float) -> np.ndarray:
 
 class BaseBridgeNode(Service):
     name = "base_bridge"
+    control_loop = True
 
     def setup(self) -> None:
         bb = self.cfg.base_bridge
@@ -47,15 +48,14 @@ class BaseBridgeNode(Service):
         self.latencies: list[tuple[int, float]] = []
         self.odom_pub = self.publisher(self.keys.odom, "odom", STATE)
         self.fault_pub = self.publisher(self.keys.fault, "fault", STATE)
-        self.subscribe(self.keys.cmd_vel, "cmd_vel", VelocityCommand, self.on_cmd)
+        self.subscribe(self.keys.cmd_vel, "cmd_vel", VelocityCommand, self.on_cmd, with_receipt=True)
         self.subscribe(self.keys.estop, "estop", EStop, self.on_estop)
         if bb.driver == "ros2":
             self._setup_ros2()
             return
         self.every(1.0 / bb.rate_hz, self.step, "base")
 
-    def on_cmd(self, cmd: VelocityCommand) -> None:
-        rx_wall = time.time()
+    def on_cmd(self, cmd: VelocityCommand, rx_wall: float) -> None:
         m = self.cfg.base_bridge.model
         with self.lock:
             if np.hypot(cmd.vx, cmd.vy) > m.v_xy_max or abs(cmd.wz) > m.w_max:
