@@ -6,6 +6,10 @@
 #   lab    the lab workstation: optimizer and recorder, reaching the robot through its router
 #          (WANDER_ROBOT_ROUTER=tcp/<robot>:7447); the consoles run with `wander tune`, `wander record`...
 # Real or mock drivers: WANDER_SENSOR_DRIVER (mock | netft), WANDER_BASE_DRIVER (mock | ros2).
+# On the robot, the loop's real-time tuning (README "Real-time tuning on the robot", which
+# `wander up --profile robot` applies by itself): WANDER_REALTIME_PRIORITY=10 and
+# WANDER_CPU_WAKEUP_LATENCY_US=0 on the three loop services; each is granted SYS_NICE and the
+# PM QoS device below (unused unless those are set).
 # Checked statically by tests/test_deployment.py (no Docker engine in CI).
 x-wander: &wander
   image: wander:latest
@@ -33,6 +37,8 @@ services:
     <<: *wander
     command: ["wander", "run", "base_bridge"]
     profiles: [sim, robot]
+    cap_add: [SYS_NICE]
+    devices: ["/dev/cpu_dma_latency:/dev/cpu_dma_latency"]
     depends_on: [router]
     environment:
       <<: *wander-env
@@ -42,12 +48,16 @@ services:
     <<: *wander
     command: ["wander", "run", "admittance"]
     profiles: [sim, robot]
+    cap_add: [SYS_NICE]
+    devices: ["/dev/cpu_dma_latency:/dev/cpu_dma_latency"]
     depends_on: [router]
 
   sensor_bridge:
     <<: *wander
     command: ["wander", "run", "sensor_bridge"]
     profiles: [sim, robot]
+    cap_add: [SYS_NICE]
+    devices: ["/dev/cpu_dma_latency:/dev/cpu_dma_latency"]
     depends_on: [router]
     environment:
       <<: *wander-env

@@ -7,7 +7,9 @@ while recording the 1 kHz stack.
    seq gap, none missing).
 2. CPU share: the recorder with the 1 kHz stack (router, bridges,
    controller), its user + system time over a window from /proc, as a
-   fraction of one core.
+   fraction of one core; with the stack under the robot profile's real-time
+   tuning (as on the robot: idle cores polling, so each of the ~2,200
+   samples a second does not pay a halted core's wake-up) and without it.
 """
 
 from __future__ import annotations
@@ -22,7 +24,8 @@ import zenoh
 
 from wander.config import WanderConfig
 from wander.keys import Keys
-from wander.launcher import LocalStack, free_port, spawn_service, stop_processes, wait_for_port, with_zenoh
+from wander.launcher import (LocalStack, free_port, robot_tuned, spawn_service, stop_processes, wait_for_port,
+                             with_zenoh)
 from wander.messages import RecordStart, RecordStatus, Vector3, Wrench
 from wander.session import open_session, request, wait_alive
 
@@ -110,5 +113,12 @@ def _cpu_share(cfg: WanderConfig, seconds: float) -> float:
 
 def bench_recorder(cfg: WanderConfig, seconds: float = 10.0, progress: bool = True) -> dict:
     result = _throughput(cfg, 3.0, progress)
-    result["cpu_share_of_one_core_at_1khz"] = round(_cpu_share(cfg, seconds), 4)
+    tuned = robot_tuned(cfg)
+    result["cpu_share_of_one_core_at_1khz"] = round(_cpu_share(tuned, seconds), 4)
+    result["cpu_share_untuned"] = round(_cpu_share(cfg, seconds), 4)
+    result["tuning"] = {"realtime_priority": tuned.realtime_priority,
+                        "cpu_wakeup_latency_us": tuned.cpu_wakeup_latency_us}
+    if progress:
+        print(f"  CPU share at 1 kHz: {result['cpu_share_of_one_core_at_1khz']:.3f} of a core with the robot's "
+              f"tuning, {result['cpu_share_untuned']:.3f} without", file=sys.stderr)
     return result
