@@ -134,6 +134,9 @@ class Service:
 
     name = "service"
     control_loop = False  # on the wrench -> command -> base path (cpu_wakeup_latency_us)
+    # Zenoh's runtime for this process (the ZENOH_RUNTIME variable, unless it is
+    # set already); None keeps Zenoh's defaults.
+    zenoh_runtime: str | None = None
 
     def __init__(self, cfg: WanderConfig):
         self.cfg = cfg
@@ -295,6 +298,8 @@ class Service:
     def _open_session(self) -> bool:
         """Open the session. A client (the lab side) waits for its router,
         retrying, since Zenoh clients give up at once; False if stopped first."""
+        if self.zenoh_runtime:
+            os.environ.setdefault("ZENOH_RUNTIME", self.zenoh_runtime)  # read once, at the first session
         warned = False
         while True:
             try:

@@ -42,6 +42,15 @@ def test_start_mark_stop_records_the_live_stack(make_stack, make_bus, tmp_path):
     assert events[0]["kind"] == "condition_start"
     wrench_seq = [json.loads(msg.data)["seq"] for t, msg in records if t == bus.keys.wrench]
     assert wrench_seq == list(range(wrench_seq[0], wrench_seq[0] + len(wrench_seq)))  # none dropped
+    # The recorder runs Zenoh with one receive thread: its subscriptions never block.
+    assert _zenoh_rx_threads(stack.procs["recorder"].pid) == 1
+
+
+def _zenoh_rx_threads(pid: int) -> int:
+    from pathlib import Path
+
+    names = [(t / "comm").read_text().strip() for t in Path(f"/proc/{pid}/task").iterdir()]
+    return sum(1 for n in names if n.startswith("rx-"))
 
 
 def test_recorder_killed_while_recording_is_recovered_up_to_its_last_flush(make_stack, make_bus, tmp_path):

@@ -11,6 +11,7 @@ unfinished.
 from __future__ import annotations
 
 import json
+import re
 import threading
 import time
 from importlib.metadata import PackageNotFoundError, version
@@ -26,6 +27,7 @@ from wander.session import Unreachable, request
 
 
 POLL_S = 0.02
+_SEQ = re.compile(rb'"seq":(\d+)')
 
 
 def software_version() -> str:
@@ -37,6 +39,10 @@ def software_version() -> str:
 
 class RecorderNode(Service):
     name = "recorder"
+    # One receive thread: no subscription here ever blocks (ring channels), and
+    # Zenoh's default two hand ~2,200 samples a second back and forth, which
+    # cost half as much again (0.09 against 0.06 of a core, measured).
+    zenoh_runtime = "(rx: (worker_threads: 1))"
 
     def setup(self) -> None:
         rc = self.cfg.recorder
@@ -135,17 +141,11 @@ class RecorderNode(Service):
                                     doc.get("stamp"))
 
     def _count_gaps(self, key: str, payload: bytes) -> None:
-        # seq is the first or second field of every stamped message; a cheap scan
-        i = payload.find(b'"seq":')
-        if i < 0:
+        # every stamped message has a top-level seq: a scan in C, not a parse
+        m = _SEQ.search(payload)
+        if m is None:
             return
-        j = i + 6
-        k = j
-        while k < len(payload) and payload[k:k + 1].isdigit():
-            k += 1
-        if k == j:
-            return
-        seq = int(payload[j:k])
+        seq = int(m.group(1))
         last = self.last_seq.get(key)
         if last is not None and seq > last + 1:
             self.dropped += seq - last - 1
