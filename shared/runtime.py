@@ -335,19 +335,29 @@ class Service:
 
     def shutdown(self) -> None:
         self.stop.set()
-        for ent in reversed(self._entities):
-            try:
-                ent.undeclare()
-            except Exception:
-                pass
+        # Inputs (and the liveliness token) first, outputs once every thread has
+        # finished: a sample being handled as the stop comes still publishes its
+        # result into a declared publisher.
+        outputs = [e for e in self._entities if isinstance(e, (Publisher, zenoh.Publisher))]
+        inputs = [e for e in self._entities if not isinstance(e, (Publisher, zenoh.Publisher))]
+        self._undeclare(inputs)
         for t in self._threads:
             t.join(JOIN_TIMEOUT_S)
+        self._undeclare(outputs)
         try:
             self.teardown()
         finally:
             if self.session is not None:
                 self.session.close()
         self.log.info("%s stopped", self.name)
+
+    @staticmethod
+    def _undeclare(entities: list) -> None:
+        for ent in reversed(entities):
+            try:
+                ent.undeclare()
+            except Exception:
+                pass
 
     def _set_priority(self) -> None:
         """Before any thread starts, so that every thread (Zenoh's included) inherits it."""

@@ -127,6 +127,10 @@ def make_stack(tmp_path):
         stack.output.close()
         for name, p in stack.procs.items():
             assert p.poll() is not None, f"{name} still running after stop"
+    for stack in made:
+        # No service may fail, at work or while it stops (a publish racing the shutdown was one).
+        log = open(stack.output.name).read()
+        assert "Traceback" not in log, f"a service raised; see {stack.output.name}:\n{log[-3000:]}"
 
 
 @pytest.fixture
