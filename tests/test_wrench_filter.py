@@ -66,3 +66,16 @@ def test_filter_chain_removes_bias_after_tare():
     wf.tare.bias = bias
     t_ext = wf(bias + np.array([10.0, 0, 0, 0, 0, 0]), 0.001)
     assert np.allclose(t_ext, [10.0, 0.0, 0.0])
+
+
+def test_planar_shortcut_agrees_with_the_full_transform_and_with_numpy():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        mount = SensorMount(rpy_deg=tuple(rng.uniform(-180, 180, 3)), lever_arm_m=tuple(rng.uniform(-0.5, 0.5, 3)))
+        tf = SensorToBase(mount)
+        f, tau = rng.normal(0, 50, 3), rng.normal(0, 5, 3)
+        f_b, tau_b = tf(f, tau)
+        # the definition, in numpy: F_b = R F, tau_b = R tau + p x F_b
+        assert np.allclose(f_b, tf.rotation @ f, atol=1e-9)
+        assert np.allclose(tau_b, tf.rotation @ tau + np.cross(tf.lever_arm, tf.rotation @ f), atol=1e-9)
+        assert np.allclose(tf.planar(*f, *tau), [f_b[0], f_b[1], tau_b[2]], atol=1e-12)
