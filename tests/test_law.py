@@ -18,8 +18,8 @@ def simulate(gains, t_ext, dt, n):
     v = np.zeros(3)
     out = []
     for _ in range(n):
-        v = zoh_step(gains, v, t_ext, dt)
-        out.append(v.copy())
+        v = np.array(zoh_step(gains, v, t_ext, dt))
+        out.append(v)
     return np.array(out)
 
 

@@ -71,12 +71,7 @@ def _decay_and_gain(lam: float, dt: float) -> tuple[float, float]:
     return math.exp(-lam * dt), -math.expm1(-lam * dt) / lam
 
 
-def zoh_step(gains: Gains, v, t_ext, dt: float) -> np.ndarray:
-    """zoh_step_scalars as an array."""
-    return np.array(zoh_step_scalars(gains, v, t_ext, dt))
-
-
-def zoh_step_scalars(gains: Gains, v, t_ext, dt: float) -> tuple[float, float, float]:
+def zoh_step(gains: Gains, v, t_ext, dt: float) -> tuple[float, float, float]:
     """Advance the velocity by dt under eq. 6 with T_ext held constant.
 
     Closed form of the decomposition above, in scalar arithmetic (this runs

@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from wander.admittance.config import AdmittanceConfig
-from wander.admittance.law import Gains, zoh_step_scalars
+from wander.admittance.law import Gains, zoh_step
 from wander.admittance.limits import decelerate, limit_command
 from wander.admittance.supervisor import Supervisor
 from wander.admittance.wrench_filter import WrenchFilter
@@ -115,7 +115,7 @@ class AdmittancePipeline:
         elif self.allowed:
             # The limited command is the law's state (no wind-up), so a
             # limit releasing never makes the command jump.
-            self.v = limit_command(self.cfg.limits, self.v, zoh_step_scalars(self.gains, self.v, t_ext, dt), dt)
+            self.v = limit_command(self.cfg.limits, self.v, zoh_step(self.gains, self.v, t_ext, dt), dt)
         else:
             self.v = decelerate(self.cfg.limits, self.v, dt)
 

@@ -98,7 +98,7 @@ class LowPass:
 
     def __init__(self, cutoff_hz: float | None):
         self.cutoff_hz = cutoff_hz
-        self.state: np.ndarray | None = None
+        self.state: tuple[float, ...] | None = None
 
     def __call__(self, x, dt: float):
         if self.cutoff_hz is None:

@@ -45,7 +45,6 @@ class SensorBridgeNode(Service):
         self.t_path = 0.0
         self.last_step: float | None = None
         self.streaming = not sb.wait_for_subscriber
-        self._last_stamp = time.time()
         self.subscribe(self.keys.odom, "odom", Odometry, self.on_odom)
         self.every(1.0 / sb.rate_hz, self.step, "sensor")
         self.log.info("simulated person: %.0f kg, %.2f m, path %r (%.1f s%s)",
@@ -86,11 +85,10 @@ class SensorBridgeNode(Service):
         planar = self.person.step(self.t_path, dt, pose, vel)
         reading, saturated = self.sensor.measure(planar, pose[2])
         self.seq += 1
-        w = Wrench.of(self._last_stamp, self.seq, reading, frame=sb.frame, saturated=saturated)
-        # Stamped as it leaves, once validated: the stamp is the publication
-        # time that the loop's latency is measured from.
-        self._last_stamp = time.time()
-        self.wrench_pub.put(w.model_copy(update={"stamp": self._last_stamp}))
+        w = Wrench.of(time.time(), self.seq, reading, frame=sb.frame, saturated=saturated)
+        # Stamped again as it leaves, once validated: the stamp is the
+        # publication time that the loop's latency is measured from.
+        self.wrench_pub.put(w.model_copy(update={"stamp": time.time()}))
 
     # ----- the real sensor ------------------------------------------------------------
     def _setup_netft(self) -> None:
