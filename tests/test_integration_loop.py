@@ -77,9 +77,13 @@ def test_kill_9_of_the_sensor_bridge_stops_the_command_and_the_base(make_stack, 
     print(f"\nsensor bridge killed at {v_kill:.3f} m/s: command zero after {1e3 * t_zero:.1f} ms "
           f"(budget 50 ms + ramp {1e3 * v_kill / A_MAX:.0f} ms)")
     assert t_zero <= budget + 0.030  # delivery jitter on a loaded 2-core machine
-    # the ramp was at the deceleration limit: commands after the kill never rise
-    after = [speed(h.msg) for h in cmds if h.rx > t_kill]
-    assert all(b <= a + 1e-12 for a, b in zip(after, after[1:]))
+    # the ramp was at the deceleration limit: from the last command computed
+    # from a wrench (one still in flight at the kill may arrive after it), the
+    # watchdog's commands never rise
+    last_from_wrench = next(h for h in reversed(cmds) if h.msg.wrench_seq is not None)
+    after = [speed(last_from_wrench.msg)] + [speed(h.msg) for h in cmds
+                                             if h.rx > last_from_wrench.rx and h.msg.wrench_seq is None]
+    assert len(after) > 1 and all(b <= a + 1e-12 for a, b in zip(after, after[1:]))
     bus.wait_for(lambda: all(math.hypot(h.msg.vx, h.msg.vy) < 1e-3 for h in odom[-20:]) and odom[-1].rx > zero.rx,
                  2.0, "the base to stop")
     st = request(bus.session, bus.keys.safety_get, None, SafetyState)
