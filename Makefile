@@ -23,4 +23,4 @@ bench: $(VENV)/.installed
 bench-pbo: $(VENV)/.installed
 	$(PY) -m pip install -q -e '.[bench]'
 	$(VENV)/bin/wander bench pbo --json > bench-pbo.json
-	$(PY) -c "import json; from wander.optimizer.benchmark import table; print(table(json.load(open('bench-pbo.json'))['summary']))"
+	$(PY) -c "import json; from wander.evaluation.bench.pbo import table; print(table(json.load(open('bench-pbo.json'))['summary']))"

@@ -13,9 +13,9 @@ import pytest
 import zenoh
 
 from wander.config import load_config
-from wander.launcher import LocalStack, free_port
-from wander.messages import Message
-from wander.session import open_session, wait_alive
+from wander.processes import LocalStack, free_port
+from wander.bus.messages import Message
+from wander.bus.session import open_session, wait_alive
 
 
 @dataclass
@@ -103,7 +103,7 @@ class Bus:
 
 
 def stack_keys(stack: LocalStack):
-    from wander.keys import Keys
+    from wander.bus.keys import Keys
 
     return Keys(stack.cfg.robot_id)
 

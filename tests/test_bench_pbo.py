@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from wander.optimizer.bench_problems import PROBLEMS, branin, reference_levels, six_hump_camel
-from wander.optimizer.benchmark import Oracle, bench_pbo, load_problems
+from wander.evaluation.bench.pbo_problems import PROBLEMS, branin, reference_levels, six_hump_camel
+from wander.evaluation.bench.pbo import Oracle, bench_pbo, load_problems
 
 
 def test_reference_levels_find_the_known_minima():

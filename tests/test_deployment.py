@@ -4,9 +4,9 @@ from pathlib import Path
 
 import yaml
 
-from wander.cli import build_parser
-from wander.keys import markdown_table
-from wander.services import SERVICES
+from wander.consoles.cli import build_parser
+from wander.bus.keys import markdown_table
+from wander.consoles.services import SERVICES
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -26,7 +26,7 @@ def test_compose_parses_and_every_command_exists_in_the_cli():
 
 
 def test_compose_profiles_mirror_wander_up():
-    from wander.launcher import PROFILES
+    from wander.processes import PROFILES
 
     services = yaml.safe_load((ROOT / "docker-compose.yml").read_text())["services"]
     for profile, names in PROFILES.items():

@@ -9,8 +9,8 @@ import time
 
 import pytest
 
-from wander.messages import Diagnostics, Odometry, SafetyState, VelocityCommand
-from wander.session import request
+from wander.bus.messages import Diagnostics, Odometry, SafetyState, VelocityCommand
+from wander.bus.session import request
 
 pytestmark = pytest.mark.integration
 

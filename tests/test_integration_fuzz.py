@@ -12,7 +12,7 @@ import time
 import pytest
 from pydantic import ValidationError
 
-from wander.messages import Diagnostics, EStop, Odometry, SessionState, VelocityCommand, Wrench
+from wander.bus.messages import Diagnostics, EStop, Odometry, SessionState, VelocityCommand, Wrench
 
 pytestmark = pytest.mark.integration
 

@@ -8,9 +8,9 @@ import time
 import pytest
 
 from wander.config import load_config
-from wander.keys import Keys
-from wander.launcher import free_port, spawn_service, stop_processes, wait_for_port, with_zenoh
-from wander.session import alive_services, open_session, wait_alive
+from wander.bus.keys import Keys
+from wander.processes import free_port, spawn_service, stop_processes, wait_for_port, with_zenoh
+from wander.bus.session import alive_services, open_session, wait_alive
 
 pytestmark = pytest.mark.integration
 

@@ -8,8 +8,8 @@ import time
 
 import pytest
 
-from wander.errors import RequestRejected
-from wander.messages import (
+from wander.bus.errors import RequestRejected
+from wander.bus.messages import (
     AdmittanceParams,
     EStop,
     EStopRelease,
@@ -21,7 +21,7 @@ from wander.messages import (
     TareRequest,
     VelocityCommand,
 )
-from wander.session import request
+from wander.bus.session import request
 
 pytestmark = pytest.mark.integration
 

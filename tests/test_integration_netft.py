@@ -12,8 +12,8 @@ import time
 
 import pytest
 
-from wander.messages import Odometry, SafetyState, VelocityCommand
-from wander.session import request
+from wander.bus.messages import Odometry, SafetyState, VelocityCommand
+from wander.bus.session import request
 
 pytestmark = pytest.mark.integration
 
@@ -31,7 +31,7 @@ def netft_device(tmp_path):
     def start(*args):
         udp, http = free_udp_port(), free_udp_port()
         log = open(tmp_path / "netft.log", "w")
-        p = subprocess.Popen([sys.executable, "-m", "wander.cli", "netft-sim", "--port", str(udp), "--http-port",
+        p = subprocess.Popen([sys.executable, "-m", "wander.consoles.cli", "netft-sim", "--port", str(udp), "--http-port",
                               str(http), *args], stdout=log, stderr=subprocess.STDOUT)
         procs.append((p, log))
         time.sleep(1.0)

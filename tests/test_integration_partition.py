@@ -16,7 +16,7 @@ import pytest
 from mcap.reader import make_reader
 
 from wander.config import load_config
-from wander.launcher import spawn_service, stop_processes, with_zenoh
+from wander.processes import spawn_service, stop_processes, with_zenoh
 
 pytestmark = [
     pytest.mark.integration,
@@ -74,7 +74,7 @@ def test_partition_during_a_tuning_session(netns, tmp_path):
         answers = ["B", "A", "B", "same", "B", "A", "B", "A", "B"]
         (tmp_path / "answers.txt").write_text("\n".join(answers) + "\n")
         env = dict(os.environ, WANDER_CONFIG_JSON=client.model_dump_json())
-        console = subprocess.Popen([*in_lab, sys.executable, "-m", "wander.cli", "tune", "--subject", "p1",
+        console = subprocess.Popen([*in_lab, sys.executable, "-m", "wander.consoles.cli", "tune", "--subject", "p1",
                                     "--mass", "70", "--max-evals", "10", "--answers", str(tmp_path / "answers.txt"),
                                     "--png", str(tmp_path / "s.png")], stdout=subprocess.PIPE,
                                    stderr=subprocess.STDOUT, text=True, env=env)

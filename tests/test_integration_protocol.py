@@ -25,7 +25,7 @@ def test_protocol_for_two_subjects_then_the_report(make_stack, make_bus, tmp_pat
     script.write_text(json.dumps({"trial_s": 1.5, "tlx": tlx}))
     env = dict(os.environ, WANDER_OPTIMIZER__DATA_DIR=str(data))
     for subject, mass in (("p01", 70), ("p02", 55)):
-        r = subprocess.run([sys.executable, "-m", "wander.cli", "protocol", "--subject", subject, "--mass", str(mass),
+        r = subprocess.run([sys.executable, "-m", "wander.consoles.cli", "protocol", "--subject", subject, "--mass", str(mass),
                             "--height", "1.7", "--pbo", "60", "80", "--script", str(script), "--connect", stack.endpoint],
                            capture_output=True, text=True, timeout=120, env=env)
         assert r.returncode == 0, r.stdout + r.stderr
@@ -37,7 +37,7 @@ def test_protocol_for_two_subjects_then_the_report(make_stack, make_bus, tmp_pat
     assert rec["conditions"]["PBO"]["params"]["M"] == 60.0 and rec["conditions"]["LT1"]["tlx"] == tlx["LT1"]
     assert all(os.path.exists(f) for c in rec["conditions"].values() for f in c["recordings"])
     out = tmp_path / "report"
-    r = subprocess.run([sys.executable, "-m", "wander.cli", "report", str(data / "protocol"), "--out", str(out)],
+    r = subprocess.run([sys.executable, "-m", "wander.consoles.cli", "report", str(data / "protocol"), "--out", str(out)],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
     report = (out / "report.md").read_text()

@@ -10,8 +10,8 @@ import time
 import pytest
 from mcap.reader import make_reader
 
-from wander.messages import Mark, RecordStart, RecordStatus
-from wander.session import request
+from wander.bus.messages import Mark, RecordStart, RecordStatus
+from wander.bus.session import request
 
 pytestmark = pytest.mark.integration
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from wander.messages import Diagnostics, Odometry
+from wander.bus.messages import Diagnostics, Odometry
 
 pytestmark = pytest.mark.integration
 

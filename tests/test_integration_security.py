@@ -9,13 +9,13 @@ import time
 import pytest
 import zenoh
 
-from wander.certs import make_certs
+from wander.consoles.certs import make_certs
 from wander.config import load_config
-from wander.errors import RequestRejected
-from wander.keys import Keys
-from wander.launcher import free_port, spawn_service, stop_processes, wait_for_port, with_zenoh
-from wander.messages import AdmittanceParams, EStop, EStopRelease, ParamsRequest, SafetyState
-from wander.session import Unreachable, open_session, request, wait_alive
+from wander.bus.errors import RequestRejected
+from wander.bus.keys import Keys
+from wander.processes import free_port, spawn_service, stop_processes, wait_for_port, with_zenoh
+from wander.bus.messages import AdmittanceParams, EStop, EStopRelease, ParamsRequest, SafetyState
+from wander.bus.session import Unreachable, open_session, request, wait_alive
 
 pytestmark = pytest.mark.integration
 

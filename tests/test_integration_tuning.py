@@ -11,10 +11,10 @@ import time
 
 import pytest
 
-from wander.errors import RequestRejected
-from wander.messages import Answer, EStop, ProfileList, SessionState
-from wander.optimizer.console import TuningConsole
-from wander.session import request
+from wander.bus.errors import RequestRejected
+from wander.bus.messages import Answer, EStop, ProfileList, SessionState
+from wander.consoles.tuning import TuningConsole
+from wander.bus.session import request
 
 pytestmark = pytest.mark.integration
 
@@ -87,7 +87,7 @@ def test_scripted_console_runs_a_whole_session(make_stack, make_bus, tmp_path, p
     answers.write_text("# one per comparison\nB\nA\nsame\nB\nA\n")
     png = tmp_path / "surrogate.png"
     env = dict(os.environ, WANDER_OPTIMIZER__TRIAL_S="0.6", WANDER_OPTIMIZER__SETTLE_S="0")
-    r = subprocess.run([sys.executable, "-m", "wander.cli", "tune", "--subject", "s09", "--mass", "58",
+    r = subprocess.run([sys.executable, "-m", "wander.consoles.cli", "tune", "--subject", "s09", "--mass", "58",
                         "--max-evals", "6", "--answers", str(answers), "--png", str(png), "--connect", stack.endpoint],
                        capture_output=True, text=True, timeout=120, env=env)
     assert r.returncode == 0, r.stdout + r.stderr

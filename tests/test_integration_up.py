@@ -12,9 +12,9 @@ import time
 import pytest
 
 from wander.config import ZenohConfig
-from wander.keys import Keys
-from wander.launcher import PROFILES, free_port
-from wander.session import alive_services, open_session
+from wander.bus.keys import Keys
+from wander.processes import PROFILES, free_port
+from wander.bus.session import alive_services, open_session
 
 pytestmark = pytest.mark.integration
 
@@ -26,7 +26,7 @@ def up_process(tmp_path):
     def start(*args):
         port = free_port()
         out = open(tmp_path / "up.log", "w+")
-        p = subprocess.Popen([sys.executable, "-m", "wander.cli", "up", "--port", str(port), *args],
+        p = subprocess.Popen([sys.executable, "-m", "wander.consoles.cli", "up", "--port", str(port), *args],
                              stdout=out, stderr=subprocess.STDOUT, start_new_session=True, cwd=tmp_path)
         procs.append((p, out))
         return p, out, port
@@ -111,7 +111,7 @@ def test_up_reports_a_crash_and_ctrl_c_stops_everything_within_2_s(up_process, c
 
 def test_robot_and_lab_profiles_meet_through_the_robot_router(up_process, console):
     robot, robot_out, port = up_process("--profile", "robot", "--quiet")
-    lab = subprocess.Popen([sys.executable, "-m", "wander.cli", "up", "--profile", "lab", "--connect",
+    lab = subprocess.Popen([sys.executable, "-m", "wander.consoles.cli", "up", "--profile", "lab", "--connect",
                             f"tcp/127.0.0.1:{port}"], stdout=open(robot_out.name + ".lab", "w"), stderr=subprocess.STDOUT,
                            start_new_session=True, cwd=os.path.dirname(robot_out.name))
     try:

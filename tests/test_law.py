@@ -1,4 +1,4 @@
-"""Paper eqs. 1-6 and their exact discretization."""
+"""Paper eqs. 1-5 and their exact discretization."""
 
 import itertools
 import math

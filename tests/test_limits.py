@@ -3,10 +3,10 @@
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from wander.admittance.config import AdmittanceConfig, MotionLimits
-from wander.admittance.limits import decelerate, limit_command
+from wander.config.admittance import AdmittanceConfig, MotionLimits
+from wander.motion import decelerate, limit_command
 from wander.admittance.pipeline import AdmittancePipeline
-from wander.messages import Vector3, Wrench
+from wander.bus.messages import Vector3, Wrench
 
 LIM = MotionLimits()
 finite = st.floats(min_value=-1e4, max_value=1e4, allow_nan=False)

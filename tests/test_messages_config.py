@@ -7,9 +7,9 @@ import sys
 import pytest
 from pydantic import ValidationError
 
-from wander.cli import build_parser
+from wander.consoles.cli import build_parser
 from wander.config import ConfigError, load_config
-from wander.messages import ALL_MESSAGES, Odometry, Vector3, VelocityCommand, Wrench
+from wander.bus.messages import ALL_MESSAGES, Odometry, Vector3, VelocityCommand, Wrench
 
 
 def test_round_trip_and_schema():
@@ -69,7 +69,7 @@ def test_a_bad_value_names_the_field_and_its_range():
 
 def test_bad_config_exits_non_zero_with_the_message():
     env = dict(os.environ, WANDER_ADMITTANCE__WRENCH_TIMEOUT_MS="0")
-    r = subprocess.run([sys.executable, "-m", "wander.cli", "run", "admittance"], env=env,
+    r = subprocess.run([sys.executable, "-m", "wander.consoles.cli", "run", "admittance"], env=env,
                        capture_output=True, text=True, timeout=30)
     assert r.returncode == 2
     assert "admittance.wrench_timeout_ms" in r.stderr and "2.0 <= value <= 1000.0" in r.stderr
@@ -87,7 +87,7 @@ def test_every_subcommand_has_help():
     commands = list(_subcommands(build_parser()))
     assert ("up",) in commands and ("run",) in commands and ("bench", "loop") in commands
     for cmd in commands:
-        r = subprocess.run([sys.executable, "-m", "wander.cli", *cmd, "--help"], capture_output=True, text=True, timeout=30)
+        r = subprocess.run([sys.executable, "-m", "wander.consoles.cli", *cmd, "--help"], capture_output=True, text=True, timeout=30)
         assert r.returncode == 0, (cmd, r.stderr)
         assert "usage: wander" in r.stdout
 

@@ -6,9 +6,9 @@ import time
 import numpy as np
 import pytest
 
-from wander import messages as m
-from wander.keys import Keys
-from wander.metrics import bias_from_rest, compute, jerk_magnitudes
+from wander.bus import messages as m
+from wander.bus.keys import Keys
+from wander.evaluation.metrics import bias_from_rest, compute, jerk_magnitudes
 from wander.recorder.mcap_log import McapLog
 from wander.recorder.reading import file_metrics
 

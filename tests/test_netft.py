@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from wander.sensor_bridge import netft
-from wander.sensor_bridge.config import NetFTConfig
-from wander.sensor_bridge.netft_driver import NetFTDriver, load_calibration
-from wander.sensor_bridge.netft_sim import FAULT_STATUS, SimulatedNetFT
+from wander.config.sensor_bridge import NetFTConfig
+from wander.sensor_bridge.drivers.netft import NetFTDriver, load_calibration
+from wander.evaluation.devices.netft_sim import FAULT_STATUS, SimulatedNetFT
 
 
 def test_request_bytes_are_exact():

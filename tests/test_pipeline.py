@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from wander.admittance.config import AdmittanceConfig
+from wander.config.admittance import AdmittanceConfig
 from wander.admittance.pipeline import AdmittancePipeline
-from wander.errors import InputRejected, RequestRejected
-from wander.messages import ParamsRequest, Vector3, Wrench
+from wander.bus.errors import InputRejected, RequestRejected
+from wander.bus.messages import ParamsRequest, Vector3, Wrench
 
 T0 = 1_700_000_000.0
 DT = 1e-3
@@ -62,7 +62,7 @@ def test_tare_refused_while_the_person_moves():
     d = Driver(tare_on_start=True, tare_samples=100)
     for i in range(100):
         d.pipe.on_wrench(d.wrench(fx=20 * math.sin(i / 5)), rx=d.t, wall=d.t)
-    ok, reason, _, _ = d.pipe.tare_outcome
+    ok, reason = d.pipe.tare_outcome.ok, d.pipe.tare_outcome.reason
     assert not ok and "not at rest" in reason
     assert not d.pipe.filter.tare.done
 

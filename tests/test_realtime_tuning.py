@@ -9,8 +9,8 @@ import struct
 import pytest
 
 from wander.config import WanderConfig
-from wander.launcher import ROBOT_RT_PRIORITY, robot_tuned
-from wander.runtime import Service
+from wander.processes import ROBOT_RT_PRIORITY, robot_tuned
+from wander.bus.runtime import Service
 
 PM_QOS = "/dev/cpu_dma_latency"
 

@@ -4,7 +4,7 @@ import struct
 
 import pytest
 
-from wander.base_bridge import ros2
+from wander.base_bridge.drivers import ros2_wire as ros2
 
 # A geometry_msgs/msg/Twist as a ROS 2 node emits it: the CDR little-endian
 # encapsulation header, then six float64 (linear xyz, angular xyz).

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from wander.base_bridge.base_model import OmniBase
-from wander.base_bridge.config import BaseModelConfig
-from wander.closed_loop import ClosedLoop
+from wander.config.base_bridge import BaseModelConfig
+from wander.evaluation.closed_loop import ClosedLoop
 from wander.config import load_config
-from wander.sensor_bridge.config import SensorModelConfig
+from wander.config.sensor_bridge import SensorModelConfig
 from wander.sensor_bridge.ft_sensor import FTSensorModel
 from wander.sensor_bridge.paths import WalkingPath, builtin_paths, load_path_spec, min_jerk
 

@@ -8,8 +8,8 @@ from scipy import stats
 
 from wander.config import load_config
 from wander.recorder.reading import file_metrics
-from wander.study import StudyConfig, run_study
-from wander.study_report import percent_change, wilcoxon_pairs
+from wander.evaluation.study import StudyConfig, run_study
+from wander.evaluation.report import percent_change, wilcoxon_pairs
 
 
 def test_statistics_agree_with_scipy_on_fixed_data():

@@ -4,8 +4,8 @@
 import numpy as np
 import pytest
 
-from wander.errors import RequestRejected
-from wander.messages import AdmittanceParams, Profile
+from wander.bus.errors import RequestRejected
+from wander.bus.messages import AdmittanceParams, Profile
 from wander.optimizer.profiles import ProfileStore
 from wander.optimizer.session import TuningSession, latest_open_session, read_events
 

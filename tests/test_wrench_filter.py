@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from wander.admittance.config import AdmittanceConfig, SensorMount
+from wander.config.admittance import AdmittanceConfig, SensorMount
 from wander.admittance.wrench_filter import DeadBand, LowPass, SensorToBase, Tare, WrenchFilter
 
 

@@ -1,8 +1,8 @@
-"""The direction-based variable admittance law, paper eqs. 1-6, discretized
-exactly (zero-order hold).
+"""The direction-based variable admittance law, paper eqs. 1-5 (equations numbered as in the paper's source, wander-paper.tex),
+discretized exactly (zero-order hold).
 
-    M_adm q'' + D* q' = T_ext                                   (eq. 6)
-    D* = [I - P + eta P] D_adm,  P = rho rho^T / (rho^T rho)    (eqs. 2-5)
+    M_adm q'' + D* q' = T_ext                                   (eq. 5)
+    D* = [I - P + eta P] D_adm,  P = rho rho^T / (rho^T rho)    (eqs. 2-4)
     rho = T_ext / |T_ext|
 
 with q' = (vx, vy, wz), M_adm = diag(M, M, Jz), D_adm = diag(D, D, Dz) and no
@@ -61,7 +61,7 @@ def direction_projection(t_ext: np.ndarray) -> np.ndarray:
 
 
 def variable_damping(gains: Gains, t_ext: np.ndarray) -> np.ndarray:
-    """D* of eq. 5."""
+    """D* of eq. 4."""
     shaping = np.eye(3) - (1.0 - gains.eta) * direction_projection(t_ext)
     return shaping @ np.diag(gains.damping)
 
@@ -72,7 +72,7 @@ def _decay_and_gain(lam: float, dt: float) -> tuple[float, float]:
 
 
 def zoh_step(gains: Gains, v, t_ext, dt: float) -> tuple[float, float, float]:
-    """Advance the velocity by dt under eq. 6 with T_ext held constant.
+    """Advance the velocity by dt under eq. 5 with T_ext held constant.
 
     Closed form of the decomposition above, in scalar arithmetic (this runs
     at 1 kHz): since M_x = M_y and D_x = D_y, Y = diag(a, a, b) - c (G rho)(G rho)^T

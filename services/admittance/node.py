@@ -11,9 +11,10 @@ import threading
 import time
 
 from wander.admittance.pipeline import AdmittancePipeline
-from wander.errors import RequestRejected
-from wander.messages import (
+from wander.bus.errors import RequestRejected
+from wander.bus.messages import (
     AdmittanceParams,
+    AdmittanceValues,
     EStop,
     EStopRelease,
     ParamsRequest,
@@ -22,8 +23,8 @@ from wander.messages import (
     TareRequest,
     Wrench,
 )
-from wander.runtime import Service, Timing
-from wander.session import CONTROL, STATE
+from wander.bus.runtime import Service, Timing
+from wander.bus.session import CONTROL, STATE
 
 SAFETY_REPEAT_S = 1.0
 
@@ -49,11 +50,11 @@ class AdmittanceNode(Service):
 
         self.subscribe(k.wrench, "wrench", Wrench, self.on_wrench)
         self.subscribe(k.estop, "estop", EStop, self.on_estop)
-        self.serve(k.params_set, "params_set", self.on_params_set)
-        self.serve(k.params_get, "params_get", lambda _p: self.pipeline.params)
-        self.serve(k.safety_get, "safety_get", lambda _p: self._safety_now())
-        self.serve(k.estop_release, "estop_release", self.on_estop_release)
-        self.serve(k.tare, "tare", self.on_tare)
+        self.serve(k.params_set, "params_set", self.on_params_set, ParamsRequest)
+        self.serve(k.params_get, "params_get", lambda: self.pipeline.params)
+        self.serve(k.safety_get, "safety_get", self._safety_now)
+        self.serve(k.estop_release, "estop_release", self.on_estop_release, EStopRelease)
+        self.serve(k.tare, "tare", self.on_tare, TareRequest)
         self.every(1.0 / self.cfg.admittance.watchdog_hz, self.on_tick, "watchdog")
         self.every(SAFETY_REPEAT_S, self._publish_safety, "safety")
         self.params_pub.put(self.pipeline.params)
@@ -84,10 +85,9 @@ class AdmittanceNode(Service):
             self._after_change()
         self.log.warning("E-STOP engaged by %s: %s", msg.source, msg.reason)
 
-    def on_estop_release(self, payload: bytes | None) -> SafetyState:
-        req = EStopRelease.from_bytes(payload) if payload else EStopRelease()
+    def on_estop_release(self, req: EStopRelease) -> SafetyState:
         with self.lock:
-            if not self.pipeline.supervisor.estop:
+            if not self.pipeline.estop_engaged:
                 raise RequestRejected("the e-stop is not engaged")
             self.pipeline.release_estop(time.time(), req.source, req.reason)
             self.estop_pub.put(EStop(stamp=time.time(), engaged=False, source=req.source, reason=req.reason))
@@ -96,32 +96,29 @@ class AdmittanceNode(Service):
         self.log.warning("e-stop released by %s: %s", req.source, req.reason)
         return state
 
-    def on_params_set(self, payload: bytes | None) -> AdmittanceParams:
-        if not payload:
-            raise RequestRejected("a ParamsRequest payload is required")
-        req = ParamsRequest.from_bytes(payload)
+    def on_params_set(self, req: ParamsRequest) -> AdmittanceParams:
         with self.lock:
             applied = self.pipeline.set_params(req)
             self.params_pub.put(applied)
         self.log.info("parameters applied: %s", applied.model_dump())
         return applied
 
-    def on_tare(self, payload: bytes | None) -> TareReply:
-        req = TareRequest.from_bytes(payload) if payload else TareRequest(samples=self.cfg.admittance.tare_samples)
+    def on_tare(self, req: TareRequest) -> TareReply:
+        samples = req.samples or self.cfg.admittance.tare_samples
         rate_guess_hz = 100.0  # a generous floor on the sensor rate, for the wait below
         with self.lock:
-            self.pipeline.start_tare(req.samples)
+            self.pipeline.start_tare(samples)
             done = self._tare_done.wait_for(
-                lambda: self.pipeline.tare_outcome is not None, timeout=req.samples / rate_guess_hz + 1.0
+                lambda: self.pipeline.tare_outcome is not None, timeout=samples / rate_guess_hz + 1.0
             )
             if not done:
-                self.pipeline.filter.tare.cancel()
+                self.pipeline.cancel_tare()
                 raise RequestRejected("tare timed out: no wrench samples arrived")
-            ok, reason, _bias, n = self.pipeline.tare_outcome
-            if not ok:
-                raise RequestRejected(f"tare refused: {reason}")
+            outcome = self.pipeline.tare_outcome
+            if not outcome.ok:
+                raise RequestRejected(f"tare refused: {outcome.reason}")
             force, torque = self.pipeline.tare_bias()
-        return TareReply(force=force, torque=torque, samples=n)
+        return TareReply(force=force, torque=torque, samples=outcome.samples)
 
     # ----- state publication ---------------------------------------------------------
     def _safety_now(self) -> SafetyState:
@@ -130,7 +127,7 @@ class AdmittanceNode(Service):
 
     def _after_change(self) -> None:
         """Publish fault events and the safety state when it changed (lock held)."""
-        for ev in self.pipeline.supervisor.drain_events():
+        for ev in self.pipeline.drain_events():
             self.fault_pub.put(ev)
             log = self.log.info if not ev.active else self.log.warning
             log("fault %s %s %s", ev.code, "raised" if ev.active else "cleared", ev.detail)
@@ -143,13 +140,8 @@ class AdmittanceNode(Service):
         with self.lock:
             self.safety_pub.put(self._safety_now())
 
-    def values(self) -> dict:
+    def values(self) -> AdmittanceValues:
         s = self.step_timing.summary()
         p = self.pipeline.params
-        return {
-            "step_us_median": s.work_us_median,
-            "step_us_max": s.work_us_max,
-            "M": p.M,
-            "D": p.D,
-            "state": self._last_state[0] if self._last_state else "waiting",
-        }
+        return AdmittanceValues(step_us_median=s.work_us_median, step_us_max=s.work_us_max, M=p.M, D=p.D,
+                                state=self._last_state[0] if self._last_state else "waiting")

@@ -10,32 +10,39 @@ in-process simulation and the tests all drive this same object.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
-from wander.admittance.config import AdmittanceConfig
+from wander.config.admittance import AdmittanceConfig
 from wander.admittance.law import Gains, zoh_step
-from wander.admittance.limits import decelerate, limit_command
+from wander.motion import decelerate, limit_command
 from wander.admittance.supervisor import Supervisor
 from wander.admittance.wrench_filter import WrenchFilter
-from wander.errors import InputRejected, RequestRejected
-from wander.messages import AdmittanceParams, ParamsRequest, SafetyState, Vector3, VelocityCommand, Wrench
+from wander.bus.errors import InputRejected, RejectKind, RequestRejected
+from wander.bus.messages import AdmittanceParams, FaultEvent, ParamsRequest, SafetyState, Vector3, VelocityCommand, Wrench
 
 # While stopped for silence, a zero command is still repeated this often, so
 # the base keeps hearing a live controller that wants it stopped.
 IDLE_REPEAT_S = 0.02
 
 
+@dataclass(frozen=True)
+class TareOutcome:
+    """How a tare ended: ``ok`` with the new bias, or refused with the reason
+    (the previous bias kept)."""
+
+    ok: bool
+    reason: str
+    bias: tuple[float, ...]
+    samples: int
+
+
 class AdmittancePipeline:
     def __init__(self, cfg: AdmittanceConfig, source: str = "admittance"):
         self.cfg = cfg
-        self.gains = Gains(
-            M=cfg.initial.M,
-            D=cfg.initial.D,
-            Jz=cfg.jz_ratio * cfg.initial.M,
-            Dz=cfg.dz_ratio * cfg.initial.D,
-            eta=cfg.eta,
-        )
+        jz, dz, eta = cfg.planned(cfg.initial.M, cfg.initial.D)
+        self.gains = Gains(M=cfg.initial.M, D=cfg.initial.D, Jz=jz, Dz=dz, eta=eta)
         self.filter = WrenchFilter(cfg)
         self._range = cfg.sensor_range.force_n + cfg.sensor_range.torque_nm
         self.supervisor = Supervisor(source)
@@ -46,7 +53,7 @@ class AdmittancePipeline:
         self.last_idle_pub_rx = -math.inf
         self.seq = 0
         self.allowed = False
-        self.tare_outcome: tuple[bool, str, np.ndarray, int] | None = None
+        self.tare_outcome: TareOutcome | None = None
         if cfg.tare_on_start:
             self.filter.tare.start(cfg.tare_samples)
         else:
@@ -61,11 +68,11 @@ class AdmittancePipeline:
             if abs(x) > r:
                 axes = ",".join(n for n, v, r in zip(("Fx", "Fy", "Fz", "Tx", "Ty", "Tz"), values, self._range)
                                 if abs(v) > r)
-                raise InputRejected("invalid", f"wrench beyond the sensor range on {axes}")
+                raise InputRejected(RejectKind.INVALID, f"wrench beyond the sensor range on {axes}")
         if w.stamp > wall + self.cfg.max_clock_skew_s:
-            raise InputRejected("invalid", f"wrench stamp {w.stamp - wall:.3f} s in the future")
+            raise InputRejected(RejectKind.INVALID, f"wrench stamp {w.stamp - wall:.3f} s in the future")
         if self.last_stamp is not None and w.stamp <= self.last_stamp:
-            raise InputRejected("stale", "wrench stamp not after the last one")
+            raise InputRejected(RejectKind.STALE, "wrench stamp not after the last one")
         return values
 
     def on_wrench(self, w: Wrench, rx: float, wall: float) -> VelocityCommand:
@@ -144,17 +151,20 @@ class AdmittancePipeline:
             return
         std = block.std(axis=0)
         if float(std[:3].max()) > self.cfg.tare_max_std_n:
-            self.tare_outcome = (
+            self.tare_outcome = TareOutcome(
                 False,
                 f"not at rest: force std-dev {std[:3].max():.2f} N > {self.cfg.tare_max_std_n:g} N; tare kept",
-                tare.bias,
+                tuple(tare.bias.tolist()),
                 len(block),
             )
             return
         tare.bias = block.mean(axis=0)
         tare.done = True
         self.supervisor.need_rest = True
-        self.tare_outcome = (True, "", tare.bias, len(block))
+        self.tare_outcome = TareOutcome(True, "", tuple(tare.bias.tolist()), len(block))
+
+    def cancel_tare(self) -> None:
+        self.filter.tare.cancel()
 
     def tare_bias(self) -> tuple[Vector3, Vector3]:
         b = self.filter.tare.bias
@@ -170,12 +180,13 @@ class AdmittancePipeline:
         """The full parameter set a request asks for, or RequestRejected
         naming every violation; nothing is applied here."""
         cfg = self.cfg
+        jz, dz, eta = cfg.planned(req.M, req.D)
         values = {
             "M": req.M,
             "D": req.D,
-            "Jz": req.Jz if req.Jz is not None else cfg.jz_ratio * req.M,
-            "Dz": req.Dz if req.Dz is not None else cfg.dz_ratio * req.D,
-            "eta": req.eta if req.eta is not None else cfg.eta,
+            "Jz": jz if req.Jz is None else req.Jz,
+            "Dz": dz if req.Dz is None else req.Dz,
+            "eta": eta if req.eta is None else req.eta,
         }
         problems, first = [], None
         for name, value in values.items():
@@ -203,6 +214,14 @@ class AdmittancePipeline:
 
     def release_estop(self, wall: float, who: str, reason: str) -> None:
         self.supervisor.release_estop(wall, who, reason)
+
+    @property
+    def estop_engaged(self) -> bool:
+        return self.supervisor.estop
+
+    def drain_events(self) -> list[FaultEvent]:
+        """Faults raised or cleared since the last call, in order."""
+        return self.supervisor.drain_events()
 
     def safety_key(self) -> tuple:
         """What the safety state depends on, cheaply (checked at 1 kHz)."""

@@ -9,7 +9,7 @@ robot from lurching into a push that was held while it was stopped.
 
 from __future__ import annotations
 
-from wander.messages import FaultEvent, SafetyState
+from wander.bus.messages import FaultEvent, SafetyState
 
 
 class Supervisor:

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from wander.admittance.config import AdmittanceConfig, SensorMount
+from wander.config.admittance import AdmittanceConfig, SensorMount
 
 
 def rotation_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:

@@ -12,7 +12,8 @@ import math
 
 import numpy as np
 
-from wander.base_bridge.config import BaseModelConfig
+from wander.bus.messages import Odometry
+from wander.config.base_bridge import BaseModelConfig
 
 
 def _clip_norm2(v: np.ndarray, limit: float) -> np.ndarray:
@@ -27,14 +28,14 @@ class OmniBase:
         self.vel = np.zeros(3)  # body frame (vx, vy, wz)
         self.acc = np.zeros(3)
 
-    def step(self, target: np.ndarray, dt: float, a_xy: float | None = None, alpha: float | None = None) -> None:
-        """Track ``target`` (body frame) for dt seconds. ``a_xy``/``alpha``
-        lower the acceleration limits (a watchdog ramp)."""
+    def step(self, target, dt: float) -> None:
+        """Track ``target`` (body frame) for dt seconds, within the base's
+        acceleration limits."""
         if dt <= 0:
             return
         c = self.cfg
-        a_xy = c.a_xy_max if a_xy is None else min(a_xy, c.a_xy_max)
-        alpha = c.alpha_max if alpha is None else min(alpha, c.alpha_max)
+        a_xy, alpha = c.a_xy_max, c.alpha_max
+        target = np.asarray(target, dtype=float)
         lagged = self.vel + (-math.expm1(-dt / c.lag_s)) * (target - self.vel)
         dv = lagged - self.vel
         dv[:2] = _clip_norm2(dv[:2], a_xy * dt)
@@ -47,10 +48,8 @@ class OmniBase:
         self.acc = dv / dt
         self.vel = new_vel
 
-    def odometry(self, stamp: float, seq: int):
+    def odometry(self, stamp: float, seq: int) -> Odometry:
         """Its state as the base bridge publishes it."""
-        from wander.messages import Odometry
-
         (x, y, yaw), (vx, vy, wz), (ax, ay, al) = self.pose, self.vel, self.acc
         return Odometry(stamp=stamp, seq=seq, x=x, y=y, yaw=yaw, vx=vx, vy=vy, wz=wz, ax=ax, ay=ay, alpha=al)
 

@@ -1,9 +1,9 @@
-"""Exploration (eq. 12), acquisition (eq. 13) and its minimisation by
-particle swarm optimisation (eq. 14), vectorised over the swarm.
+"""Exploration (eq. 10), acquisition (eq. 11) and its minimisation by
+particle swarm optimisation (eq. 12), vectorised over the swarm (equations numbered as in the paper's source, wander-paper.tex).
 
     z_N(x) = (1 - N/N_max) atan(sum_k w_k(x*) / sum_k w_k(x)) + N/N_max atan(1 / sum_k w_k(x))
-    w_k(x) = 1 / |x - x_k|^2,   z_N = 0 at the samples                      (eq. 12)
-    a_N(x) = f_hat(x) / dF - delta z_N(x)                                   (eq. 13)
+    w_k(x) = 1 / |x - x_k|^2,   z_N = 0 at the samples                      (eq. 10)
+    a_N(x) = f_hat(x) / dF - delta z_N(x)                                   (eq. 11)
 
 In sum_k w_k(x*) the term k = best (infinite) is left out, as the C-GLISp
 library does. Distances are in the unit box.
@@ -26,7 +26,7 @@ def sq_dist(x: np.ndarray, samples: np.ndarray) -> np.ndarray:
 
 
 def exploration(x: np.ndarray, samples: np.ndarray, best: int, n_max: int) -> np.ndarray:
-    """z_N at each row of x (eq. 12)."""
+    """z_N at each row of x (eq. 10)."""
     n = len(samples)
     d = sq_dist(x, samples)
     at_sample = np.any(d <= 1e-24, axis=1)
@@ -40,7 +40,7 @@ def exploration(x: np.ndarray, samples: np.ndarray, best: int, n_max: int) -> np
 
 
 class Acquisition:
-    """a_N of eq. 13 for fixed samples and surrogate; points closer than
+    """a_N of eq. 11 for fixed samples and surrogate; points closer than
     ``min_distance`` to a sample are excluded (+inf), so the minimiser can
     never return an already sampled point."""
 

@@ -15,8 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from wander.errors import RequestRejected
-from wander.messages import (
+from wander import params as paper
+from wander.bus.errors import ErrorCode, RequestRejected
+from wander.bus.messages import (
     AdmittanceParams,
     AnsweredComparison,
     Answer,
@@ -31,14 +32,8 @@ from wander.messages import (
 )
 from wander.optimizer.profiles import ProfileStore
 from wander.optimizer.session import TuningSession, latest_open_session
-from wander.runtime import Service
-from wander.session import STATE, Unreachable, request
-
-
-def _need(payload: bytes | None, what: str) -> bytes:
-    if not payload:
-        raise RequestRejected(f"a {what} payload is required")
-    return payload
+from wander.bus.runtime import Service
+from wander.bus.session import STATE, Unreachable, request
 
 
 class OptimizerNode(Service):
@@ -59,26 +54,27 @@ class OptimizerNode(Service):
                           self.tuning.start["subject"], self.tuning.iteration, self.tuning.max_comparisons)
         k = self.keys
         self.state_pub = self.publisher(k.session_state, "session_state", STATE)
-        self.serve(k.session_start, "session_start", self.on_start)
-        self.serve(k.session_status, "session_status", lambda _p: self._state())
-        self.serve(k.session_apply, "session_apply", self.on_apply)
-        self.serve(k.session_answer, "session_answer", self.on_answer)
+        self.serve(k.session_start, "session_start", self.on_start, SessionStart)
+        self.serve(k.session_status, "session_status", self._state)
+        self.serve(k.session_apply, "session_apply", self.on_apply, ApplySet)
+        self.serve(k.session_answer, "session_answer", self.on_answer, Answer)
         self.serve(k.session_undo, "session_undo", self.on_undo)
         self.serve(k.session_finish, "session_finish", self.on_finish)
         self.serve(k.session_surrogate, "session_surrogate", self.on_surrogate)
-        self.serve(k.profiles_list, "profiles_list", lambda _p: ProfileList(profiles=self.store.all()))
-        self.serve(k.profiles_apply, "profiles_apply", self.on_profile_apply)
+        self.serve(k.profiles_list, "profiles_list", lambda: ProfileList(profiles=self.store.all()))
+        self.serve(k.profiles_apply, "profiles_apply", self.on_profile_apply, ProfileRequest)
         self.state_pub.put(self._state())
 
     # ----- helpers ----------------------------------------------------------------------
+    def _tuned(self, point) -> dict[str, float]:
+        return {name: float(x) for name, x in zip(self.cfg.optimizer.variables, point)}
+
     def _params(self, point) -> AdmittanceParams:
-        """A point of the search space as a whole parameter set: variables not
-        optimised follow Table I's rule (Jz = 0.33 M, Dz = 0.33 D, eta = 0.7)."""
-        oc = self.cfg.optimizer
-        v = {name: float(x) for name, x in zip(oc.variables, point)}
-        m, d = v["M"], v["D"]
-        return AdmittanceParams(M=m, D=d, Jz=v.get("Jz", oc.jz_ratio * m), Dz=v.get("Dz", oc.dz_ratio * d),
-                                eta=v.get("eta", oc.eta))
+        """A point of the search space as a whole parameter set, for display
+        and profiles: variables not optimised follow Table I's rule."""
+        v = self._tuned(point)
+        jz, dz, eta = paper.planned(v["M"], v["D"])
+        return AdmittanceParams(M=v["M"], D=v["D"], Jz=v.get("Jz", jz), Dz=v.get("Dz", dz), eta=v.get("eta", eta))
 
     def _state(self) -> SessionState:
         self.seq += 1
@@ -105,24 +101,20 @@ class OptimizerNode(Service):
         self.state_pub.put(st)
         return st
 
-    def _set_on_robot(self, params: AdmittanceParams) -> AdmittanceParams:
-        req = ParamsRequest(M=params.M, D=params.D, Jz=params.Jz, Dz=params.Dz, eta=params.eta,
-                            request_id=uuid.uuid4().hex)
+    def _set_on_robot(self, values: dict[str, float]) -> AdmittanceParams:
+        """Ask the controller for ``values`` (what is not named follows the
+        controller's own rule); its reply is what it applied."""
+        req = ParamsRequest(**values, request_id=uuid.uuid4().hex)
         try:
             return request(self.session, self.keys.params_set, req, AdmittanceParams,
                            timeout_s=self.cfg.optimizer.apply_timeout_s)
         except Unreachable as exc:
-            raise RequestRejected(f"robot unreachable: {exc}") from None
+            raise RequestRejected(f"robot unreachable: {exc}", code=ErrorCode.UPSTREAM_UNREACHABLE) from None
         except RequestRejected as exc:
             raise RequestRejected(f"the robot refused: {exc.reason}", exc.field) from None
 
-    @property
-    def session_zenoh(self):
-        return self.session_handle
-
     # ----- queries -------------------------------------------------------------------------
-    def on_start(self, payload: bytes | None) -> SessionState:
-        req = SessionStart.from_bytes(_need(payload, "SessionStart"))
+    def on_start(self, req: SessionStart) -> SessionState:
         oc = self.cfg.optimizer
         with self.lock:
             if self.tuning is not None and not self.tuning.finished:
@@ -141,30 +133,28 @@ class OptimizerNode(Service):
                           req.body_mass_kg, f", prior {first}" if first else "")
             return self._changed()
 
-    def on_apply(self, payload: bytes | None) -> SessionState:
-        req = ApplySet.from_bytes(_need(payload, "ApplySet"))
+    def on_apply(self, req: ApplySet) -> SessionState:
         with self.lock:
             s = self._open()
             if s.finished:
                 raise RequestRejected(f"session {s.session_id} is finished")
-            applied = self._set_on_robot(self._params(s.point(req.which)))
+            applied = self._set_on_robot(self._tuned(s.point(req.which)))
             s.record_apply(req.which, applied.model_dump())
             return self._changed()
 
-    def on_answer(self, payload: bytes | None) -> SessionState:
-        req = Answer.from_bytes(_need(payload, "Answer"))
+    def on_answer(self, req: Answer) -> SessionState:
         with self.lock:
             s = self._open()
             if s.answer(req.answer_id, req.iteration, req.pi):
                 self.log.info("comparison %d answered %+d (%s)", req.iteration, req.pi, req.answer_id)
             return self._changed()
 
-    def on_undo(self, _payload) -> SessionState:
+    def on_undo(self) -> SessionState:
         with self.lock:
             self._open().undo()
             return self._changed()
 
-    def on_finish(self, _payload) -> SessionState:
+    def on_finish(self) -> SessionState:
         with self.lock:
             s = self._open()
             best = s.finish()
@@ -175,7 +165,7 @@ class OptimizerNode(Service):
                           ", ".join(f"{n} = {x:.2f}" for n, x in zip(self.cfg.optimizer.variables, best)))
             return self._changed()
 
-    def on_surrogate(self, _payload) -> SurrogateGrid:
+    def on_surrogate(self) -> SurrogateGrid:
         with self.lock:
             s = self._open()
             opt = s.optimizer
@@ -193,10 +183,9 @@ class OptimizerNode(Service):
             return SurrogateGrid(session_id=s.session_id, subject=s.start["subject"], m=m.tolist(), d=d.tolist(),
                                  f=f.tolist(), samples=samples, best=best)
 
-    def on_profile_apply(self, payload: bytes | None) -> AdmittanceParams:
-        req = ProfileRequest.from_bytes(_need(payload, "ProfileRequest"))
+    def on_profile_apply(self, req: ProfileRequest) -> AdmittanceParams:
         profile = self.store.get(req.subject)
         if profile is None:
             known = ", ".join(p.subject for p in self.store.all()) or "none"
-            raise RequestRejected(f"no profile for {req.subject!r}; stored: {known}")
-        return self._set_on_robot(profile.params)
+            raise RequestRejected(f"no profile for {req.subject!r}; stored: {known}", code=ErrorCode.NOT_FOUND)
+        return self._set_on_robot(profile.params.model_dump())

@@ -5,7 +5,7 @@ ask/tell API.
     x_best = opt.ask()            # the first point: the first x*
     while opt.remaining:
         x = opt.ask()             # a candidate to compare with opt.best
-        opt.tell(pi)              # pi = pi(candidate, best), eq. 7
+        opt.tell(pi)              # pi = pi(candidate, best), eq. 6
 
 ``max_evals`` counts points, so 16 evaluations are 15 comparisons (the
 paper's H_max = 15). Everything is deterministic for a seed, and
@@ -29,16 +29,16 @@ STATE_VERSION = 1
 
 # name: (default, the paper's value (Table I), meaning)
 HYPERPARAMETERS: dict[str, tuple[object, str, str]] = {
-    "gamma": (3.0, "3.0 (library default)", "RBF shape gamma of eq. 9, in the unit box"),
-    "delta": (0.5, "0.5 (library default)", "exploration weight delta of eq. 13"),
+    "gamma": (3.0, "3.0 (library default)", "RBF shape gamma of eq. 7, in the unit box"),
+    "delta": (0.5, "0.5 (library default)", "exploration weight delta of eq. 11"),
     "rbf": ("gaussian", "Gaussian", "RBF phi: gaussian or inverse_quadratic"),
-    "sigma": (1000.0, "1000", "separation sigma of eqs. 10-11"),
-    "lam": (1e-6, "lambda (not stated; library 1e-6)", "regularisation lambda of eq. 11"),
+    "sigma": (1000.0, "1000", "separation sigma of eqs. 8-9"),
+    "lam": (1e-6, "lambda (not stated; library 1e-6)", "regularisation lambda of eq. 9"),
     "n_initial": (6, "library: initial random samples", "points of the maximin Latin hypercube design (6 beat 4 on the p90 of wander bench pbo)"),
     "recalibrate_at": ((9, 12), "h = 9", "comparison counts h at which gamma is recalibrated by leave-one-out CV (a second at h = 12 helps the benchmark)"),
     "thetas": (tuple(np.round(np.logspace(-1, 1, 11), 6)), "library grid", "gamma multipliers tried by the CV"),
     "min_distance": (0.01, "-", "no proposal closer than this to a sample (unit box)"),
-    "pso_swarm": (40, "PSO (Kennedy & Eberhart)", "particles in the swarm of eq. 14"),
+    "pso_swarm": (40, "PSO (Kennedy & Eberhart)", "particles in the swarm of eq. 12"),
     "pso_iters": (100, "-", "PSO iterations"),
 }
 
@@ -100,7 +100,6 @@ class PreferenceOptimizer:
         self.best_index: int | None = None
         self.pending: int | None = None
         self.gamma = float(hp["gamma"])
-        self.last_solver = "none"
 
     # ----- units -------------------------------------------------------------------
     def to_unit(self, x: np.ndarray) -> np.ndarray:
@@ -175,9 +174,7 @@ class PreferenceOptimizer:
 
         x = self._samples()
         g = self.gamma if gamma is None else gamma
-        fit = fit_surrogate(rbf_matrix(x, x, g, self.hp["rbf"]), self.prefs, self.hp["sigma"], self.hp["lam"])
-        self.last_solver = fit.solver
-        return fit
+        return fit_surrogate(rbf_matrix(x, x, g, self.hp["rbf"]), self.prefs, self.hp["sigma"], self.hp["lam"])
 
     def _recalibrate(self) -> None:
         """gamma = gamma_0 theta with theta maximising leave-one-out successes;

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wander.messages import Profile
+from wander.bus.messages import Profile
 
 # Fewer stored optima than this make no prior: a line through two points
 # would be a guess, not a fit.

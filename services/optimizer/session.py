@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wander.errors import RequestRejected
+from wander.bus.errors import RequestRejected
 from wander.optimizer.preference_optimizer import PreferenceOptimizer
 
 
@@ -64,7 +64,6 @@ class TuningSession:
     active: str | None = None
     active_since: float | None = None
     finished: bool = False
-    best_at_finish: list[float] | None = None
 
     # ----- creation and replay --------------------------------------------------------
     @classmethod
@@ -111,7 +110,6 @@ class TuningSession:
                 s.active, s.active_since = ev["which"], ev["time"]
             elif kind == "finish":
                 s.finished = True
-                s.best_at_finish = ev["best"]
         s.seen_ids = seen
         opt = s.optimizer
         opt.ask()
@@ -189,7 +187,7 @@ class TuningSession:
         self._require_open()
         best = self.optimizer.best.tolist()
         _append(self.path, {"type": "finish", "time": time.time(), "best": best})
-        self.finished, self.best_at_finish = True, best
+        self.finished = True
         return best
 
 

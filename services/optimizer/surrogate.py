@@ -1,16 +1,16 @@
 """The GLISp surrogate: radial basis functions fitted to preferences.
 
-    f_hat(x) = sum_k beta_k phi(gamma r(x, x_k))                     (eq. 9)
+    f_hat(x) = sum_k beta_k phi(gamma r(x, x_k))                     (eq. 7)
 
 with r the Euclidean distance in the unit box, as the GLISp library computes
 it (the paper's text calls d the squared distance; phi(gamma d) with the
 Gaussian phi(e) = exp(-e^2) is then the library's exp(-gamma^2 |x - x_k|^2)).
-beta solves the convex QP of eq. 11:
+beta solves the convex QP of eq. 9:
 
     min  sum_h eps_h + lambda/2 |beta|^2
     s.t. f_hat(x_i) - f_hat(x_j) <= -sigma + eps_h     pi(x_i, x_j) = -1
          f_hat(x_i) - f_hat(x_j) >=  sigma - eps_h     pi(x_i, x_j) = +1
-         |f_hat(x_i) - f_hat(x_j)| <= sigma + eps_h    pi(x_i, x_j) =  0  (eq. 10)
+         |f_hat(x_i) - f_hat(x_j)| <= sigma + eps_h    pi(x_i, x_j) =  0  (eq. 8)
          eps_h >= 0
 
 Conditioning. The surrogate's scale is arbitrary: (beta, eps) solves the
@@ -44,7 +44,7 @@ CHECK_TOL = 1e-6
 
 @dataclass(frozen=True)
 class Preference:
-    """pi(x_i, x_j) for sample indices i, j (eq. 7)."""
+    """pi(x_i, x_j) for sample indices i, j (eq. 6)."""
 
     i: int
     j: int
@@ -131,7 +131,7 @@ class Fit:
 
 
 def fit_surrogate(phi: np.ndarray, prefs: list[Preference], sigma: float, lam: float, rough: bool = False) -> Fit:
-    """beta of eq. 11 for the RBF matrix phi (samples x samples). ``rough``
+    """beta of eq. 9 for the RBF matrix phi (samples x samples). ``rough``
     (for cross-validation, which only counts orderings) solves to 1e-6
     without polishing and takes OSQP's answer unless it failed outright."""
     n = phi.shape[1]

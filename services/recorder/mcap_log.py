@@ -20,8 +20,8 @@ from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from wander import messages
-from wander.keys import KEY_TABLE
+from wander.bus import messages
+from wander.bus.keys import KEY_TABLE
 
 COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 EVENTS_TOPIC = "/events"

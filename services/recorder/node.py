@@ -19,11 +19,11 @@ from pathlib import Path
 
 import zenoh
 
-from wander.errors import RequestRejected
-from wander.messages import AdmittanceParams, Mark, RecordStart, RecordStatus
+from wander.bus.errors import RequestRejected
+from wander.bus.messages import AdmittanceParams, Mark, RecordStart, RecordStatus
 from wander.recorder.mcap_log import McapLog, is_complete, recover
-from wander.runtime import Service
-from wander.session import Unreachable, request
+from wander.bus.runtime import Service
+from wander.bus.session import Unreachable, request
 
 
 POLL_S = 0.02
@@ -59,10 +59,10 @@ class RecorderNode(Service):
             self._entities.append(sub)
             self._thread(lambda ch=sub.handler: self._drain(ch), f"rx-{expr}")
         k = self.keys
-        self.serve(k.record_start, "record_start", self.on_start)
+        self.serve(k.record_start, "record_start", self.on_start, RecordStart)
         self.serve(k.record_stop, "record_stop", self.on_stop)
-        self.serve(k.record_mark, "record_mark", self.on_mark)
-        self.serve(k.record_status, "record_status", lambda _p: self._status())
+        self.serve(k.record_mark, "record_mark", self.on_mark, Mark)
+        self.serve(k.record_status, "record_status", self._status)
         self.every(rc.flush_s, self._flush, "flush")
         if rc.autostart:
             self._start(RecordStart())
@@ -158,15 +158,14 @@ class RecorderNode(Service):
                 self.log_file.flush()
 
     # ----- queries ---------------------------------------------------------------------
-    def on_start(self, payload: bytes | None) -> RecordStatus:
-        req = RecordStart.from_bytes(payload) if payload else RecordStart()
+    def on_start(self, req: RecordStart) -> RecordStatus:
         with self.lock:
             if self.log_file is not None:
                 raise RequestRejected(f"already recording {self.log_file.name}; stop it first")
             self._start(req)
         return self._status()
 
-    def on_stop(self, _payload) -> RecordStatus:
+    def on_stop(self) -> RecordStatus:
         with self.lock:
             if self.log_file is None:
                 raise RequestRejected("not recording")
@@ -177,10 +176,7 @@ class RecorderNode(Service):
         self.log.info("recording stopped: %s", ", ".join(files))
         return RecordStatus(recording=False, name=name, files=files, messages=messages, dropped=self.dropped)
 
-    def on_mark(self, payload: bytes | None) -> RecordStatus:
-        if not payload:
-            raise RequestRejected("a Mark payload is required")
-        mark = Mark.from_bytes(payload)
+    def on_mark(self, mark: Mark) -> RecordStatus:
         with self.lock:
             if self.log_file is None:
                 raise RequestRejected("not recording: the event would be lost")

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 from mcap.reader import make_reader
 
-from wander import metrics
+from wander.evaluation import metrics
 from wander.recorder.mcap_log import EVENTS_TOPIC
 
 

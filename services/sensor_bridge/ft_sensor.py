@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from wander.sensor_bridge.config import SensorModelConfig
+from wander.config.sensor_bridge import SensorModelConfig
 
 G = 9.81
 

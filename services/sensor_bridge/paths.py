@@ -165,7 +165,7 @@ def builtin_paths() -> list[str]:
 def load_path_spec(name_or_file: str) -> dict:
     """A built-in path by name, or a JSON file by its path."""
     candidate = FsPath(name_or_file)
-    if candidate.suffix == ".json" or candidate.exists():
+    if candidate.suffix == ".json" or candidate.is_file():
         return json.loads(candidate.read_text())
     folder = resources.files("wander.sensor_bridge") / "paths"
     res = folder / f"{name_or_file}.json"

@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from wander.sensor_bridge.config import PersonConfig
+from wander.config.sensor_bridge import PersonConfig
 from wander.sensor_bridge.paths import WalkingPath
 
 # Tracking gains per unit mass (1/s^2, 1/s): a critically damped ~1 Hz loop.

@@ -1,0 +1,570 @@
+"""The ``wander`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from wander.config import ConfigError, WanderConfig, load_config
+from wander.consoles.services import SERVICES
+
+DEFAULT_PORT = 7447
+
+
+def _set_path(data: dict, dotted: str, raw: str) -> None:
+    node = data
+    parts = dotted.split(".")
+    for p in parts[:-1]:
+        node = node.setdefault(p, {})
+    try:
+        node[parts[-1]] = json.loads(raw)
+    except json.JSONDecodeError:
+        node[parts[-1]] = raw
+
+
+def add_common(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("configuration (file < environment WANDER_* < these flags)")
+    g.add_argument("--config", metavar="FILE", help="a TOML configuration file (also WANDER_CONFIG)")
+    g.add_argument("--robot-id", help="robot namespace: keys are wander/<robot-id>/...")
+    g.add_argument("--connect", action="append", metavar="ENDPOINT", help="Zenoh endpoint to connect to, e.g. tcp/10.0.0.2:7447 (repeatable)")
+    g.add_argument("--listen", action="append", metavar="ENDPOINT", help="Zenoh endpoint to listen on (repeatable)")
+    g.add_argument("--mode", choices=["peer", "client", "router"], help="Zenoh mode")
+    g.add_argument("--multicast", action="store_true", default=None, help="enable multicast scouting")
+    g.add_argument("--log-level", choices=["debug", "info", "warning", "error"])
+    g.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                   help="override any setting, e.g. --set admittance.limits.v_xy_max=0.8 (repeatable)")
+
+
+def config_from_args(args: argparse.Namespace, default_connect: bool = False) -> WanderConfig:
+    over: dict = {}
+    if args.robot_id:
+        over["robot_id"] = args.robot_id
+    if args.log_level:
+        over["log_level"] = args.log_level
+    z = over.setdefault("zenoh", {})
+    if args.connect:
+        z["connect"] = args.connect
+    if args.listen:
+        z["listen"] = args.listen
+    if args.mode:
+        z["mode"] = args.mode
+    if args.multicast:
+        z["multicast_scouting"] = True
+    for item in args.set:
+        if "=" not in item:
+            raise ConfigError(f"--set {item!r}: expected SECTION.FIELD=VALUE")
+        key, _, raw = item.partition("=")
+        _set_path(over, key.strip(), raw.strip())
+    cfg = load_config(args.config, overrides=over)
+    if default_connect and not cfg.zenoh.connect and not cfg.zenoh.multicast_scouting:
+        cfg.zenoh.connect = [f"tcp/127.0.0.1:{DEFAULT_PORT}"]
+    return cfg
+
+
+# ----- commands ---------------------------------------------------------------------------
+def cmd_run(args) -> int:
+    from wander.bus.runtime import setup_logging
+    from wander.consoles.services import service_class
+
+    cfg = config_from_args(args)
+    setup_logging(cfg.log_level)
+    return service_class(args.service)(cfg).run()
+
+
+def cmd_up(args) -> int:
+    from wander.consoles.launcher import up
+
+    cfg = config_from_args(args)
+    return up(cfg, args)
+
+
+def _console(args):
+    from wander.bus.keys import Keys
+    from wander.bus.session import open_session
+
+    cfg = config_from_args(args, default_connect=True)
+    return open_session(cfg.zenoh), Keys(cfg.robot_id)
+
+
+def _print(msg) -> None:
+    print(json.dumps(msg.model_dump(), indent=2))
+
+
+def _consoled(fn):
+    """Run a console command with a session, turning refusals into exit 1."""
+    def wrapper(args) -> int:
+        from wander.bus.errors import RequestRejected
+        from wander.bus.session import Unreachable
+
+        session, keys = _console(args)
+        try:
+            return fn(args, session, keys)
+        except RequestRejected as exc:
+            print(f"refused: {exc.reason}", file=sys.stderr)
+            return 1
+        except Unreachable as exc:
+            print(f"unreachable: {exc}", file=sys.stderr)
+            return 1
+        finally:
+            session.close()
+    return wrapper
+
+
+@_consoled
+def cmd_estop(args, session, keys) -> int:
+    from wander.bus.messages import EStop, EStopRelease, SafetyState
+    from wander.bus.session import CONTROL, request
+
+    if args.release:
+        _print(request(session, keys.estop_release, EStopRelease(source=args.source, reason=args.reason), SafetyState))
+        return 0
+    pub = session.declare_publisher(keys.estop, **CONTROL)
+    pub.put(EStop(stamp=time.time(), engaged=True, source=args.source, reason=args.reason).to_bytes())
+    time.sleep(0.2)  # let the sample leave before the session closes
+    print("e-stop engaged; release with: wander estop --release")
+    return 0
+
+
+@_consoled
+def cmd_params(args, session, keys) -> int:
+    from wander.bus.messages import AdmittanceParams, ParamsRequest
+    from wander.bus.session import request
+
+    if args.M is None and args.D is None:
+        _print(request(session, keys.params_get, None, AdmittanceParams))
+        return 0
+    if args.M is None or args.D is None:
+        print("give both --M and --D", file=sys.stderr)
+        return 2
+    req = ParamsRequest(M=args.M, D=args.D, Jz=args.Jz, Dz=args.Dz, eta=args.eta)
+    _print(request(session, keys.params_set, req, AdmittanceParams))
+    return 0
+
+
+@_consoled
+def cmd_tare(args, session, keys) -> int:
+    from wander.bus.messages import TareReply, TareRequest
+    from wander.bus.session import request
+
+    _print(request(session, keys.tare, TareRequest(samples=args.samples), TareReply, timeout_s=10.0))
+    return 0
+
+
+@_consoled
+def cmd_status(args, session, keys) -> int:
+    from wander.bus.messages import AdmittanceParams, SafetyState
+    from wander.bus.session import request
+
+    _print(request(session, keys.safety_get, None, SafetyState))
+    _print(request(session, keys.params_get, None, AdmittanceParams))
+    from wander.bus.session import alive_services
+
+    print("services alive:", ", ".join(sorted(alive_services(session, keys.alive()))) or "none")
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from wander.evaluation.bench.loop import bench_loop
+
+    cfg = config_from_args(args)
+    result = bench_loop(cfg, seconds=args.seconds, rate_hz=args.rate, progress=not args.json,
+                        robot_tuning=not args.no_robot_tuning)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for k, v in result.items():
+            print(f"{k:>16}: {v}")
+    return 0
+
+
+def cmd_bench_pbo(args) -> int:
+    from wander.evaluation.bench.pbo import bench_pbo, glis_available, load_problems, table
+
+    optimizers = args.optimizers
+    if "glis" in optimizers and not glis_available():
+        print("wander bench pbo: the reference 'glis' is not installed; install the benchmark extra "
+              "(pip install -e '.[bench]') or pass --optimizers wander", file=sys.stderr)
+        return 2
+    problems = load_problems(args.problems)
+    result = bench_pbo(problems, args.budgets, args.oracle, args.seeds, optimizers, workers=args.workers,
+                       progress=True, problems_file=args.problems)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(table(result["summary"]))
+    return 0
+
+
+@_consoled
+def cmd_tune(args, session, keys) -> int:
+    from pathlib import Path
+
+    from wander.consoles.tuning import TuningConsole, parse_answers
+
+    cfg = config_from_args(args, default_connect=True)
+    console = TuningConsole(session, keys, cfg)
+    mass = args.mass if args.mass is not None else cfg.sensor_bridge.person.mass_kg
+    height = args.height if args.height is not None else cfg.sensor_bridge.person.height_m
+    st = console.start(args.subject, mass, height, args.max_evals, args.seed, not args.no_prior)
+    if args.answers:
+        st = console.run_scripted(st, iter(parse_answers(Path(args.answers).read_text())))
+    elif args.simulated:
+        st = console.run_scripted(st, None)
+    else:
+        if not sys.stdin.isatty():
+            print("wander tune: interactive mode needs a terminal; use --answers FILE or --simulated", file=sys.stderr)
+            return 2
+        st = console.run_interactive(st)
+    if st.iteration >= st.max_comparisons and not st.finished:
+        st = console.finish()
+    if not st.finished:
+        print(f"session {st.session_id} kept open at comparison {st.iteration + 1}; run wander tune again to resume")
+        return 0
+    png = console.picture(Path(args.png or f"{cfg.optimizer.data_dir}/surrogate-{st.session_id}.png"))
+    print(f"personalised parameters for {args.subject}: M = {st.a.M:.2f} kg, D = {st.a.D:.2f} N s/m "
+          f"(Jz = {st.a.Jz:.2f}, Dz = {st.a.Dz:.2f}, eta = {st.a.eta:g}); saved to the subject's profile")
+    print(f"surrogate picture: {png.resolve()}")
+    return 0
+
+
+@_consoled
+def cmd_profiles(args, session, keys) -> int:
+    from wander.bus.messages import AdmittanceParams, ProfileList, ProfileRequest
+    from wander.bus.session import request
+
+    if args.apply:
+        _print(request(session, keys.profiles_apply, ProfileRequest(subject=args.apply), AdmittanceParams, timeout_s=6.0))
+        return 0
+    plist = request(session, keys.profiles_list, None, ProfileList)
+    if not plist.profiles:
+        print("no stored profiles")
+    for p in plist.profiles:
+        print(f"{p.subject:<16} {p.body_mass_kg:5.1f} kg {p.height_m:4.2f} m  M = {p.params.M:6.2f}  "
+              f"D = {p.params.D:6.2f}  {p.date}  session {p.session_id}")
+    return 0
+
+
+def cmd_bench_recorder(args) -> int:
+    from wander.evaluation.bench.recorder import bench_recorder
+
+    cfg = config_from_args(args)
+    print(json.dumps(bench_recorder(cfg, args.seconds, progress=not args.json)))
+    return 0
+
+
+def cmd_bench_prior(args) -> int:
+    from wander.evaluation.bench.prior import bench_prior
+
+    print(json.dumps(bench_prior(args.seeds, args.budget, args.target_gap)))
+    return 0
+
+
+def cmd_recover(args) -> int:
+    from pathlib import Path
+
+    from wander.recorder.mcap_log import is_complete, recover
+
+    src = Path(args.file)
+    if not src.exists():
+        print(f"wander recover: no such file {src}", file=sys.stderr)
+        return 2
+    if is_complete(src) and not args.force:
+        print(f"{src} is complete; nothing to recover (--force rewrites it anyway)")
+        return 0
+    dst = Path(args.output) if args.output else src.with_suffix(".recovered.mcap")
+    kept = recover(src, dst)
+    print(f"{dst}: {kept['messages']} messages on {kept['channels']} channels kept "
+          f"(read {kept['bytes_read']} of {src.stat().st_size} bytes)")
+    return 0
+
+
+@_consoled
+def cmd_record(args, session, keys) -> int:
+    from wander.bus.messages import Mark, RecordStart, RecordStatus
+    from wander.bus.session import request
+
+    if args.action == "start":
+        req = RecordStart(name=args.name, subject=args.subject, condition=args.condition)
+        _print(request(session, keys.record_start, req, RecordStatus))
+    elif args.action == "stop":
+        _print(request(session, keys.record_stop, None, RecordStatus))
+    elif args.action == "mark":
+        _print(request(session, keys.record_mark, Mark(kind=args.kind or "mark", detail={"note": args.note or ""}),
+                       RecordStatus))
+    else:
+        _print(request(session, keys.record_status, None, RecordStatus))
+    return 0
+
+
+def cmd_metrics(args) -> int:
+    from wander.recorder.reading import file_metrics
+
+    rows = []
+    for f in args.files:
+        rows += file_metrics(f, args.by_condition, args.jerk_filter_hz)
+    if args.json:
+        print(json.dumps(rows))
+        return 0
+
+    def num(v, fmt):
+        return "-" if v is None else format(v, fmt)
+
+    print(f"{'file':<36} {'condition':<10} {'E_L [N]':>9} {'E_A [Nm]':>9} {'J_mean':>9} {'dist [m]':>9} {'angle':>7}")
+    for r in rows:
+        print(f"{Path(r['file']).name[-36:]:<36} {r['condition']:<10} {num(r['E_L'], '9.3f')} {num(r['E_A'], '9.3f')} "
+              f"{num(r['J_mean'], '9.3f')} {r['distance_m']:9.2f} {r['angle_rad']:7.2f}")
+    return 0
+
+
+def cmd_study(args) -> int:
+    from wander.evaluation.study import StudyConfig, run_study
+
+    cfg = config_from_args(args)
+    subjects = tuple(args.subjects) if args.subjects else tuple(range(1, 13))
+    sc = StudyConfig(out_dir=args.out, subjects=subjects, seed=args.seed, comparisons=args.comparisons,
+                     trial_s=args.trial_s, workers=args.workers)
+    study = run_study(sc, cfg)
+    print(f"{len(study['subjects'])} subjects in {study['wall_s']:.1f} s; report: {Path(study['report']).resolve()}")
+    return 0
+
+
+@_consoled
+def cmd_protocol(args, session, keys) -> int:
+    from wander.consoles.protocol import ask_tlx, pbo_from_profiles, run_protocol
+
+    cfg = config_from_args(args, default_connect=True)
+    pbo = tuple(args.pbo) if args.pbo else pbo_from_profiles(session, keys, args.subject)
+    script = json.loads(Path(args.script).read_text()) if args.script else None
+    if script is None and not sys.stdin.isatty():
+        print("wander protocol: the interactive protocol needs a terminal; use --script FILE", file=sys.stderr)
+        return 2
+
+    def trial(cond):
+        if script:
+            time.sleep(float(script.get("trial_s", 5.0)))
+        else:
+            input(f"  [{cond}] walk the path; press Enter when the trial ends ")
+
+    def tlx(cond):
+        if script:
+            return {k: int(v) for k, v in script["tlx"][cond].items()}
+        print(f"  NASA-TLX after {cond}:")
+        return ask_tlx(input, print)
+
+    run_protocol(session, keys, args.subject, args.mass, args.height, pbo,
+                 Path(cfg.optimizer.data_dir) / "protocol", args.order_index, trial, tlx)
+    return 0
+
+
+def cmd_report(args) -> int:
+    from wander.consoles.protocol import study_from_protocols
+    from wander.evaluation.report import write_report
+
+    study = study_from_protocols(Path(args.folder))
+    if len(study["subjects"]) < 2:
+        print(f"wander report: {args.folder} holds {len(study['subjects'])} protocol files; the tests need two or more",
+              file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"report: {write_report(study, out).resolve()}")
+    return 0
+
+
+def cmd_certs(args) -> int:
+    from wander.consoles.certs import make_certs
+
+    for path in make_certs(Path(args.out), args.robot_host, args.workstation):
+        print(path)
+    return 0
+
+
+def cmd_keys(args) -> int:
+    from wander.bus.keys import markdown_table
+
+    print(markdown_table())
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="wander", description="WANDER control stack: services, consoles and benchmarks.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("up", help="start the whole local stack (mock drivers), each service its own process")
+    p.add_argument("--profile", choices=["sim", "robot", "lab"], default="sim",
+                   help="sim: everything with mock drivers; robot: router, bridges, controller (router open to the "
+                        "network); lab: optimizer and recorder against the robot's router (--connect)")
+    p.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"router port (default {DEFAULT_PORT})")
+    p.add_argument("--path", help="the simulated person's path (built-in name or JSON file)")
+    p.add_argument("--duration", type=float, help="stop after this many seconds (default: until Ctrl-C)")
+    p.add_argument("--quiet", action="store_true", help="no live status line")
+    p.add_argument("--tune", metavar="SUBJECT", help="also run the optimizer and the simulated subject, and tune SUBJECT "
+                   "in a 15-comparison session; stops when it is done")
+    add_common(p)
+    p.set_defaults(fn=cmd_up)
+
+    p = sub.add_parser("run", help="run one service against any Zenoh endpoint")
+    p.add_argument("service", choices=sorted(SERVICES))
+    add_common(p)
+    p.set_defaults(fn=cmd_run)
+
+    p = sub.add_parser("estop", help="engage the e-stop (or release it with --release)")
+    p.add_argument("--release", action="store_true", help="explicitly release the latched e-stop")
+    p.add_argument("--reason", default="operator", help="why (logged with the event)")
+    p.add_argument("--source", default="console", help="who (logged with the event)")
+    add_common(p)
+    p.set_defaults(fn=cmd_estop)
+
+    p = sub.add_parser("params", help="show the admittance parameters, or set them with --M and --D")
+    for name in ("M", "D", "Jz", "Dz", "eta"):
+        p.add_argument(f"--{name}", type=float)
+    add_common(p)
+    p.set_defaults(fn=cmd_params)
+
+    p = sub.add_parser("tare", help="re-zero the FT sensor (the person must be at rest)")
+    p.add_argument("--samples", type=int, default=None,
+                   help="samples to average (default: the controller's admittance.tare_samples)")
+    add_common(p)
+    p.set_defaults(fn=cmd_tare)
+
+    p = sub.add_parser("status", help="safety state, parameters and live services")
+    add_common(p)
+    p.set_defaults(fn=cmd_status)
+
+    p = sub.add_parser("tune", help="the tuning console: a preference-based session for one subject")
+    p.add_argument("--subject", required=True, help="subject id (letters, digits, _ . -)")
+    p.add_argument("--mass", type=float, help="body mass in kg (default: the simulated person's)")
+    p.add_argument("--height", type=float, help="height in m")
+    p.add_argument("--max-evals", type=int, default=16, help="sets compared (16 = 15 comparisons, the paper's H_max)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-prior", action="store_true", help="do not start from the population's fit")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--answers", metavar="FILE", help="scripted: one answer per line (A, same, B)")
+    mode.add_argument("--simulated", action="store_true", help="scripted: the simulated subject on the bus answers")
+    p.add_argument("--png", help="where to write the surrogate picture")
+    add_common(p)
+    p.set_defaults(fn=cmd_tune)
+
+    p = sub.add_parser("profiles", help="list subject profiles, or --apply SUBJECT's parameters to the robot")
+    p.add_argument("--apply", metavar="SUBJECT")
+    add_common(p)
+    p.set_defaults(fn=cmd_profiles)
+
+    p = sub.add_parser("record", help="drive the recorder: start, stop, mark an event, status")
+    p.add_argument("action", choices=["start", "stop", "mark", "status"])
+    p.add_argument("--name", help="file name stem (start)")
+    p.add_argument("--subject", help="subject id (start)")
+    p.add_argument("--condition", help="condition, e.g. LT1 (start)")
+    p.add_argument("--kind", help="event kind (mark), e.g. condition_start")
+    p.add_argument("--note", help="free text (mark)")
+    add_common(p)
+    p.set_defaults(fn=cmd_record)
+
+    p = sub.add_parser("recover", help="rewrite a truncated MCAP file into a valid one")
+    p.add_argument("file")
+    p.add_argument("-o", "--output", help="default: FILE.recovered.mcap")
+    p.add_argument("--force", action="store_true", help="rewrite even a complete file")
+    p.set_defaults(fn=cmd_recover)
+
+    p = sub.add_parser("metrics", help="the paper's metrics (E_L, E_A, J_mean) of recordings")
+    p.add_argument("files", nargs="+", metavar="FILE.mcap")
+    p.add_argument("--by-condition", action="store_true", help="one row per condition_start/stop span")
+    p.add_argument("--jerk-filter-hz", type=float, help="low-pass the accelerations before differentiating")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(fn=cmd_metrics)
+
+    p = sub.add_parser("protocol", help="the evaluation protocol on the robot: LT1, LT2, PBO, recordings, NASA-TLX")
+    p.add_argument("--subject", required=True)
+    p.add_argument("--mass", type=float, required=True, help="body mass [kg]")
+    p.add_argument("--height", type=float, required=True, help="height [m]")
+    p.add_argument("--pbo", type=float, nargs=2, metavar=("M", "D"), help="default: the subject's stored profile")
+    p.add_argument("--order-index", type=int, help="counterbalancing index (default: subjects run so far)")
+    p.add_argument("--script", metavar="FILE", help="scripted: JSON with trial_s and tlx per condition")
+    add_common(p)
+    p.set_defaults(fn=cmd_protocol)
+
+    p = sub.add_parser("report", help="the study report (statistics, figures) from a folder of protocol files")
+    p.add_argument("folder", help="e.g. wander-data/protocol")
+    p.add_argument("--out", default="report")
+    p.set_defaults(fn=cmd_report)
+
+    p = sub.add_parser("study", help="the paper's protocol on simulated subjects, in-process; MCAP recordings and a report")
+    p.add_argument("--out", default="study", help="output folder")
+    p.add_argument("--subjects", type=int, nargs="+", help="Table II subject numbers (default all 12)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--comparisons", type=int, default=15)
+    p.add_argument("--trial-s", type=float, default=6.0, help="seconds on each set during tuning")
+    p.add_argument("--workers", type=int, default=2)
+    add_common(p)
+    p.set_defaults(fn=cmd_study)
+
+    p = sub.add_parser("bench", help="benchmarks that print numbers")
+    bsub = p.add_subparsers(dest="bench", required=True, metavar="BENCH")
+    b = bsub.add_parser("loop", help="wrench -> command latency of the three-process loop over Zenoh")
+    b.add_argument("--seconds", type=float, default=30.0)
+    b.add_argument("--rate", type=float, default=1000.0, help="sensor rate in Hz")
+    b.add_argument("--json", action="store_true", help="print one JSON object")
+    b.add_argument("--no-robot-tuning", action="store_true",
+                   help="leave scheduling and idle states as configured (default: the robot profile's "
+                        "SCHED_FIFO priority 10 and polling idle cores, where the configuration names none)")
+    add_common(b)
+    b.set_defaults(fn=cmd_bench)
+
+    b = bsub.add_parser("pbo", help="the preference optimizer against the reference glis on test problems")
+    b.add_argument("--seeds", type=int, default=20, help="seeds per problem, budget and oracle")
+    b.add_argument("--budgets", type=int, nargs="+", default=[16, 30], help="evaluations per run")
+    b.add_argument("--oracle", nargs="+", choices=["exact", "noisy"], default=["exact", "noisy"])
+    b.add_argument("--problems", metavar="FILE.py", help="a file defining PROBLEMS (name, bounds, f)")
+    b.add_argument("--optimizers", nargs="+", choices=["wander", "glis"], default=["wander", "glis"])
+    b.add_argument("--workers", type=int, default=2, help="parallel processes")
+    b.add_argument("--json", action="store_true", help="print one JSON object")
+    b.set_defaults(fn=cmd_bench_pbo)
+
+    b = bsub.add_parser("recorder", help="recorder throughput with no drops, and its CPU share at 1 kHz")
+    b.add_argument("--seconds", type=float, default=10.0, help="the CPU measurement window")
+    b.add_argument("--json", action="store_true")
+    add_common(b)
+    b.set_defaults(fn=cmd_bench_recorder)
+
+    b = bsub.add_parser("prior", help="does the population prior reach the same gap in fewer comparisons?")
+    b.add_argument("--seeds", type=int, default=5)
+    b.add_argument("--budget", type=int, default=16)
+    b.add_argument("--target-gap", type=float, default=0.05)
+    b.set_defaults(fn=cmd_bench_prior)
+
+    p = sub.add_parser("netft-sim", help="a simulated ATI Net F/T device (UDP RDT + HTTP config), for tests and demos",
+                       add_help=False)
+    p.add_argument("rest", nargs=argparse.REMAINDER, help="see wander netft-sim --help")
+
+    p = sub.add_parser("certs", help="make a lab CA, a robot certificate and workstation certificates (openssl)")
+    p.add_argument("--out", default="certs")
+    p.add_argument("--robot-host", action="append", default=[], help="the robot's address or name (repeatable)")
+    p.add_argument("--workstation", action="append", default=[], help="a workstation identity (repeatable)")
+    p.set_defaults(fn=cmd_certs)
+
+    p = sub.add_parser("keys", help="print the key-expression table (Markdown)")
+    p.set_defaults(fn=cmd_keys)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["netft-sim"]:  # its own parser, with its own --help
+        from wander.evaluation.devices.netft_sim import main as netft_sim
+
+        return netft_sim(argv[1:])
+    args = build_parser().parse_args(argv)
+    try:
+        return args.fn(args)
+    except ConfigError as exc:
+        print(f"wander: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,180 @@
+"""``wander up``: a whole stack from one command, with a live status line,
+restarts of the services that may be restarted, and the simulated tuning
+session of ``make run``."""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import threading
+import time
+
+from pydantic import ValidationError
+
+from wander.bus.keys import Keys
+from wander.bus.messages import AdmittanceValues, BaseBridgeValues, Diagnostics
+from wander.bus.session import open_session, wait_alive
+from wander.config import WanderConfig
+from wander.processes import PROFILES, LocalStack, robot_tuned
+
+# Services that ``wander up`` restarts after a crash: they are off the control
+# loop and resume from disk (session logs, recordings). The control loop's
+# services are not restarted behind the operator's back: their crash stops
+# the robot and is reported.
+RESTARTED = ("optimizer", "recorder", "simulated_subject")
+MAX_RESTARTS = 5
+
+def up(cfg: WanderConfig, args) -> int:
+    from wander.bus.runtime import setup_logging
+
+    setup_logging(cfg.log_level)
+    cfg = cfg.model_copy(deep=True)
+    services = PROFILES[args.profile]
+    remote = None
+    if args.profile == "lab":
+        if not cfg.zenoh.connect:
+            print("wander up --profile lab: name the robot's router, e.g. --connect tcp/ROBOT:7447", file=sys.stderr)
+            return 2
+        remote = cfg.zenoh.connect[0]
+    if args.tune:
+        services = tuple(dict.fromkeys(PROFILES["sim"] + ("simulated_subject",)))
+        cfg.sensor_bridge.person.path = "tuning"
+        if not args.log_level:
+            cfg.log_level = "warning"  # the console's progress, not every service's chatter
+    if args.path:
+        cfg.sensor_bridge.person.path = args.path
+    router_listen = None
+    if args.profile == "robot":
+        router_listen = f"tcp/0.0.0.0:{args.port}"
+        cfg = robot_tuned(cfg)
+    stack = LocalStack(cfg, args.port, services, router_listen=router_listen, remote=remote)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    try:
+        stack.start()
+    except TimeoutError as exc:
+        print(f"wander up: the router did not start: {exc} (is port {args.port} taken? use --port)", file=sys.stderr)
+        stack.stop()
+        return 1
+    where = f"Zenoh router at {stack.router_listen or stack.endpoint}" if remote is None else f"robot router {remote}"
+    print(f"\nWANDER {args.profile} profile for robot {cfg.robot_id!r}, {where}:")
+    for name, p in stack.procs.items():
+        role = "router, listen " + (stack.router_listen or stack.endpoint) if name == "router" else "peer -> " + stack.endpoint
+        print(f"  {name:<17} pid {p.pid:<8} {role}")
+    print("Consoles on this machine reach it with no flags (wander status, wander estop); Ctrl-C stops everything.\n")
+    monitor = None if (args.quiet or args.tune or args.profile == "lab") else _Monitor(stack)
+    tuning = _start_tuning(stack, args, stop) if args.tune else None
+    started = time.monotonic()
+    reported: set[str] = set()
+    restarts: dict[str, int] = {}
+    try:
+        while not stop.wait(0.2):
+            if tuning is not None and not tuning.is_alive():
+                break
+            for name, p in list(stack.procs.items()):
+                if p.poll() is None:
+                    continue
+                if name in RESTARTED and restarts.get(name, 0) < MAX_RESTARTS:
+                    # Off the control loop and resumable from disk: bring it back.
+                    restarts[name] = restarts.get(name, 0) + 1
+                    print(f"\n!!! {name} exited with code {p.returncode}; restarting it "
+                          f"({restarts[name]} of {MAX_RESTARTS}) !!!\n", file=sys.stderr, flush=True)
+                    stack.restart(name)
+                elif name not in reported:
+                    reported.add(name)
+                    print(f"\n!!! {name} exited with code {p.returncode}. The others hold safety: "
+                          f"the controller and the base stop motion on silence. !!!\n", file=sys.stderr, flush=True)
+            if monitor:
+                monitor.show(time.monotonic() - started)
+            if args.duration is not None and time.monotonic() - started >= args.duration:
+                break
+    finally:
+        if monitor:
+            monitor.close()
+        t0 = time.monotonic()
+        stack.stop()
+        print(f"\nstopped all services in {time.monotonic() - t0:.2f} s")
+    failed = bool(reported) or (tuning is not None and getattr(tuning, "failed", False))
+    return 1 if failed else 0
+
+
+def _start_tuning(stack: LocalStack, args, stop: threading.Event) -> threading.Thread:
+    """A scripted session with the simulated subject, on a thread of its own."""
+    from wander.consoles.cli import build_parser, cmd_tune
+
+    def run() -> None:
+        probe = open_session(stack.peer_config().zenoh)
+        try:
+            wait_alive(probe, Keys(stack.cfg.robot_id).alive(), stack.procs, timeout_s=30.0)
+        finally:
+            probe.close()
+        print(f"tuning {args.tune} with the simulated subject: {stack.cfg.optimizer.trial_s:g} s on each set, "
+              "15 comparisons\n", flush=True)
+        tune_args = build_parser().parse_args(
+            ["tune", "--subject", args.tune, "--simulated", "--connect", stack.endpoint,
+             "--robot-id", stack.cfg.robot_id] + (["--config", args.config] if args.config else []))
+        tune_args.set = args.set
+        try:
+            code = cmd_tune(tune_args)
+        except Exception as exc:  # reported, and the stack is stopped
+            print(f"tuning failed: {exc}", file=sys.stderr)
+            code = 1
+        thread.failed = code != 0
+
+    thread = threading.Thread(target=run, name="tuning", daemon=True)
+    thread.failed = False
+    thread.start()
+    return thread
+
+
+class _Monitor:
+    """A one-line live status from the services' 1 Hz diagnostics."""
+
+    def __init__(self, stack: LocalStack):
+        self.session = open_session(stack.peer_config().zenoh)
+        self.latest: dict[str, Diagnostics] = {}
+        self._sub = self.session.declare_subscriber(Keys(stack.cfg.robot_id).diagnostics("*"))
+        self._channel = self._sub.handler
+        self._last_print = 0.0
+
+    def show(self, elapsed: float) -> None:
+        while True:
+            try:
+                sample = self._channel.try_recv()
+            except Exception:
+                return
+            if sample is None:
+                break
+            try:
+                d = Diagnostics.from_bytes(sample.payload.to_bytes())
+                self.latest[d.service] = d
+            except ValueError:
+                pass
+        if elapsed - self._last_print < 1.0:
+            return
+        self._last_print = elapsed
+        b = self.latest.get("base_bridge")
+        a = self.latest.get("admittance")
+        s = self.latest.get("sensor_bridge")
+        if not (a and b and s):
+            print(f"[{elapsed:6.1f} s] waiting for services...", flush=True)
+            return
+        try:
+            bv, av = b.values_as(BaseBridgeValues), a.values_as(AdmittanceValues)
+        except ValidationError as exc:  # a service of another version: say so, once a second
+            print(f"[{elapsed:6.1f} s] unreadable diagnostics: {exc.errors()[0]['msg']}", flush=True)
+            return
+        print(
+            f"[{elapsed:6.1f} s] robot x={bv.x:+.2f} m y={bv.y:+.2f} m yaw={math.degrees(bv.yaw):+6.1f} deg "
+            f"speed={bv.speed:.2f} m/s | safety={av.state} M={av.M:.1f} D={av.D:.1f} | "
+            f"wrench {s.published.get('wrench', 0)} sent, {a.dropped} dropped",
+            flush=True,
+        )
+
+    def close(self) -> None:
+        try:
+            self._sub.undeclare()
+        finally:
+            self.session.close()

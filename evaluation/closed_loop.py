@@ -1,0 +1,95 @@
+"""The closed loop composed in-process from the same cores the services use:
+simulated person -> FT sensor model -> admittance pipeline -> simulated
+base, on a simulated clock (faster than real time, deterministic for a seed).
+
+The services run this same loop over Zenoh, one core per process.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from wander.admittance.pipeline import AdmittancePipeline
+from wander.base_bridge.base_model import OmniBase
+from wander.config import WanderConfig
+from wander.bus.messages import Wrench
+from wander.sensor_bridge.ft_sensor import FTSensorModel
+from wander.sensor_bridge.paths import WalkingPath, load_path_spec
+from wander.sensor_bridge.person import SimulatedPerson
+
+EPOCH = 1.0e9  # simulated stamps start here (seconds), well clear of zero
+
+
+@dataclass
+class Trace:
+    t: list = field(default_factory=list)
+    cmd: list = field(default_factory=list)
+    pose: list = field(default_factory=list)
+    vel: list = field(default_factory=list)
+    acc: list = field(default_factory=list)
+    wrench: list = field(default_factory=list)
+    state: list = field(default_factory=list)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {k: np.array(v) for k, v in self.__dict__.items()}
+
+
+class ClosedLoop:
+    def __init__(self, cfg: WanderConfig, path: WalkingPath | None = None):
+        sb = cfg.sensor_bridge
+        self.cfg = cfg
+        self.path = path or WalkingPath(load_path_spec(sb.person.path), loop=sb.person.loop)
+        self.person = SimulatedPerson(sb.person, self.path)
+        self.sensor = FTSensorModel(sb.sensor, sb.person.mass_kg, sb.person.body_weight_support, sb.person.seed)
+        self.pipeline = AdmittancePipeline(cfg.admittance)
+        self.base = OmniBase(cfg.base_bridge.model)
+        self.dt = 1.0 / sb.rate_hz
+        self.odom_every = max(1, round(sb.rate_hz / cfg.base_bridge.rate_hz))
+        self.t = 0.0
+        self.k = 0
+        self.cmd = np.zeros(3)
+        # What the sensor side knows of the robot: the last odometry sample.
+        self.seen_pose = self.base.pose.copy()
+        self.seen_vel = self.base.world_velocity()
+
+    def set_params(self, m: float, d: float) -> None:
+        """Apply (M, D) as the controller's parameter queryable would (Table I rule for the rest)."""
+        from wander.bus.messages import ParamsRequest
+
+        self.pipeline.set_params(ParamsRequest(M=m, D=d))
+
+    def step(self) -> tuple[np.ndarray, str]:
+        self.t += self.dt
+        self.k += 1
+        planar = self.person.step(self.t, self.dt, self.seen_pose, self.seen_vel)
+        reading, saturated = self.sensor.measure(planar, self.seen_pose[2])
+        w = Wrench.of(EPOCH + self.t, self.k, reading, saturated=saturated)
+        self.last_wrench = w
+        cmd = self.pipeline.on_wrench(w, rx=self.t, wall=EPOCH + self.t)
+        self.cmd = np.array([cmd.vx, cmd.vy, cmd.wz])
+        self.base.step(self.cmd, self.dt)
+        self.odom_due = self.k % self.odom_every == 0
+        if self.odom_due:
+            self.seen_pose = self.base.pose.copy()
+            self.seen_vel = self.base.world_velocity()
+        return reading, self.pipeline.safety_key()[0]
+
+    def odometry(self):
+        """The base's state as the base bridge would publish it now."""
+        return self.base.odometry(EPOCH + self.t, self.k)
+
+    def run(self, seconds: float, trace_every: int = 1) -> dict[str, np.ndarray]:
+        tr = Trace()
+        for i in range(int(round(seconds / self.dt))):
+            reading, state = self.step()
+            if i % trace_every == 0:
+                tr.t.append(self.t)
+                tr.cmd.append(self.cmd.copy())
+                tr.pose.append(self.base.pose.copy())
+                tr.vel.append(self.base.vel.copy())
+                tr.acc.append(self.base.acc.copy())
+                tr.wrench.append(reading)
+                tr.state.append(state)
+        return tr.arrays()

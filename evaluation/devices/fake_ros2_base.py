@@ -1,0 +1,74 @@
+"""A fake ROS 2 base for tests and demos: it speaks the same Zenoh keys as
+a real one (Twist in, nav_msgs/Odometry out, CDR, either key mapping),
+integrates the simulated base, and stops on its own after 0.5 s without a
+Twist, as the SUMMIT-XL's twist_mux does."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+
+from wander.base_bridge.drivers import ros2_wire as ros2
+from wander.base_bridge.base_model import OmniBase
+from wander.bus.errors import InputRejected, RejectKind
+from wander.bus.runtime import Service
+from wander.bus.session import STATE
+
+MUX_TIMEOUT_S = 0.5
+
+
+class FakeRos2BaseNode(Service):
+    name = "fake_ros2_base"
+
+    def setup(self) -> None:
+        rc = self.cfg.base_bridge.ros2
+        self.base = OmniBase(self.cfg.base_bridge.model)
+        self.lock = threading.Lock()
+        self.target = np.zeros(3)
+        self.last_twist: float | None = None
+        self.last_step: float | None = None
+        self.twists = 0
+        self.odom_key = ros2.key_for(rc.odom_topic, ros2.ODOMETRY, rc.mapping, rc.domain_id)
+        self.odom_pub = self.publisher(self.odom_key, "odom", STATE)
+        self.attachment = ros2.Attachment() if rc.mapping == "rmw_zenoh" else None
+        self.attachments_ok = 0
+
+        def parse(payload: bytes, attachment: bytes | None):
+            twist = ros2.decode_twist(payload)
+            if self.attachment is not None:
+                if attachment is None:
+                    raise InputRejected(RejectKind.INVALID, "a Twist without rmw_zenoh's attachment")
+                ros2.decode_attachment(attachment)
+                self.attachments_ok += 1
+            return twist
+
+        self.subscribe(ros2.subscribe_key(rc.cmd_topic, ros2.TWIST, rc.mapping, rc.domain_id), "twist", parse,
+                       self.on_twist)
+        self.every(0.01, self.step, "base")
+
+    def on_twist(self, twist) -> None:
+        with self.lock:
+            self.target = np.array(twist)
+            self.last_twist = time.monotonic()
+            self.twists += 1
+
+    def step(self) -> None:
+        mono = time.monotonic()
+        dt = 0.0 if self.last_step is None else min(mono - self.last_step, 0.05)
+        self.last_step = mono
+        with self.lock:
+            fresh = self.last_twist is not None and mono - self.last_twist <= MUX_TIMEOUT_S
+            target = self.target.copy() if fresh else np.zeros(3)
+        self.base.step(target, dt)
+        x, y, yaw = self.base.pose
+        vx, vy, wz = self.base.vel
+        data = ros2.encode_odometry(ros2.OdomSample(time.time(), x, y, yaw, vx, vy, wz))
+        if self.attachment is not None:
+            self.odom_pub.put_bytes(data, self.attachment.next())
+        else:
+            self.odom_pub.put_bytes(data)
+
+    def values(self) -> dict:
+        return {"twists": self.twists, "attachments_ok": self.attachments_ok, "x": float(self.base.pose[0])}

@@ -1,0 +1,202 @@
+"""``wander study``: the paper's protocol (Section IV-A) on simulated subjects,
+in-process and faster than real time, with the same controller, person and
+base cores the services run.
+
+Per subject (Table II's heights and weights, each with the hidden comfort
+model of ``wander.evaluation.subject.comfort``):
+
+1. Tuning: the person walks the ``tuning`` path continuously while sets A
+   (the best) and B (the candidate) are switched on the fly, each tried for
+   ``trial_s`` after ``settle_s``; the subject answers from the trial's
+   measured effort and jerk; 15 comparisons (H_max).
+2. Evaluation: LT1 (M = 10, D = 120), LT2 (M = 33, D = 72.6) and the
+   subject's PBO result, in a counterbalanced order (the six orders of three
+   conditions, cycled over subjects), each a trial on the ``evaluation`` path
+   (linear, lateral and figure-8 segments), recorded to one MCAP file per
+   subject with condition marks. The metrics come from that file.
+3. A NASA-TLX per condition, filled from the same comfort terms.
+
+Deterministic for a seed.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from wander.params import CONDITIONS, H_MAX, MD_BOX, ORDERS
+from wander.evaluation.closed_loop import EPOCH, ClosedLoop
+from wander.config import WanderConfig, load_config
+from wander.bus.keys import Keys
+from wander.evaluation.subject.comfort import E_REF, J_REF, ComfortModel, trial_measurements
+from wander.evaluation.table2 import TABLE_II
+from wander.optimizer.preference_optimizer import PreferenceOptimizer
+from wander.recorder.mcap_log import McapLog
+from wander.recorder.reading import file_metrics
+
+
+
+@dataclass
+class StudyConfig:
+    out_dir: str = "study"
+    subjects: tuple[int, ...] = tuple(TABLE_II)
+    seed: int = 0
+    comparisons: int = H_MAX
+    trial_s: float = 6.0
+    settle_s: float = 0.5
+    rate_hz: float = 250.0
+    evaluation_path: str = "evaluation"
+    tuning_path: str = "tuning"
+    workers: int = 2
+
+
+def _loop_config(base: WanderConfig, mass: float, path: str, rate_hz: float, seed: int) -> WanderConfig:
+    cfg = base.model_copy(deep=True)
+    cfg.sensor_bridge.rate_hz = rate_hz
+    cfg.sensor_bridge.person.mass_kg = mass
+    cfg.sensor_bridge.person.path = path
+    cfg.sensor_bridge.person.seed = seed
+    cfg.admittance.tare_samples = int(rate_hz)  # one second of the opening pause
+    return cfg
+
+
+def _run(loop: ClosedLoop, seconds: float, sink=None) -> tuple[np.ndarray, np.ndarray]:
+    """Advance; returns the tared planar forces and (t, ax, ay) odometry samples."""
+    forces, accs = [], []
+    bias = loop.sensor.bias
+    for _ in range(int(round(seconds / loop.dt))):
+        reading, _state = loop.step()
+        forces.append(reading[:2] - bias[:2])
+        if loop.odom_due:
+            accs.append((loop.t, loop.base.acc[0], loop.base.acc[1]))
+            if sink is not None:
+                sink(loop.last_wrench, loop.odometry())
+        elif sink is not None:
+            sink(loop.last_wrench, None)
+    return np.array(forces).reshape(-1, 2), np.array(accs).reshape(-1, 3)
+
+
+def tune(subject: int, cfg: StudyConfig, base: WanderConfig) -> dict:
+    _h, mass, *_ = TABLE_II[subject]
+    model = ComfortModel(mass, seed=cfg.seed * 1000 + subject)
+    loop = ClosedLoop(_loop_config(base, mass, cfg.tuning_path, cfg.rate_hz, subject))
+    _run(loop, loop.path.intro_duration)
+    opt = PreferenceOptimizer(MD_BOX, max_evals=cfg.comparisons + 1, seed=cfg.seed * 1000 + subject)
+    opt.ask()
+    log = []
+
+    def trial(point) -> float:
+        loop.set_params(*point)
+        _run(loop, cfg.settle_s)
+        f, a = _run(loop, cfg.trial_s)
+        effort, jerk = trial_measurements(f, a[:, 0], a[:, 1:])
+        return model.cost(effort, jerk, *point)
+
+    while opt.remaining:
+        b = opt.ask()
+        a = opt.best
+        cost_a, cost_b = trial(a), trial(b)
+        pi = model.compare(cost_b, cost_a)
+        opt.tell(pi)
+        log.append({"a": a.tolist(), "b": b.tolist(), "cost_a": cost_a, "cost_b": cost_b, "pi": pi})
+    return {"best": opt.best.tolist(), "comparisons": log, "m_pref": model.m_pref, "d_pref": model.d_pref}
+
+
+def tlx(model: ComfortModel, effort: float, jerk: float, lag_m: float, m: float, d: float,
+        rng: np.random.Generator) -> dict[str, int]:
+    """NASA-TLX subscales (0-100, higher = more workload; performance: higher = worse)."""
+    def score(x, ref):
+        return 100.0 * x / (x + ref)
+
+    personal = ((m - model.m_pref) / 30.0) ** 2 + ((d - model.d_pref) / 60.0) ** 2
+    raw = {
+        "mental": score(jerk, J_REF) * 0.6 + score(personal, 0.5) * 0.4,
+        "physical": score(effort, E_REF),
+        "temporal": score(lag_m, 0.15),
+        "performance": score(lag_m, 0.25),
+        "effort": 0.5 * score(effort, E_REF) + 0.5 * score(personal, 0.5),
+        "frustration": score(personal + jerk / J_REF, 1.0),
+    }
+    return {k: int(np.clip(round(v + rng.normal(0.0, 4.0)), 0, 100)) for k, v in raw.items()}
+
+
+def evaluate(subject: int, pbo: list[float], cfg: StudyConfig, base: WanderConfig, folder: Path) -> dict:
+    h, mass, *_ = TABLE_II[subject]
+    model = ComfortModel(mass, seed=cfg.seed * 1000 + subject)
+    rng = np.random.default_rng(cfg.seed * 7919 + subject)
+    order = ORDERS[(subject - 1) % len(ORDERS)]
+    keys = Keys(base.robot_id)
+    log = McapLog(folder, f"subject-{subject:02d}-evaluation", keys.prefix,
+                  {"robot_id": base.robot_id, "subject": f"S{subject:02d}", "height_cm": h, "weight_kg": mass,
+                   "order": ",".join(order), "pbo": json.dumps(pbo), "simulated": "true"})
+    offset = 0.0
+    out = {"order": list(order), "tlx": {}, "params": {}}
+    for cond in order:
+        m, d = pbo if cond == "PBO" else CONDITIONS[cond]
+        loop = ClosedLoop(_loop_config(base, mass, cfg.evaluation_path, cfg.rate_hz, subject))
+        loop.set_params(m, d)
+        shift = offset  # conditions follow each other on one time line in the file
+        lags = []
+
+        def sink(w, odom, shift=shift, loop=loop):
+            log.write(keys.wrench, w.model_copy(update={"stamp": w.stamp + shift}).to_bytes(),
+                      int((w.stamp + shift) * 1e9))
+            if odom is not None:
+                log.write(keys.odom, odom.model_copy(update={"stamp": odom.stamp + shift}).to_bytes(),
+                          int((odom.stamp + shift) * 1e9))
+                lags.append(float(np.hypot(*(loop.path.pose(loop.t)[:2] - loop.base.pose[:2]))))
+
+        log.event("condition_start", {"condition": cond, "M": m, "D": d}, EPOCH + shift + 0.0005)
+        f, a = _run(loop, loop.path.duration + 1.0, sink)
+        log.event("condition_stop", {"condition": cond}, EPOCH + loop.t + shift)
+        offset += loop.t + 5.0
+        effort, jerk = trial_measurements(f, a[:, 0], a[:, 1:])
+        out["tlx"][cond] = tlx(model, effort, jerk, float(np.mean(lags)), m, d, rng)
+        out["params"][cond] = [m, d]
+    log.close()
+    out["recording"] = str(log.files[0])
+    out["metrics"] = {r["condition"]: r for r in file_metrics(log.files[0], by_condition=True)}
+    return out
+
+
+def run_subject(args) -> dict:
+    subject, cfg, base_json = args
+    base = WanderConfig.model_validate_json(base_json)
+    folder = Path(cfg.out_dir) / "recordings"
+    t0 = time.perf_counter()
+    tuning = tune(subject, cfg, base)
+    evaluation = evaluate(subject, tuning["best"], cfg, base, folder)
+    h, mass, paper_m, paper_d = TABLE_II[subject]
+    return {"subject": subject, "height_cm": h, "weight_kg": mass, "paper_pbo": [paper_m, paper_d],
+            "tuning": tuning, "evaluation": evaluation, "seconds": time.perf_counter() - t0}
+
+
+def run_study(cfg: StudyConfig, base: WanderConfig | None = None, progress: bool = True) -> dict:
+    from wander.evaluation.report import write_report
+
+    base = base or load_config(env={})
+    out = Path(cfg.out_dir)
+    (out / "recordings").mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    jobs = [(s, cfg, base.model_dump_json()) for s in cfg.subjects]
+    results = []
+    with ProcessPoolExecutor(max_workers=max(1, cfg.workers)) as pool:
+        for k, r in enumerate(pool.map(run_subject, jobs), 1):
+            results.append(r)
+            if progress:
+                bar = "#" * int(30 * k / len(jobs))
+                print(f"\r[{bar:<30}] {k}/{len(jobs)} subjects ({time.perf_counter() - t0:5.1f} s)", end="",
+                      file=sys.stderr, flush=True)
+    if progress:
+        print(file=sys.stderr)
+    study = {"config": cfg.__dict__ | {"subjects": list(cfg.subjects)}, "subjects": results,
+             "wall_s": time.perf_counter() - t0}
+    (out / "study.json").write_text(json.dumps(study, indent=1, default=float))
+    study["report"] = str(write_report(study, out))
+    return study

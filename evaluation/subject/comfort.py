@@ -1,0 +1,75 @@
+"""The hidden comfort model of a simulated subject: what makes them prefer
+one set of admittance parameters to another.
+
+A trial yields two measurements from the live streams:
+
+* effort E: the mean planar force the person exerts on the robot [N];
+* smoothness J: the mean jerk magnitude of the base, sqrt(Jx^2 + Jy^2), from
+  its acceleration samples [m/s^3] (the paper's J_mean).
+
+The subject's cost of a set (M, D) trades the two off and adds a personal
+preference that depends on body mass (the paper found r = 0.59 between
+weight and optimal mass):
+
+    cost = E / E_REF + W_SMOOTH J / J_REF
+           + W_PERSONAL [((M - M_pref) / 30)^2 + ((D - D_pref) / 60)^2]
+    M_pref = clip(0.95 body_mass + 8 n1, 10, 100),  D_pref = 40 + 60 u
+
+with n1 ~ N(0, 1) and u ~ U(0, 1) drawn once per subject from its seed.
+Comparing B with A, the subject answers "the same" (0) when the costs differ
+by less than SAME_BELOW of their mean, and otherwise names the cheaper one,
+wrongly with probability 0.5 exp(-|diff| / (FLIP_SCALE mean)): close calls
+are noisy, clear ones are not. The NASA-TLX of issue 4 is filled from the
+same terms.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from wander.evaluation.metrics import mean_jerk
+from wander.params import M_RANGE
+E_REF = 20.0  # N
+J_REF = 2.0  # m/s^3
+W_SMOOTH = 0.5
+W_PERSONAL = 1.0
+SAME_BELOW = 0.02
+FLIP_SCALE = 0.10
+
+
+@dataclass
+class ComfortModel:
+    body_mass_kg: float
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        rng = np.random.default_rng(7919 + self.seed)
+        self.m_pref = float(np.clip(0.95 * self.body_mass_kg + 8.0 * rng.standard_normal(), *M_RANGE))
+        self.d_pref = float(40.0 + 60.0 * rng.random())
+        self.rng = np.random.default_rng(104729 + self.seed)
+
+    def cost(self, effort_n: float, jerk: float, m: float, d: float) -> float:
+        personal = ((m - self.m_pref) / 30.0) ** 2 + ((d - self.d_pref) / 60.0) ** 2
+        return effort_n / E_REF + W_SMOOTH * jerk / J_REF + W_PERSONAL * personal
+
+    def compare(self, cost_b: float, cost_a: float) -> int:
+        """pi(B, A): -1 B preferred, 0 the same, +1 A preferred."""
+        mean = max(0.5 * (cost_a + cost_b), 1e-9)
+        diff = cost_b - cost_a
+        if abs(diff) < SAME_BELOW * mean:
+            return 0
+        answer = -1 if diff < 0 else 1
+        if self.rng.random() < 0.5 * math.exp(-abs(diff) / (FLIP_SCALE * mean)):
+            answer = -answer
+        return answer
+
+
+def trial_measurements(force_xy: np.ndarray, acc_t: np.ndarray, acc_xy: np.ndarray) -> tuple[float, float]:
+    """(E, J) from a trial's tared planar forces (N x 2) and the base's
+    acceleration samples (K x 2) at their stamps (K); J is the paper's
+    J_mean (``wander.evaluation.metrics.mean_jerk``), 0 with no samples."""
+    effort = float(np.mean(np.hypot(force_xy[:, 0], force_xy[:, 1]))) if len(force_xy) else 0.0
+    return effort, mean_jerk(acc_t, acc_xy) or 0.0

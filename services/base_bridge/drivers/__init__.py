@@ -1,0 +1,53 @@
+"""What the base bridge asks of a base, whatever it is.
+
+A driver turns the watchdog's target velocity into motion and reports the
+base's odometry. The node does everything else (the watchdog, the bus,
+counting), the same for every driver.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+from wander.bus.messages import Odometry
+
+
+@dataclass(frozen=True)
+class WireSample:
+    """A payload in the driver's own wire format (ROS 2 CDR), for its command key."""
+
+    payload: bytes
+    attachment: bytes | None = None
+
+
+@dataclass(frozen=True)
+class BasePose:
+    """Where the base is (odometry frame) and how fast it moves (body frame)."""
+
+    x: float
+    y: float
+    yaw: float
+    vx: float
+    vy: float
+    wz: float
+
+
+class BaseDriver(Protocol):
+    rate_hz: float  # how often the node calls drive()
+    # Where drive()'s WireSample goes and where the base's own feedback comes
+    # from, as Zenoh keys; None where the driver has none.
+    command_key: str | None
+    feedback_key: str | None
+
+    def drive(self, target: tuple[float, float, float], dt: float, wall: float) -> Odometry | WireSample | None:
+        """Move toward ``target`` (body frame) for ``dt`` seconds: the base's
+        odometry when the driver knows it at once (a simulated base), or the
+        sample to send to the base."""
+
+    def feedback(self, payload: bytes, attachment: bytes | None) -> Odometry:
+        """The base's own report, decoded; raises InputRejected (or any
+        exception: an undecodable sample) when it must be dropped."""
+
+    def pose(self) -> BasePose:
+        """The latest known pose and velocity, for diagnostics."""

@@ -1,0 +1,46 @@
+"""The ros2 driver: a ROS 2 base through Zenoh (``ros2_wire.py`` has the
+wire format). It sends Twists at the base's rate and turns the base's
+nav_msgs/Odometry into ours, with the accelerations from consecutive samples."""
+
+from __future__ import annotations
+
+from wander.base_bridge.drivers import BasePose, WireSample
+from wander.base_bridge.drivers import ros2_wire as wire
+from wander.bus.errors import InputRejected, RejectKind
+from wander.bus.messages import Odometry
+from wander.config.base_bridge import BaseBridgeConfig
+
+
+class Ros2Base:
+    def __init__(self, cfg: BaseBridgeConfig):
+        rc = cfg.ros2
+        self.rate_hz = rc.rate_hz
+        self.command_key = wire.key_for(rc.cmd_topic, wire.TWIST, rc.mapping, rc.domain_id)
+        self.feedback_key = wire.subscribe_key(rc.odom_topic, wire.ODOMETRY, rc.mapping, rc.domain_id)
+        self.attachment = wire.Attachment() if rc.mapping == "rmw_zenoh" else None
+        self.last: wire.OdomSample | None = None
+        self.seq = 0
+
+    def drive(self, target, dt: float, wall: float) -> WireSample:
+        payload = wire.encode_twist(*map(float, target))
+        return WireSample(payload, self.attachment.next() if self.attachment is not None else None)
+
+    def feedback(self, payload: bytes, attachment: bytes | None) -> Odometry:
+        o = wire.decode_odometry(payload)
+        prev = self.last
+        if prev is not None and o.stamp <= prev.stamp:
+            raise InputRejected(RejectKind.STALE, "robot odometry stamp not after the last one")
+        ax = ay = al = 0.0
+        if prev is not None:
+            dt = o.stamp - prev.stamp
+            ax, ay, al = (o.vx - prev.vx) / dt, (o.vy - prev.vy) / dt, (o.wz - prev.wz) / dt
+        self.last = o
+        self.seq += 1
+        return Odometry(stamp=o.stamp, seq=self.seq, x=o.x, y=o.y, yaw=o.yaw, vx=o.vx, vy=o.vy, wz=o.wz,
+                        ax=ax, ay=ay, alpha=al)
+
+    def pose(self) -> BasePose:
+        o = self.last
+        if o is None:
+            return BasePose(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        return BasePose(o.x, o.y, o.yaw, o.vx, o.vy, o.wz)

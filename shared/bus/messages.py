@@ -1,0 +1,347 @@
+"""Message models: one definition per message.
+
+Each model gives validation (pydantic v2), the wire encoding (compact JSON)
+and the JSON Schema the recorder registers in MCAP. NaN and infinity are
+rejected at parse time (``allow_inf_nan=False``), unknown fields are rejected
+(``extra="forbid"``) so a misspelt field is an error rather than a silent
+default, and messages are immutable once built.
+
+Units are SI throughout: seconds, metres, radians, newtons, newton-metres,
+kilograms. ``stamp`` is seconds since the Unix epoch, taken by the producer
+at the moment the data was measured or computed.
+"""
+
+from __future__ import annotations
+
+from typing import Literal, Self, TypeVar
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from wander.bus.errors import ErrorCode
+
+
+class Message(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+    def to_bytes(self) -> bytes:
+        return self.model_dump_json().encode()
+
+    @classmethod
+    def from_bytes(cls, data: bytes | bytearray | memoryview) -> Self:
+        return cls.model_validate_json(bytes(data))
+
+    @classmethod
+    def schema_json(cls) -> dict:
+        return cls.model_json_schema()
+
+
+Stamp = Field(gt=0.0, description="seconds since the Unix epoch")
+Seq = Field(ge=0, description="per-publisher sequence number")
+
+
+class Vector3(Message):
+    x: float = 0.0
+    y: float = 0.0
+    z: float = 0.0
+
+
+class Wrench(Message):
+    """A 6-axis force/torque sample, in the frame named by ``frame``."""
+
+    stamp: float = Stamp
+    seq: int = Seq
+    frame: str = "ft_sensor"
+    force: Vector3
+    torque: Vector3
+    saturated: bool = Field(False, description="an axis reached the sensor's range")
+    status: int = Field(0, ge=0, description="device status word; non-zero is a fault")
+
+    @classmethod
+    def of(cls, stamp: float, seq: int, values, **fields) -> "Wrench":
+        """From a 6-vector (Fx, Fy, Fz, Tx, Ty, Tz), as the drivers produce it."""
+        fx, fy, fz, tx, ty, tz = (float(v) for v in values)
+        return cls(stamp=stamp, seq=seq, force=Vector3(x=fx, y=fy, z=fz), torque=Vector3(x=tx, y=ty, z=tz), **fields)
+
+
+class VelocityCommand(Message):
+    """A base velocity in the robot's body frame."""
+
+    stamp: float = Stamp
+    seq: int = Seq
+    wrench_seq: int | None = Field(None, ge=0, description="seq of the wrench it was computed from")
+    wrench_stamp: float | None = Field(None, gt=0.0, description="stamp of that wrench")
+    vx: float
+    vy: float
+    wz: float
+    stopping: bool = Field(False, description="issued by the safety supervisor, not the admittance law")
+
+
+class Odometry(Message):
+    """Pose in the odometry frame; velocity and acceleration in the body frame."""
+
+    stamp: float = Stamp
+    seq: int = Seq
+    x: float
+    y: float
+    yaw: float
+    vx: float
+    vy: float
+    wz: float
+    ax: float = 0.0
+    ay: float = 0.0
+    alpha: float = 0.0
+
+
+class AdmittanceParams(Message):
+    """Virtual mass and damping of paper eq. 1 and the direction factor eta of eq. 4."""
+
+    M: float = Field(gt=0.0, description="translational virtual mass [kg]")
+    D: float = Field(gt=0.0, description="translational damping [N s/m]")
+    Jz: float = Field(gt=0.0, description="rotational virtual inertia [kg m^2]")
+    Dz: float = Field(gt=0.0, description="rotational damping [N m s/rad]")
+    eta: float = Field(ge=0.0, le=1.0, description="damping factor along the motion direction")
+
+
+class ParamsRequest(Message):
+    """A request to change the admittance parameters.
+
+    Omitted Jz, Dz and eta follow the paper's Table I rule from the
+    controller's configuration (Jz = 0.33 M, Dz = 0.33 D, eta = 0.7)."""
+
+    M: float
+    D: float
+    Jz: float | None = None
+    Dz: float | None = None
+    eta: float | None = None
+    request_id: str | None = None
+
+
+class SafetyState(Message):
+    stamp: float = Stamp
+    seq: int = Seq
+    state: Literal["waiting", "ok", "fault", "estop"] = Field(description="waiting: tare pending or not yet back at rest")
+    faults: list[str] = Field(default_factory=list)
+    estop_latched: bool = False
+    waiting_for_rest: bool = False
+    tared: bool = False
+
+
+class FaultEvent(Message):
+    stamp: float = Stamp
+    source: str
+    code: str
+    detail: str = ""
+    active: bool = Field(True, description="false when the fault clears")
+
+
+class EStop(Message):
+    """Engage (``engaged=True``) from any console; the supervisor publishes
+    ``engaged=False`` only after an explicit release through its queryable."""
+
+    stamp: float = Stamp
+    engaged: bool = True
+    source: str = "unknown"
+    reason: str = ""
+
+
+class EStopRelease(Message):
+    source: str = "unknown"
+    reason: str = ""
+
+
+class TareRequest(Message):
+    samples: int | None = Field(None, ge=1, le=100_000, description="None: the controller's admittance.tare_samples")
+
+
+class TareReply(Message):
+    force: Vector3
+    torque: Vector3
+    samples: int
+
+
+class Rejection(Message):
+    """The error reply of every queryable: why a request was refused."""
+
+    reason: str
+    field: str | None = None
+    code: ErrorCode = ErrorCode.REFUSED
+
+
+class LoopTiming(Message):
+    period_ms_mean: float = 0.0
+    period_ms_max: float = 0.0
+    work_us_median: float = 0.0
+    work_us_max: float = 0.0
+
+
+class ServiceValues(Message):
+    """Base of a service's own figures in its Diagnostics (``values``)."""
+
+
+V = TypeVar("V", bound=ServiceValues)
+
+
+class AdmittanceValues(ServiceValues):
+    step_us_median: float = Field(0.0, description="controller step, median [us]")
+    step_us_max: float = Field(0.0, description="controller step, max [us]")
+    M: float
+    D: float
+    state: str
+
+
+class BaseBridgeValues(ServiceValues):
+    x: float
+    y: float
+    yaw: float
+    speed: float = Field(description="planar speed [m/s]")
+    estop: bool
+    cmd_timeout: bool
+
+
+class Diagnostics(Message):
+    stamp: float = Stamp
+    seq: int = Seq
+    service: str
+    uptime_s: float
+    received: dict[str, int] = Field(default_factory=dict)
+    accepted: dict[str, int] = Field(default_factory=dict, description="received and acted on")
+    dropped_invalid: dict[str, int] = Field(default_factory=dict)
+    dropped_stale: dict[str, int] = Field(default_factory=dict)
+    published: dict[str, int] = Field(default_factory=dict)
+    last_rejection: str = ""
+    loops: dict[str, LoopTiming] = Field(default_factory=dict)
+    values: dict[str, float | int | str | bool] = Field(default_factory=dict)
+
+    def values_as(self, model: type[V]) -> V:
+        """The service's figures as its own model (ValidationError if they are not)."""
+        return model.model_validate(self.values)
+
+    @property
+    def dropped(self) -> int:
+        return sum(self.dropped_invalid.values()) + sum(self.dropped_stale.values())
+
+
+class SessionStart(Message):
+    """Start a tuning session (paper Section IV-A, optimisation phase)."""
+
+    subject: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")
+    body_mass_kg: float = Field(ge=20.0, le=250.0)
+    height_m: float = Field(ge=1.0, le=2.3)
+    max_evals: int = Field(16, ge=2, le=100, description="points compared; 16 = the paper's H_max 15 + 1")
+    seed: int = 0
+    use_prior: bool = Field(True, description="first point from the stored population's fit, when there is one")
+    hyperparameters: dict[str, float | int | str | list[float] | list[int]] = Field(default_factory=dict)
+
+
+class Answer(Message):
+    """pi(B, A): -1 B (the candidate) is better, 0 the same, +1 A (the best) is better."""
+
+    answer_id: str = Field(min_length=1, max_length=64)
+    iteration: int = Field(ge=1, description="the comparison this answers, 1-based")
+    pi: Literal[-1, 0, 1]
+
+
+class ApplySet(Message):
+    which: Literal["A", "B"]
+
+
+class ProfileRequest(Message):
+    subject: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")
+
+
+class AnsweredComparison(Message):
+    answer_id: str
+    iteration: int
+    pi: int
+    a: AdmittanceParams
+    b: AdmittanceParams
+
+
+class SessionState(Message):
+    stamp: float = Stamp
+    seq: int = Seq
+    session_id: str | None = None
+    subject: str | None = None
+    iteration: int = Field(0, description="comparisons answered so far")
+    max_comparisons: int = 0
+    active: Literal["A", "B"] | None = None
+    active_since: float | None = None
+    a: AdmittanceParams | None = Field(None, description="the best so far")
+    b: AdmittanceParams | None = Field(None, description="the candidate")
+    answers: list[AnsweredComparison] = Field(default_factory=list)
+    finished: bool = False
+
+
+class SurrogateGrid(Message):
+    """The learnt surrogate over the (M, D) box, for pictures."""
+
+    session_id: str
+    subject: str
+    m: list[float]
+    d: list[float]
+    f: list[list[float]] = Field(description="f[i][j] at (m[j], d[i])")
+    samples: list[list[float]]
+    best: list[float]
+
+
+class RecordStart(Message):
+    name: str | None = Field(None, pattern=r"^[A-Za-z0-9_.-]{1,80}$", description="file name stem; default a time stamp")
+    subject: str | None = None
+    condition: str | None = None
+    metadata: dict[str, str] = Field(default_factory=dict)
+
+
+class Mark(Message):
+    """A session event for the recording's /events channel."""
+
+    kind: str = Field(min_length=1, max_length=64)
+    detail: dict[str, str | float | int | bool | None] = Field(default_factory=dict)
+
+
+class RecordStatus(Message):
+    recording: bool
+    name: str | None = None
+    files: list[str] = Field(default_factory=list)
+    messages: int = 0
+    dropped: int = 0
+
+
+class Profile(Message):
+    subject: str
+    body_mass_kg: float
+    height_m: float
+    date: str
+    params: AdmittanceParams
+    session_id: str
+
+
+class ProfileList(Message):
+    profiles: list[Profile] = Field(default_factory=list)
+
+
+ALL_MESSAGES: tuple[type[Message], ...] = (
+    Wrench,
+    VelocityCommand,
+    Odometry,
+    AdmittanceParams,
+    ParamsRequest,
+    SafetyState,
+    FaultEvent,
+    EStop,
+    EStopRelease,
+    TareRequest,
+    TareReply,
+    Rejection,
+    Diagnostics,
+    SessionStart,
+    Answer,
+    ApplySet,
+    ProfileRequest,
+    SessionState,
+    SurrogateGrid,
+    RecordStart,
+    Mark,
+    RecordStatus,
+    Profile,
+    ProfileList,
+)

@@ -1,0 +1,439 @@
+"""The service runtime: a Zenoh session, a liveliness token, inputs drained
+on the service's own threads, counted rejections, Diagnostics at ~1 Hz, timed
+loops, and a clean shutdown on SIGINT/SIGTERM.
+
+Zenoh delivers samples and queries into FIFO channels (in Rust); a thread of
+ours per input drains the channel. So no Python code and no Zenoh call ever
+runs inside a Zenoh callback, and a slow handler only backs up its own input.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import statistics
+import threading
+import time
+from collections import defaultdict, deque
+from typing import Callable, TypeVar
+
+import zenoh
+from pydantic import ValidationError
+
+from wander.config import WanderConfig
+from wander.bus.errors import ErrorCode, InputRejected, RejectKind, RequestRejected
+from wander.bus.keys import Keys
+from wander.bus.messages import Diagnostics, LoopTiming, Message, Rejection, ServiceValues
+from wander.bus.session import STATE, TELEMETRY, open_session
+
+JOIN_TIMEOUT_S = 1.0
+
+R = TypeVar("R", bound=Message)
+# A decoder for a foreign encoding (ROS 2 CDR): (payload, attachment) -> the
+# value its handler takes; any exception means an invalid sample.
+Decoder = Callable[[bytes, bytes | None], object]
+
+
+def setup_logging(level: str) -> None:
+    logging.basicConfig(
+        level=getattr(logging, level.upper()),
+        format="%(asctime)s.%(msecs)03d %(levelname)-7s %(name)s: %(message)s",
+        datefmt="%H:%M:%S",
+    )
+
+
+def _first_error(exc: ValidationError) -> tuple[str | None, str]:
+    """(the dotted field, "field: message") of a validation error's first problem."""
+    first = exc.errors()[0]
+    where = ".".join(str(p) for p in first["loc"]) or None
+    return where, f"{where}: {first['msg']}" if where else first["msg"]
+
+
+def _as_dict(values: ServiceValues | dict) -> dict:
+    return values.model_dump() if isinstance(values, ServiceValues) else values
+
+
+class Counters:
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self.received: dict[str, int] = defaultdict(int)
+        self.dropped_invalid: dict[str, int] = defaultdict(int)
+        self.dropped_stale: dict[str, int] = defaultdict(int)
+        self.published: dict[str, int] = defaultdict(int)
+        self.accepted: dict[str, int] = defaultdict(int)
+        self.last_rejection = ""
+
+    def add(self, table: str, label: str, settled: bool = False) -> None:
+        """``settled``: also count the sample as received, under the same lock,
+        so a snapshot never sees a sample received but not yet settled."""
+        with self._lock:
+            getattr(self, table)[label] += 1
+            if settled:
+                self.received[label] += 1
+
+    def reject(self, label: str, kind: RejectKind, reason: str, settled: bool = False) -> None:
+        table = "dropped_stale" if kind is RejectKind.STALE else "dropped_invalid"
+        with self._lock:
+            getattr(self, table)[label] += 1
+            if settled:
+                self.received[label] += 1
+            self.last_rejection = f"{label}: {reason}"[:300]
+
+    def snapshot(self) -> dict:
+        with self._lock:
+            return dict(
+                received=dict(self.received),
+                dropped_invalid=dict(self.dropped_invalid),
+                dropped_stale=dict(self.dropped_stale),
+                published=dict(self.published),
+                accepted=dict(self.accepted),
+                last_rejection=self.last_rejection,
+            )
+
+
+class Timing:
+    """Rolling loop period and work duration, for Diagnostics."""
+
+    def __init__(self, window: int = 2000) -> None:
+        self.periods: deque[float] = deque(maxlen=window)
+        self.work: deque[float] = deque(maxlen=window)
+        self._last_start: float | None = None
+
+    def record(self, start: float, end: float) -> None:
+        if self._last_start is not None:
+            self.periods.append(start - self._last_start)
+        self._last_start = start
+        self.work.append(end - start)
+
+    def summary(self) -> LoopTiming:
+        periods, work = list(self.periods), list(self.work)
+        if not work:
+            return LoopTiming()
+        return LoopTiming(
+            period_ms_mean=1e3 * statistics.fmean(periods) if periods else 0.0,
+            period_ms_max=1e3 * max(periods) if periods else 0.0,
+            work_us_median=1e6 * statistics.median(work),
+            work_us_max=1e6 * max(work),
+        )
+
+
+class Publisher:
+    def __init__(self, service: "Service", key: str, label: str, qos: dict):
+        self._pub = service.session.declare_publisher(key, **qos)
+        self._counters = service.counters
+        self._label = label
+        self.key = key
+
+    def put(self, msg: Message) -> None:
+        self._pub.put(msg.to_bytes())
+        self._counters.add("published", self._label)
+
+    def put_bytes(self, payload: bytes, attachment: bytes | None = None) -> None:
+        """A payload in a foreign encoding (a driver's wire format)."""
+        self._pub.put(payload, attachment=attachment)
+        self._counters.add("published", self._label)
+
+    @property
+    def has_subscribers(self) -> bool:
+        return bool(self._pub.matching_status.matching)
+
+    def undeclare(self) -> None:
+        self._pub.undeclare()
+
+
+class Service:
+    """Base of every node. Subclasses implement ``setup()`` (declare inputs,
+    outputs and loops) and may override ``teardown()`` and ``values()``."""
+
+    name = "service"
+    control_loop = False  # on the wrench -> command -> base path (cpu_wakeup_latency_us)
+    # Zenoh's runtime for this process (the ZENOH_RUNTIME variable, unless it is
+    # set already); None keeps Zenoh's defaults.
+    zenoh_runtime: str | None = None
+
+    def __init__(self, cfg: WanderConfig):
+        self.cfg = cfg
+        self.keys = Keys(cfg.robot_id)
+        self.log = logging.getLogger(f"wander.{self.name}")
+        self.counters = Counters()
+        self.timings: dict[str, Timing] = {}
+        self.stop = threading.Event()
+        self.session: zenoh.Session | None = None
+        self._threads: list[threading.Thread] = []
+        self._entities: list = []
+        self._started = time.monotonic()
+        self._diag_seq = 0
+
+    # ----- declaring ----------------------------------------------------------
+    def publisher(self, key: str, label: str, qos: dict = STATE) -> Publisher:
+        pub = Publisher(self, key, label, qos)
+        self._entities.append(pub)
+        return pub
+
+    def timing(self, label: str) -> Timing:
+        return self.timings.setdefault(label, Timing())
+
+    def _thread(self, target: Callable, name: str) -> None:
+        t = threading.Thread(target=target, name=f"{self.name}-{name}", daemon=True)
+        self._threads.append(t)
+        t.start()
+
+    def subscribe(
+        self,
+        key: str,
+        label: str,
+        model: type[Message] | Decoder,
+        handler: Callable[..., None],
+        capacity: int = 4096,
+        with_receipt: bool = False,
+    ) -> None:
+        """Parse every sample on ``key`` as ``model`` (a message model, or a
+        Decoder for a foreign encoding) and pass it to ``handler`` on a thread
+        of its own. A sample that fails to parse, or that the handler refuses
+        with InputRejected, is counted and dropped; no exception escapes.
+        ``with_receipt``: the handler also gets the wall time at which the
+        sample left the channel, before it was parsed."""
+        if isinstance(model, type):
+            def parse(sample):
+                return model.from_bytes(sample.payload.to_bytes())
+        else:
+            def parse(sample):
+                attachment = sample.attachment.to_bytes() if sample.attachment is not None else None
+                try:
+                    return model(sample.payload.to_bytes(), attachment)
+                except InputRejected:
+                    raise
+                except Exception as exc:  # a foreign encoding: any decoding failure is an invalid sample
+                    raise InputRejected(RejectKind.INVALID, f"cannot decode: {exc!r}") from None
+        sub = self.session.declare_subscriber(key, zenoh.handlers.FifoChannel(capacity))
+        self._entities.append(sub)
+        channel = sub.handler
+
+        def drain() -> None:
+            while True:
+                try:
+                    sample = channel.recv()
+                except Exception:  # channel closed: the subscriber was undeclared
+                    return
+                received_at = time.time()
+                try:
+                    msg = parse(sample)
+                    if with_receipt:
+                        handler(msg, received_at)
+                    else:
+                        handler(msg)
+                    self.counters.add("accepted", label, settled=True)
+                except ValidationError as exc:
+                    self.counters.reject(label, RejectKind.INVALID, _first_error(exc)[1], settled=True)
+                except InputRejected as exc:
+                    self.counters.reject(label, exc.kind, exc.reason, settled=True)
+                except Exception as exc:  # a bug must not kill the input thread
+                    self.counters.reject(label, RejectKind.INVALID, f"handler error: {exc!r}", settled=True)
+                    self.log.exception("handler for %s failed", label)
+
+        self._thread(drain, label)
+
+    def serve(
+        self,
+        key: str,
+        label: str,
+        handler: Callable[..., Message],
+        request: type[R] | None = None,
+    ) -> None:
+        """Answer queries on ``key``. With a ``request`` model, the payload is
+        parsed as it (an empty payload is the model's defaults, where it has
+        them) and ``handler(request)`` gets the parsed request; without one,
+        ``handler()`` takes nothing. The handler returns the reply or raises
+        RequestRejected; that and a validation error become an error reply
+        (``Rejection``) with the reason and its code."""
+        qbl = self.session.declare_queryable(key, zenoh.handlers.FifoChannel(256))
+        self._entities.append(qbl)
+        channel = qbl.handler
+
+        def parse(payload: bytes | None):
+            if payload:
+                return request.from_bytes(payload)
+            try:
+                return request()
+            except ValidationError:
+                raise RequestRejected(f"a {request.__name__} payload is required", code=ErrorCode.INVALID_REQUEST) from None
+
+        def drain() -> None:
+            while True:
+                try:
+                    query = channel.recv()
+                except Exception:
+                    return
+                self.counters.add("received", label)
+                payload = query.payload.to_bytes() if query.payload is not None else None
+                try:
+                    reply = handler(parse(payload)) if request is not None else handler()
+                    query.reply(key, reply.to_bytes())
+                except RequestRejected as exc:
+                    self.counters.reject(label, RejectKind.INVALID, exc.reason)
+                    query.reply_err(Rejection(reason=exc.reason, field=exc.field, code=exc.code).to_bytes())
+                except ValidationError as exc:
+                    where, reason = _first_error(exc)
+                    self.counters.reject(label, RejectKind.INVALID, reason)
+                    query.reply_err(Rejection(reason=f"invalid request: {reason}", field=where,
+                                              code=ErrorCode.INVALID_REQUEST).to_bytes())
+                except Exception as exc:
+                    self.log.exception("query handler for %s failed", label)
+                    query.reply_err(Rejection(reason=f"internal error: {exc!r}", code=ErrorCode.INTERNAL).to_bytes())
+                finally:
+                    query.drop()
+
+        self._thread(drain, label)
+
+    def every(self, period_s: float, fn: Callable[[], None], label: str) -> None:
+        """Call ``fn`` every ``period_s`` on absolute deadlines (no drift). A
+        loop that falls far behind skips ahead instead of bursting."""
+        timing = self.timing(label)
+
+        def loop() -> None:
+            next_t = time.monotonic()
+            while not self.stop.is_set():
+                start = time.monotonic()
+                try:
+                    fn()
+                except Exception:
+                    self.log.exception("loop %s failed", label)
+                end = time.monotonic()
+                timing.record(start, end)
+                next_t += period_s
+                if end - next_t > 5 * period_s:
+                    next_t = end
+                delay = next_t - time.monotonic()
+                if delay > 0:
+                    self.stop.wait(delay)
+
+        self._thread(loop, label)
+
+    # ----- lifecycle -----------------------------------------------------------
+    def setup(self) -> None:
+        raise NotImplementedError
+
+    def teardown(self) -> None:
+        """Called after the inputs stop, before the session closes."""
+
+    def values(self) -> ServiceValues | dict:
+        """Service-specific figures for Diagnostics (a ServiceValues model
+        where others read them)."""
+        return {}
+
+    def diagnostics(self) -> Diagnostics:
+        self._diag_seq += 1
+        return Diagnostics(
+            stamp=time.time(),
+            seq=self._diag_seq,
+            service=self.name,
+            uptime_s=time.monotonic() - self._started,
+            loops={k: t.summary() for k, t in list(self.timings.items())},
+            values=_as_dict(self.values()),
+            **self.counters.snapshot(),
+        )
+
+    def _open_session(self) -> bool:
+        """Open the session. A client (the lab side) waits for its router,
+        retrying, since Zenoh clients give up at once; False if stopped first."""
+        if self.zenoh_runtime:
+            os.environ.setdefault("ZENOH_RUNTIME", self.zenoh_runtime)  # read once, at the first session
+        warned = False
+        while True:
+            try:
+                self.session = open_session(self.cfg.zenoh, self.keys)
+                return True
+            except zenoh.ZError as exc:
+                if self.cfg.zenoh.mode != "client":
+                    raise
+                if not warned:
+                    self.log.warning("cannot reach the router (%s); retrying every second", exc)
+                    warned = True
+                if self.stop.wait(1.0):
+                    return False
+
+    def start(self) -> None:
+        if not self._open_session():
+            return
+        diag = self.publisher(self.keys.diagnostics(self.name), "diagnostics", TELEMETRY)
+        self.setup()
+        self.every(self.cfg.diagnostics_period_s, lambda: diag.put(self.diagnostics()), "diagnostics")
+        # Declared last: "alive" means every input, output and queryable is in place.
+        self._entities.append(self.session.liveliness().declare_token(self.keys.alive(self.name)))
+        self.log.info("%s up: robot %s, zenoh %s", self.name, self.cfg.robot_id, self._where())
+
+    def _where(self) -> str:
+        z = self.cfg.zenoh
+        parts = [z.mode]
+        if z.connect:
+            parts.append("connect " + ",".join(z.connect))
+        if z.listen:
+            parts.append("listen " + ",".join(z.listen))
+        return ", ".join(parts)
+
+    def shutdown(self) -> None:
+        self.stop.set()
+        # Inputs (and the liveliness token) first, outputs once every thread has
+        # finished: a sample being handled as the stop comes still publishes its
+        # result into a declared publisher.
+        outputs = [e for e in self._entities if isinstance(e, (Publisher, zenoh.Publisher))]
+        inputs = [e for e in self._entities if not isinstance(e, (Publisher, zenoh.Publisher))]
+        self._undeclare(inputs)
+        for t in self._threads:
+            t.join(JOIN_TIMEOUT_S)
+        self._undeclare(outputs)
+        try:
+            self.teardown()
+        finally:
+            if self.session is not None:
+                self.session.close()
+        self.log.info("%s stopped", self.name)
+
+    @staticmethod
+    def _undeclare(entities: list) -> None:
+        for ent in reversed(entities):
+            try:
+                ent.undeclare()
+            except Exception:
+                pass
+
+    def _set_priority(self) -> None:
+        """Before any thread starts, so that every thread (Zenoh's included) inherits it."""
+        prio = self.cfg.realtime_priority
+        if prio is None or not self.control_loop:
+            return
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+            self.log.info("running under SCHED_FIFO priority %d", prio)
+        except (PermissionError, OSError) as exc:
+            self.log.warning("cannot run under SCHED_FIFO priority %d (%s); normal scheduling", prio, exc)
+
+    def _hold_wakeup_latency(self) -> None:
+        """The Linux PM QoS request holds while the file stays open: until this process exits."""
+        us = self.cfg.cpu_wakeup_latency_us
+        if us is None or not self.control_loop:
+            return
+        try:
+            fd = os.open("/dev/cpu_dma_latency", os.O_WRONLY)
+            os.write(fd, us.to_bytes(4, "little", signed=True))
+            self._pm_qos_fd = fd
+            self.log.info("idle cores held to a %d us wake-up latency", us)
+        except OSError as exc:
+            self.log.warning("cannot hold the CPU wake-up latency at %d us (%s); default idle states", us, exc)
+
+    def run(self) -> int:
+        """Start, wait for SIGINT/SIGTERM, shut down. Returns the exit code."""
+        self._set_priority()
+        self._hold_wakeup_latency()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: self.stop.set())
+        self.start()
+        if self.session is None:
+            return 0
+        try:
+            while not self.stop.wait(0.2):
+                pass
+        finally:
+            self.shutdown()
+        return 0

@@ -1,0 +1,110 @@
+"""Opening Zenoh sessions from configuration, and the request helper every
+console and test uses to talk to a queryable."""
+
+from __future__ import annotations
+
+import json
+import time
+from typing import TypeVar
+
+import zenoh
+
+from wander.config import ZenohConfig
+from wander.bus.errors import RequestRejected
+from wander.bus.messages import Message, Rejection
+
+M = TypeVar("M", bound=Message)
+
+# Congestion control is chosen per key: control data must never be dropped
+# silently under a burst (BLOCK), telemetry may be (DROP).
+CONTROL = dict(
+    congestion_control=zenoh.CongestionControl.BLOCK,
+    priority=zenoh.Priority.REAL_TIME,
+    express=True,
+)
+STATE = dict(congestion_control=zenoh.CongestionControl.BLOCK, priority=zenoh.Priority.INTERACTIVE_HIGH)
+TELEMETRY = dict(congestion_control=zenoh.CongestionControl.DROP, priority=zenoh.Priority.DATA_LOW)
+
+
+class Unreachable(Exception):
+    """No reply arrived: the service is not running or not reachable."""
+
+
+def zenoh_config(cfg: ZenohConfig, keys=None) -> zenoh.Config:
+    conf = zenoh.Config.from_file(cfg.config_file) if cfg.config_file else zenoh.Config()
+    if cfg.lease_ms is not None:
+        # Keep-alives every lease / 4: three may be lost before the link is dropped.
+        conf.insert_json5("transport/link/tx/lease", json.dumps(cfg.lease_ms))
+        conf.insert_json5("transport/link/tx/keep_alive", "4")
+    if cfg.tls is not None:
+        t = cfg.tls
+        conf.insert_json5("transport/link/tls/root_ca_certificate", json.dumps(t.root_ca))
+        conf.insert_json5("transport/link/tls/enable_mtls", json.dumps(t.mtls))
+        if t.cert and t.key:
+            side = "listen" if cfg.mode == "router" else "connect"
+            conf.insert_json5(f"transport/link/tls/{side}_certificate", json.dumps(t.cert))
+            conf.insert_json5(f"transport/link/tls/{side}_private_key", json.dumps(t.key))
+    if cfg.user is not None:
+        conf.insert_json5("transport/auth/usrpwd/user", json.dumps(cfg.user))
+        conf.insert_json5("transport/auth/usrpwd/password", json.dumps(cfg.password or ""))
+    if cfg.security.users_file:
+        conf.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(cfg.security.users_file))
+    if cfg.security.enabled and keys is not None:
+        from wander.bus.security import access_control
+
+        conf.insert_json5("access_control", json.dumps(access_control(cfg.security, keys)))
+    conf.insert_json5("mode", json.dumps(cfg.mode))
+    if cfg.connect:
+        conf.insert_json5("connect/endpoints", json.dumps(cfg.connect))
+    if cfg.listen:
+        conf.insert_json5("listen/endpoints", json.dumps(cfg.listen))
+    conf.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
+    return conf
+
+
+def open_session(cfg: ZenohConfig, keys=None) -> zenoh.Session:
+    """``keys`` (the robot's) is needed where access control is enforced: the router."""
+    return zenoh.open(zenoh_config(cfg, keys))
+
+
+def request(
+    session: zenoh.Session,
+    key: str,
+    payload: Message | None,
+    reply_model: type[M],
+    timeout_s: float = 2.0,
+) -> M:
+    """Send a query and return the parsed reply. Raises RequestRejected with
+    the service's reason, or Unreachable if nobody answered in time."""
+    kwargs = {"timeout": timeout_s}
+    if payload is not None:
+        kwargs["payload"] = payload.to_bytes()
+    for reply in session.get(key, **kwargs):
+        if reply.ok is not None:
+            return reply_model.from_bytes(reply.ok.payload.to_bytes())
+        try:
+            rej = Rejection.from_bytes(reply.err.payload.to_bytes())
+        except ValueError:
+            raise RequestRejected(reply.err.payload.to_bytes().decode(errors="replace")) from None
+        raise RequestRejected(rej.reason, rej.field, rej.code)
+    raise Unreachable(f"no reply on {key} within {timeout_s:g} s (is the service running and reachable?)")
+
+
+def alive_services(session: zenoh.Session, alive_key: str, timeout_s: float = 1.0) -> set[str]:
+    """Names of the services whose liveliness tokens match ``alive_key``."""
+    replies = session.liveliness().get(alive_key, timeout=timeout_s)
+    return {str(r.ok.key_expr).rsplit("/", 1)[-1] for r in replies if r.ok is not None}
+
+
+def wait_alive(session: zenoh.Session, alive_key: str, names, timeout_s: float = 20.0) -> None:
+    """Until every named service is alive (its token is declared once it is
+    ready), or TimeoutError naming the missing ones."""
+    want = set(names)
+    deadline = time.monotonic() + timeout_s
+    seen: set[str] = set()
+    while time.monotonic() < deadline:
+        seen = alive_services(session, alive_key)
+        if want <= seen:
+            return
+        time.sleep(0.1)
+    raise TimeoutError(f"services {sorted(want - seen)} not alive after {timeout_s:g} s")

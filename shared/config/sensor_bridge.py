@@ -1,0 +1,68 @@
+"""Configuration of the sensor bridge and of its mock driver (the simulated
+person and FT sensor)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from wander.config.section import Section
+
+
+
+class PersonConfig(Section):
+    mass_kg: float = Field(70.0, ge=30.0, le=200.0)
+    height_m: float = Field(1.72, ge=1.2, le=2.2)
+    path: str = Field("demo", description="a built-in path name or a path JSON file")
+    loop: bool | None = Field(None, description="repeat the path; None keeps the path file's choice")
+    # The lumbar support: a stiff spring-damper between pelvis and sensor.
+    coupling_stiffness_n_per_m: float = Field(2500.0, gt=0.0, le=50_000.0)
+    coupling_damping_ns_per_m: float = Field(250.0, ge=0.0, le=5_000.0)
+    coupling_stiffness_nm_per_rad: float = Field(150.0, gt=0.0, le=5_000.0)
+    coupling_damping_nms_per_rad: float = Field(15.0, ge=0.0, le=500.0)
+    # What a person plausibly exerts at the pelvis.
+    max_force_n: float = Field(250.0, gt=0.0, le=1000.0)
+    max_torque_nm: float = Field(40.0, gt=0.0, le=200.0)
+    body_weight_support: float = Field(0.2, ge=0.0, le=0.8, description="fraction of weight carried by the robot")
+    seed: int = 0
+
+
+class SensorModelConfig(Section):
+    # Section II-A: resolution about 0.3 N perpendicular to the torso (x),
+    # 0.4 N on the other axes; range 4000 N and 1800 N.
+    noise_n: tuple[float, float, float] = (0.15, 0.2, 0.2)
+    noise_nm: tuple[float, float, float] = (0.01, 0.01, 0.01)
+    bias_n: tuple[float, float, float] = (2.5, -1.5, 4.0)
+    bias_nm: tuple[float, float, float] = (0.1, -0.05, 0.05)
+    range_n: tuple[float, float, float] = (4000.0, 1800.0, 1800.0)
+    range_nm: tuple[float, float, float] = (150.0, 150.0, 150.0)
+
+
+class NetFTConfig(Section):
+    """An ATI Net F/T over UDP (RDT). The calibration comes from the sensor's
+    netftapi2.xml (``config_url``, or a saved ``config_file``), or is given."""
+
+    host: str = "192.168.1.1"
+    port: int = Field(49152, ge=1, le=65535)
+    config_url: str | None = Field(None, description="e.g. http://192.168.1.1/netftapi2.xml")
+    config_file: str | None = None
+    counts_per_force: float | None = Field(None, gt=0.0)
+    counts_per_torque: float | None = Field(None, gt=0.0)
+    force_unit: str = "N"
+    torque_unit: str = "Nmm"
+    decimation: int = Field(1, ge=1, le=100, description="publish the mean of this many records")
+    restart_ms: float = Field(100.0, ge=10.0, le=5000.0, description="re-send start after this much silence")
+    bias_on_start: bool = Field(False, description="send the device's bias command before streaming")
+
+
+class SensorBridgeConfig(Section):
+    driver: Literal["mock", "netft"] = Field("mock", description="mock: the simulated person; netft: an ATI Net F/T")
+    netft: NetFTConfig = Field(default_factory=NetFTConfig)
+    rate_hz: float = Field(1000.0, ge=10.0, le=10_000.0)
+    frame: str = "ft_sensor"
+    person: PersonConfig = Field(default_factory=PersonConfig)
+    sensor: SensorModelConfig = Field(default_factory=SensorModelConfig)
+    odom_timeout_ms: float = Field(200.0, ge=10.0, le=5000.0, description="older odometry is not extrapolated")
+    wait_for_subscriber: bool = Field(True, description="start streaming once the controller listens")
+    max_samples: int | None = Field(None, ge=1, description="stop streaming after this many (benchmarks)")

@@ -1,0 +1,157 @@
+"""Starting services as OS processes: ``wander up``, the benchmarks and the
+integration tests all use this, so what they run is what a lab runs."""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import IO
+
+from wander.config import WanderConfig
+
+# The module every service process runs (``wander run <name>``).
+CLI_MODULE = "wander.consoles.cli"
+STOP_GRACE_S = 1.5
+_PR_SET_PDEATHSIG = 1
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for_port(port: int, timeout_s: float = 10.0, host: str = "127.0.0.1") -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            with socket.create_connection((host, port), timeout=0.2):
+                return
+        except OSError:
+            time.sleep(0.05)
+    raise TimeoutError(f"nothing listens on {host}:{port} after {timeout_s:g} s")
+
+
+def _die_with_parent() -> None:
+    # A stack whose launcher dies must not keep moving the robot on its own.
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    except OSError:
+        pass
+
+
+def spawn_service(name: str, cfg: WanderConfig, output: IO | None = None,
+                  prefix: tuple[str, ...] = ()) -> subprocess.Popen:
+    """``prefix`` runs it under another command, e.g. ("ip", "netns", "exec", NS)."""
+    env = dict(os.environ, WANDER_CONFIG_JSON=cfg.model_dump_json(), PYTHONUNBUFFERED="1")
+    return subprocess.Popen(
+        [*prefix, sys.executable, "-m", CLI_MODULE, "run", name],
+        env=env,
+        stdout=output,
+        stderr=subprocess.STDOUT if output is not None else None,
+        stdin=subprocess.DEVNULL,
+        start_new_session=True,
+        preexec_fn=_die_with_parent,
+    )
+
+
+def stop_processes(procs: list[subprocess.Popen], grace_s: float = STOP_GRACE_S) -> None:
+    """SIGINT to all, then SIGKILL whatever is still running after the grace."""
+    for p in procs:
+        if p.poll() is None:
+            try:
+                p.send_signal(signal.SIGINT)
+            except ProcessLookupError:
+                pass
+    deadline = time.monotonic() + grace_s
+    for p in procs:
+        try:
+            p.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def with_zenoh(cfg: WanderConfig, **zenoh) -> WanderConfig:
+    return cfg.model_copy(update={"zenoh": cfg.zenoh.model_copy(update=zenoh)}, deep=True)
+
+
+# The control loop's SCHED_FIFO priority on the robot: above every ordinary
+# process, well below the kernel's own real-time threads (priority 50 and up).
+ROBOT_RT_PRIORITY = 10
+
+
+def robot_tuned(cfg: WanderConfig) -> WanderConfig:
+    """The robot computer's real-time settings, where the configuration names
+    none: the control loop's processes under SCHED_FIFO, and idle cores kept
+    polling (a halted core takes tens of microseconds to wake, on each hop).
+    ``wander up --profile robot`` and ``wander bench loop`` use it."""
+    update = {}
+    if cfg.realtime_priority is None:
+        update["realtime_priority"] = ROBOT_RT_PRIORITY
+    if cfg.cpu_wakeup_latency_us is None:
+        update["cpu_wakeup_latency_us"] = 0
+    return cfg.model_copy(update=update, deep=True)
+
+
+# What ``wander up --profile`` starts, mirroring docker-compose.yml's profiles.
+PROFILES: dict[str, tuple[str, ...]] = {
+    "sim": ("base_bridge", "admittance", "sensor_bridge", "optimizer", "recorder"),
+    "robot": ("base_bridge", "admittance", "sensor_bridge"),
+    "lab": ("optimizer", "recorder"),
+}
+
+
+@dataclass
+class LocalStack:
+    """A router on 127.0.0.1:port and the services as peers connected to it.
+    Peers also listen on loopback, so after discovery through the router
+    they exchange data directly (one hop). With ``remote`` (the lab profile)
+    no router is started and the services connect to the robot's router."""
+
+    cfg: WanderConfig
+    port: int
+    services: tuple[str, ...] = ("base_bridge", "admittance", "sensor_bridge")
+    output: IO | None = None
+    procs: dict[str, subprocess.Popen] = field(default_factory=dict)
+    router_listen: str | None = None  # default: loopback only
+    remote: str | None = None
+
+    @property
+    def endpoint(self) -> str:
+        return self.remote or f"tcp/127.0.0.1:{self.port}"
+
+    def peer_config(self) -> WanderConfig:
+        if self.remote:
+            # Zenoh clients talk only to the router: the lab never reaches a
+            # robot service directly, so the router's access control holds.
+            return with_zenoh(self.cfg, mode="client", connect=[self.endpoint], listen=[], multicast_scouting=False)
+        return with_zenoh(self.cfg, mode="peer", connect=[self.endpoint], listen=["tcp/127.0.0.1:0"],
+                          multicast_scouting=False)
+
+    def start(self) -> None:
+        if self.remote is None:
+            router = with_zenoh(self.cfg, mode="router", listen=[self.router_listen or self.endpoint], connect=[],
+                                multicast_scouting=False)
+            self.procs["router"] = spawn_service("router", router, self.output)
+            wait_for_port(self.port)
+        peer = self.peer_config()
+        for name in self.services:
+            self.procs[name] = spawn_service(name, peer, self.output)
+
+    def restart(self, name: str) -> None:
+        """Start a service again (after it died), as it was started."""
+        self.procs[name] = spawn_service(name, self.peer_config(), self.output)
+
+    def stop(self) -> None:
+        # Services first, the router last, so nobody loses its link mid-shutdown.
+        stop_processes([p for n, p in self.procs.items() if n != "router"])
+        stop_processes([p for n, p in self.procs.items() if n == "router"])
+
+
