@@ -300,7 +300,7 @@ def cmd_record(args, session, keys) -> int:
 
 
 def cmd_metrics(args) -> int:
-    from wander.recorder.reading import file_metrics
+    from wander.evaluation.recordings import file_metrics
 
     rows = []
     for f in args.files:

@@ -93,7 +93,7 @@ def run_protocol(session, keys, subject: str, body_mass_kg: float, height_m: flo
 def study_from_protocols(folder: Path) -> dict:
     """The lab's protocol files in the shape ``study_report`` reads; every
     metric is recomputed from the recordings the files name."""
-    from wander.recorder.reading import file_metrics
+    from wander.evaluation.recordings import file_metrics
 
     subjects = []
     for k, path in enumerate(sorted(Path(folder).glob("*.json")), 1):

@@ -38,7 +38,7 @@ from wander.evaluation.subject.comfort import E_REF, J_REF, ComfortModel, trial_
 from wander.evaluation.table2 import TABLE_II
 from wander.optimizer.preference_optimizer import PreferenceOptimizer
 from wander.recorder.mcap_log import McapLog
-from wander.recorder.reading import file_metrics
+from wander.evaluation.recordings import file_metrics
 
 
 

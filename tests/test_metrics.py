@@ -10,7 +10,7 @@ from wander.bus import messages as m
 from wander.bus.keys import Keys
 from wander.evaluation.metrics import bias_from_rest, compute, jerk_magnitudes
 from wander.recorder.mcap_log import McapLog
-from wander.recorder.reading import file_metrics
+from wander.evaluation.recordings import file_metrics
 
 
 def test_constant_force_along_a_straight_line():

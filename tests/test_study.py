@@ -7,7 +7,7 @@ import pytest
 from scipy import stats
 
 from wander.config import load_config
-from wander.recorder.reading import file_metrics
+from wander.evaluation.recordings import file_metrics
 from wander.evaluation.study import StudyConfig, run_study
 from wander.evaluation.report import percent_change, wilcoxon_pairs
 

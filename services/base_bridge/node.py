@@ -88,7 +88,7 @@ class BaseBridgeNode(Service):
             self.log.info("command stream back")
 
     def values(self) -> BaseBridgeValues:
-        p = self.driver.pose()
+        p = self.driver.pose() or Odometry(stamp=time.time(), seq=0, x=0.0, y=0.0, yaw=0.0, vx=0.0, vy=0.0, wz=0.0)
         return BaseBridgeValues(x=p.x, y=p.y, yaw=p.yaw, speed=math.hypot(p.vx, p.vy),
                                 estop=self.watchdog.estop, cmd_timeout=self.watchdog.timed_out)
 

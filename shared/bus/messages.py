@@ -106,7 +106,7 @@ class ParamsRequest(Message):
     """A request to change the admittance parameters.
 
     Omitted Jz, Dz and eta follow the paper's Table I rule from the
-    controller's configuration (Jz = 0.33 M, Dz = 0.33 D, eta = 0.7)."""
+    controller's configuration (Table I's rule by default: wander.params)."""
 
     M: float
     D: float

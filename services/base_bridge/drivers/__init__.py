@@ -8,7 +8,7 @@ counting), the same for every driver.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 from wander.bus.messages import Odometry
 
@@ -21,18 +21,7 @@ class WireSample:
     attachment: bytes | None = None
 
 
-@dataclass(frozen=True)
-class BasePose:
-    """Where the base is (odometry frame) and how fast it moves (body frame)."""
-
-    x: float
-    y: float
-    yaw: float
-    vx: float
-    vy: float
-    wz: float
-
-
+@runtime_checkable
 class BaseDriver(Protocol):
     rate_hz: float  # how often the node calls drive()
     # Where drive()'s WireSample goes and where the base's own feedback comes
@@ -49,5 +38,5 @@ class BaseDriver(Protocol):
         """The base's own report, decoded; raises InputRejected (or any
         exception: an undecodable sample) when it must be dropped."""
 
-    def pose(self) -> BasePose:
-        """The latest known pose and velocity, for diagnostics."""
+    def pose(self) -> Odometry | None:
+        """The latest known pose and velocity (None before the first), for diagnostics."""

@@ -4,7 +4,7 @@ nav_msgs/Odometry into ours, with the accelerations from consecutive samples."""
 
 from __future__ import annotations
 
-from wander.base_bridge.drivers import BasePose, WireSample
+from wander.base_bridge.drivers import WireSample
 from wander.base_bridge.drivers import ros2_wire as wire
 from wander.bus.errors import InputRejected, RejectKind
 from wander.bus.messages import Odometry
@@ -19,7 +19,7 @@ class Ros2Base:
         self.feedback_key = wire.subscribe_key(rc.odom_topic, wire.ODOMETRY, rc.mapping, rc.domain_id)
         self.attachment = wire.Attachment() if rc.mapping == "rmw_zenoh" else None
         self.last: wire.OdomSample | None = None
-        self.seq = 0
+        self.last_odom: Odometry | None = None
 
     def drive(self, target, dt: float, wall: float) -> WireSample:
         payload = wire.encode_twist(*map(float, target))
@@ -34,13 +34,11 @@ class Ros2Base:
         if prev is not None:
             dt = o.stamp - prev.stamp
             ax, ay, al = (o.vx - prev.vx) / dt, (o.vy - prev.vy) / dt, (o.wz - prev.wz) / dt
-        self.last = o
-        self.seq += 1
-        return Odometry(stamp=o.stamp, seq=self.seq, x=o.x, y=o.y, yaw=o.yaw, vx=o.vx, vy=o.vy, wz=o.wz,
+        seq = 1 if self.last_odom is None else self.last_odom.seq + 1
+        odom = Odometry(stamp=o.stamp, seq=seq, x=o.x, y=o.y, yaw=o.yaw, vx=o.vx, vy=o.vy, wz=o.wz,
                         ax=ax, ay=ay, alpha=al)
+        self.last, self.last_odom = o, odom
+        return odom
 
-    def pose(self) -> BasePose:
-        o = self.last
-        if o is None:
-            return BasePose(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        return BasePose(o.x, o.y, o.yaw, o.vx, o.vy, o.wz)
+    def pose(self) -> Odometry | None:
+        return self.last_odom

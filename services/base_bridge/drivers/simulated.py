@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from wander.base_bridge.base_model import OmniBase
-from wander.base_bridge.drivers import BasePose
 from wander.bus.messages import Odometry
 from wander.config.base_bridge import BaseBridgeConfig
 
@@ -15,16 +14,15 @@ class SimulatedBase:
     def __init__(self, cfg: BaseBridgeConfig):
         self.rate_hz = cfg.rate_hz
         self.base = OmniBase(cfg.model)
-        self.seq = 0
+        self.last: Odometry | None = None
 
     def drive(self, target, dt: float, wall: float) -> Odometry:
         self.base.step(target, dt)
-        self.seq += 1
-        return self.base.odometry(wall, self.seq)
+        self.last = self.base.odometry(wall, 1 if self.last is None else self.last.seq + 1)
+        return self.last
 
     def feedback(self, payload: bytes, attachment: bytes | None) -> Odometry:
         raise NotImplementedError("the simulated base has no feedback key")
 
-    def pose(self) -> BasePose:
-        (x, y, yaw), (vx, vy, wz) = self.base.pose, self.base.vel
-        return BasePose(float(x), float(y), float(yaw), float(vx), float(vy), float(wz))
+    def pose(self) -> Odometry | None:
+        return self.last

@@ -8,7 +8,7 @@ validates and publishes them, the same for every source.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 from wander.bus.messages import Odometry
 
@@ -22,6 +22,7 @@ class Reading:
     status: int = 0  # the device's status word; non-zero is a fault
 
 
+@runtime_checkable
 class WrenchSource(Protocol):
     # A simulated person walks with the robot and needs its odometry; a real
     # sensor does not.
