@@ -81,54 +81,75 @@ def cmd_up(args) -> int:
     return up(cfg, args)
 
 
-def _console(args):
-    from wander.bus.keys import Keys
-    from wander.bus.session import open_session
-
+def console_config(args) -> WanderConfig:
+    """A one-shot console is a Zenoh client of the router unless the
+    configuration says otherwise: a fresh peer session sends before its
+    routes exist; a client's router already has them."""
     cfg = config_from_args(args, default_connect=True)
-    return open_session(cfg.zenoh), Keys(cfg.robot_id)
+    if "mode" not in cfg.zenoh.model_fields_set:
+        cfg.zenoh.mode = "client"
+    return cfg
+
+
+# How long a one-shot console waits for the services it needs.
+WAIT_FOR_SERVICES_S = 3.0
 
 
 def _print(msg) -> None:
     print(json.dumps(msg.model_dump(), indent=2))
 
 
-def _consoled(fn):
-    """Run a console command with a session, turning refusals into exit 1."""
-    def wrapper(args) -> int:
-        from wander.bus.errors import RequestRejected
-        from wander.bus.session import Unreachable
+def _consoled(*needs: str):
+    """Run a console command with a session, once the services it ``needs``
+    are alive; refusals and unreachable services are one clear line, exit 1."""
+    def decorate(fn):
+        def wrapper(args) -> int:
+            import zenoh
 
-        session, keys = _console(args)
-        try:
-            return fn(args, session, keys)
-        except RequestRejected as exc:
-            print(f"refused: {exc.reason}", file=sys.stderr)
-            return 1
-        except Unreachable as exc:
-            print(f"unreachable: {exc}", file=sys.stderr)
-            return 1
-        finally:
-            session.close()
-    return wrapper
+            from wander.bus.errors import RequestRejected
+            from wander.bus.keys import Keys
+            from wander.bus.session import Unreachable, open_session
+            from wander.consoles.robot import wait_for_services
+
+            cfg = console_config(args)
+            keys = Keys(cfg.robot_id)
+            try:
+                session = open_session(cfg.zenoh)
+            except zenoh.ZError as exc:
+                print(f"unreachable: cannot open a Zenoh {cfg.zenoh.mode} session to "
+                      f"{', '.join(cfg.zenoh.connect) or 'the network'}: {exc}", file=sys.stderr)
+                return 1
+            try:
+                if needs:
+                    wait_for_services(session, keys, needs, WAIT_FOR_SERVICES_S)
+                return fn(args, session, keys)
+            except RequestRejected as exc:
+                print(f"refused: {exc.reason}", file=sys.stderr)
+                return 1
+            except Unreachable as exc:
+                print(f"unreachable: {exc}", file=sys.stderr)
+                return 1
+            finally:
+                session.close()
+        return wrapper
+    return decorate
 
 
-@_consoled
+@_consoled()  # no wait: the e-stop goes out at once, and is confirmed or fails loudly
 def cmd_estop(args, session, keys) -> int:
-    from wander.bus.messages import EStop, EStopRelease, SafetyState
-    from wander.bus.session import CONTROL, request
+    from wander.consoles.robot import engage_estop, release_estop
 
     if args.release:
-        _print(request(session, keys.estop_release, EStopRelease(source=args.source, reason=args.reason), SafetyState))
-        return 0
-    pub = session.declare_publisher(keys.estop, **CONTROL)
-    pub.put(EStop(stamp=time.time(), engaged=True, source=args.source, reason=args.reason).to_bytes())
-    time.sleep(0.2)  # let the sample leave before the session closes
-    print("e-stop engaged; release with: wander estop --release")
-    return 0
+        outcome = release_estop(session, keys, args.source, args.reason)
+    else:
+        outcome = engage_estop(session, keys, args.source, args.reason)
+    print(outcome.describe(), file=sys.stdout if outcome.ok else sys.stderr)
+    if outcome.ok and not args.release:
+        print("release with: wander estop --release")
+    return 0 if outcome.ok else 1
 
 
-@_consoled
+@_consoled("admittance")
 def cmd_params(args, session, keys) -> int:
     from wander.bus.messages import AdmittanceParams, ParamsRequest
     from wander.bus.session import request
@@ -144,7 +165,7 @@ def cmd_params(args, session, keys) -> int:
     return 0
 
 
-@_consoled
+@_consoled("admittance")
 def cmd_tare(args, session, keys) -> int:
     from wander.bus.messages import TareReply, TareRequest
     from wander.bus.session import request
@@ -153,15 +174,22 @@ def cmd_tare(args, session, keys) -> int:
     return 0
 
 
-@_consoled
+@_consoled("admittance", "base_bridge")
 def cmd_status(args, session, keys) -> int:
-    from wander.bus.messages import AdmittanceParams, SafetyState
-    from wander.bus.session import request
+    from wander.bus.messages import AdmittanceParams, BaseState, SafetyState
+    from wander.bus.session import alive_services, request
 
-    _print(request(session, keys.safety_get, None, SafetyState))
+    safety = request(session, keys.safety_get, None, SafetyState)
+    base = request(session, keys.base_state_get, None, BaseState)
+    _print(safety)
     _print(request(session, keys.params_get, None, AdmittanceParams))
-    from wander.bus.session import alive_services
-
+    _print(base)
+    print(f"safety: {safety.state}" + (f" - {safety.reason}" if safety.reason else ""))
+    print(f"e-stop latches: controller {'ENGAGED' if safety.estop_latched else 'released'}, "
+          f"base bridge {'ENGAGED' if base.estop_latched else 'released'}")
+    if safety.estop_latched != base.estop_latched:
+        print("!!! the two latches disagree: run wander estop (to stop) or wander estop --release (to "
+              "release both) !!!", file=sys.stderr)
     print("services alive:", ", ".join(sorted(alive_services(session, keys.alive()))) or "none")
     return 0
 
@@ -198,7 +226,7 @@ def cmd_bench_pbo(args) -> int:
     return 0
 
 
-@_consoled
+@_consoled("optimizer")
 def cmd_tune(args, session, keys) -> int:
     from pathlib import Path
 
@@ -230,7 +258,7 @@ def cmd_tune(args, session, keys) -> int:
     return 0
 
 
-@_consoled
+@_consoled("optimizer")
 def cmd_profiles(args, session, keys) -> int:
     from wander.bus.messages import AdmittanceParams, ProfileList, ProfileRequest
     from wander.bus.session import request
@@ -281,7 +309,7 @@ def cmd_recover(args) -> int:
     return 0
 
 
-@_consoled
+@_consoled("recorder")
 def cmd_record(args, session, keys) -> int:
     from wander.bus.messages import Mark, RecordStart, RecordStatus
     from wander.bus.session import request
@@ -331,7 +359,7 @@ def cmd_study(args) -> int:
     return 0
 
 
-@_consoled
+@_consoled("recorder", "admittance")
 def cmd_protocol(args, session, keys) -> int:
     from wander.consoles.protocol import ask_tlx, pbo_from_profiles, run_protocol
 

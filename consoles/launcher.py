@@ -172,6 +172,8 @@ class _Monitor:
             f"wrench {s.published.get('wrench', 0)} sent, {a.dropped} dropped",
             flush=True,
         )
+        if av.reason:
+            print(f"           {av.reason}", flush=True)
 
     def close(self) -> None:
         try:

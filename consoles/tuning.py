@@ -25,14 +25,12 @@ from wander.bus.errors import RequestRejected
 from wander.bus.messages import (
     Answer,
     ApplySet,
-    EStop,
-    EStopRelease,
-    SafetyState,
     SessionStart,
     SessionState,
     SurrogateGrid,
 )
-from wander.bus.session import CONTROL, Unreachable, request
+from wander.bus.session import Unreachable, request
+from wander.consoles.robot import Outcome, engage_estop, release_estop
 
 KEYS_HELP = "[a/b] set A/B  [1] A better  [2] same  [3] B better  [u] undo  [p] pause  [r] resume  [f] finish  [q] quit"
 # pi(B, A) for each answer key
@@ -106,13 +104,12 @@ class TuningConsole:
     def finish(self) -> SessionState:
         return self._q(self.keys.session_finish, None, SessionState)
 
-    def pause(self) -> None:
-        pub = self.z.declare_publisher(self.keys.estop, **CONTROL)
-        pub.put(EStop(stamp=time.time(), engaged=True, source="tuning console", reason="pause").to_bytes())
-        pub.undeclare()
+    def pause(self) -> Outcome:
+        """The e-stop, confirmed by both latches (or the outcome says who failed)."""
+        return engage_estop(self.z, self.keys, "tuning console", "pause")
 
-    def resume(self) -> SafetyState:
-        return self._q(self.keys.estop_release, EStopRelease(source="tuning console", reason="resume"), SafetyState)
+    def resume(self) -> Outcome:
+        return release_estop(self.z, self.keys, "tuning console", "resume")
 
     def picture(self, path: Path) -> Path:
         from wander.consoles.plots import surrogate_png
@@ -202,12 +199,12 @@ class TuningConsole:
             print(f"\n  undone; comparison {st.iteration + 1} is open again")
             return st
         if key == "p":
-            self.pause()
-            print("\n  paused: e-stop engaged, the robot is at rest")
+            outcome = self.pause()
+            print(f"\n  paused: {outcome.describe()}")
             return st
         if key == "r":
-            self.resume()
-            print("\n  resumed: e-stop released")
+            outcome = self.resume()
+            print(f"\n  resumed: {outcome.describe()}")
             return st
         if key == "f":
             if st.iteration < st.max_comparisons:

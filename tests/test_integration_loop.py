@@ -10,6 +10,7 @@ import pytest
 
 from wander.bus.errors import RequestRejected
 from wander.bus.messages import (
+    BaseState,
     AdmittanceParams,
     EStop,
     EStopRelease,
@@ -116,8 +117,12 @@ def test_estop_zeroes_the_next_command_latches_and_releases_explicitly(make_stac
         request(bus.session, bus.keys.params_set, ParamsRequest(M=50, D=100), AdmittanceParams)
     st = request(bus.session, bus.keys.estop_release, EStopRelease(source="test", reason="done"), SafetyState)
     assert not st.estop_latched and st.waiting_for_rest
-    with pytest.raises(RequestRejected, match="not engaged"):
-        request(bus.session, bus.keys.estop_release, EStopRelease(), SafetyState)
+    # The base bridge's latch follows the controller's announcement of the release.
+    bus.wait_for(lambda: not request(bus.session, bus.keys.base_state_get, None, BaseState).estop_latched, 1.0,
+                 "the base bridge's latch to follow the release")
+    # A second release changes nothing and is not an error (it resolves a split latch).
+    again = request(bus.session, bus.keys.estop_release, EStopRelease(), SafetyState)
+    assert not again.estop_latched
 
 
 def test_parameters_and_tare_over_zenoh(make_stack, make_bus, path_file):
@@ -165,4 +170,4 @@ def test_kill_9_of_the_controller_the_base_stops_on_its_own_watchdog(make_stack,
     assert ramp_start.rx - t_kill <= 0.100  # the base is being stopped within 100 ms
     # timeout, the linear ramp, then the base's own lag settling below 1 mm/s
     lag_tail = cfg.model.lag_s * math.log(max(v_kill, 1e-3) / 1e-3)
-    assert stopped.rx - t_kill <= cfg.cmd_timeout_ms * 1e-3 + v_kill / cfg.watchdog_decel_xy + lag_tail
+    assert stopped.rx - t_kill <= cfg.cmd_timeout_ms * 1e-3 + v_kill / cfg.accel_xy_max + lag_tail

@@ -24,6 +24,7 @@ def samples():
         K.safety: m.SafetyState(stamp=T, seq=1, state="ok"),
         K.fault: m.FaultEvent(stamp=T, source="admittance", code="wrench_timeout"),
         K.estop: m.EStop(stamp=T, source="console"),
+        K.estop_released: m.EStop(stamp=T, engaged=False, source="console"),
         K.diagnostics("admittance"): m.Diagnostics(stamp=T, seq=1, service="admittance", uptime_s=1.0),
         K.session_state: m.SessionState(stamp=T, seq=1, session_id="s", a=p, b=p),
     }

@@ -11,12 +11,13 @@ import threading
 import time
 
 from wander.admittance.pipeline import AdmittancePipeline
-from wander.bus.errors import RequestRejected
+from wander.bus.errors import InputRejected, RejectKind, RequestRejected
 from wander.bus.messages import (
     AdmittanceParams,
     AdmittanceValues,
     EStop,
     EStopRelease,
+    Odometry,
     ParamsRequest,
     SafetyState,
     TareReply,
@@ -46,10 +47,11 @@ class AdmittanceNode(Service):
         self.params_pub = self.publisher(k.params, "params", STATE)
         self.safety_pub = self.publisher(k.safety, "safety", STATE)
         self.fault_pub = self.publisher(k.fault, "fault", STATE)
-        self.estop_pub = self.publisher(k.estop, "estop", CONTROL)
+        self.released_pub = self.publisher(k.estop_released, "estop_released", CONTROL)
 
         self.subscribe(k.wrench, "wrench", Wrench, self.on_wrench)
         self.subscribe(k.estop, "estop", EStop, self.on_estop)
+        self.subscribe(k.odom, "odom", Odometry, self.on_odom)
         self.serve(k.params_set, "params_set", self.on_params_set, ParamsRequest)
         self.serve(k.params_get, "params_get", lambda: self.pipeline.params)
         self.serve(k.safety_get, "safety_get", self._safety_now)
@@ -77,23 +79,33 @@ class AdmittanceNode(Service):
                 self.cmd_pub.put(cmd)
             self._after_change()
 
+    def on_odom(self, o: Odometry) -> None:
+        with self.lock:
+            self.pipeline.observe_odometry(o.stamp, o.vx, o.vy, o.wz)
+
     def on_estop(self, msg: EStop) -> None:
         if not msg.engaged:
-            return  # releases are only accepted through the queryable
+            raise InputRejected(RejectKind.INVALID, "a release on the engage key is ignored: use estop/release")
         with self.lock:
             self.cmd_pub.put(self.pipeline.engage_estop(time.time(), msg.source, msg.reason))
             self._after_change()
         self.log.warning("E-STOP engaged by %s: %s", msg.source, msg.reason)
 
     def on_estop_release(self, req: EStopRelease) -> SafetyState:
+        """Release the latch, and announce it to the base bridge, whose latch
+        follows only this announcement. Idempotent: a release with nothing
+        latched here is announced again, so that a base bridge latched alone
+        (a split latch) is released too."""
         with self.lock:
-            if not self.pipeline.estop_engaged:
-                raise RequestRejected("the e-stop is not engaged")
+            was_engaged = self.pipeline.estop_engaged
             self.pipeline.release_estop(time.time(), req.source, req.reason)
-            self.estop_pub.put(EStop(stamp=time.time(), engaged=False, source=req.source, reason=req.reason))
+            self.released_pub.put(EStop(stamp=time.time(), engaged=False, source=req.source, reason=req.reason))
             self._after_change()
             state = self._safety_now()
-        self.log.warning("e-stop released by %s: %s", req.source, req.reason)
+        if was_engaged:
+            self.log.warning("e-stop released by %s: %s", req.source, req.reason)
+        else:
+            self.log.info("release announced again by %s (the controller was not latched)", req.source)
         return state
 
     def on_params_set(self, req: ParamsRequest) -> AdmittanceParams:
@@ -143,5 +155,7 @@ class AdmittanceNode(Service):
     def values(self) -> AdmittanceValues:
         s = self.step_timing.summary()
         p = self.pipeline.params
+        with self.lock:
+            reason = self.pipeline.waiting_for()
         return AdmittanceValues(step_us_median=s.work_us_median, step_us_max=s.work_us_max, M=p.M, D=p.D,
-                                state=self._last_state[0] if self._last_state else "waiting")
+                                state=self._last_state[0] if self._last_state else "waiting", reason=reason)

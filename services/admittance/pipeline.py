@@ -25,6 +25,11 @@ from wander.bus.messages import AdmittanceParams, FaultEvent, ParamsRequest, Saf
 # While stopped for silence, a zero command is still repeated this often, so
 # the base keeps hearing a live controller that wants it stopped.
 IDLE_REPEAT_S = 0.02
+# Odometry older than this says nothing about the base's velocity now.
+ODOM_FRESH_S = 0.1
+# The controller's own threads stalled at least this long (a frozen process):
+# what it last commanded is history, the base's measured velocity is not.
+STALL_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -48,7 +53,10 @@ class AdmittancePipeline:
         self.supervisor = Supervisor(source)
         self.v = np.zeros(3)
         self.last_stamp: float | None = None
+        self.last_wall: float | None = None
         self.last_rx: float | None = None
+        self.last_seen_rx: float | None = None  # the last call of any kind: stalls show as gaps here
+        self.measured: tuple[float, float, float, float] | None = None  # (stamp, vx, vy, wz) from odometry
         self.last_tick_rx: float | None = None
         self.last_idle_pub_rx = -math.inf
         self.seq = 0
@@ -61,7 +69,10 @@ class AdmittancePipeline:
 
     # ----- inputs -------------------------------------------------------------
     def validate(self, w: Wrench, wall: float) -> tuple[float, ...]:
-        """The six values, or InputRejected (range, future stamp, stale stamp)."""
+        """The six values, or InputRejected: beyond the sensor range, stamped
+        in the future, older than ``max_input_age_ms``, not after the last
+        one, or ahead of it by more than the receiver's clock advanced (plus
+        ``max_stamp_jump_ms``: a second stream must not make the real one stale)."""
         f, t = w.force, w.torque
         values = (f.x, f.y, f.z, t.x, t.y, t.z)
         for x, r in zip(values, self._range):
@@ -69,16 +80,42 @@ class AdmittancePipeline:
                 axes = ",".join(n for n, v, r in zip(("Fx", "Fy", "Fz", "Tx", "Ty", "Tz"), values, self._range)
                                 if abs(v) > r)
                 raise InputRejected(RejectKind.INVALID, f"wrench beyond the sensor range on {axes}")
-        if w.stamp > wall + self.cfg.max_clock_skew_s:
+        cfg = self.cfg
+        if w.stamp > wall + cfg.max_clock_skew_s:
             raise InputRejected(RejectKind.INVALID, f"wrench stamp {w.stamp - wall:.3f} s in the future")
-        if self.last_stamp is not None and w.stamp <= self.last_stamp:
-            raise InputRejected(RejectKind.STALE, "wrench stamp not after the last one")
+        if wall - w.stamp > cfg.max_input_age_ms * 1e-3:
+            raise InputRejected(RejectKind.STALE, f"wrench {1e3 * (wall - w.stamp):.0f} ms old "
+                                                  f"(> {cfg.max_input_age_ms:g} ms)")
+        if self.last_stamp is not None:
+            if w.stamp <= self.last_stamp:
+                raise InputRejected(RejectKind.STALE, "wrench stamp not after the last one")
+            jump = (w.stamp - self.last_stamp) - (wall - self.last_wall)
+            if jump > cfg.max_stamp_jump_ms * 1e-3:
+                raise InputRejected(RejectKind.INVALID, f"wrench stamp jumps {1e3 * jump:.0f} ms ahead of the "
+                                                        "stream (a second source?)")
         return values
+
+    def observe_odometry(self, stamp: float, vx: float, vy: float, wz: float) -> None:
+        """The base's measured velocity (body frame), for resuming after a gap."""
+        if self.measured is None or stamp > self.measured[0]:
+            self.measured = (stamp, vx, vy, wz)
+
+    def _resync(self, wall: float) -> None:
+        """After a gap, continue from what the base does, not from what this
+        controller last asked: zero when nothing fresh is known (the base
+        bridge's own acceleration limit then ramps the base)."""
+        m = self.measured
+        self.v = np.array(m[1:]) if m is not None and abs(wall - m[0]) <= ODOM_FRESH_S else np.zeros(3)
 
     def on_wrench(self, w: Wrench, rx: float, wall: float) -> VelocityCommand:
         raw = self.validate(w, wall)
         dt = 0.0 if self.last_stamp is None else min(w.stamp - self.last_stamp, self.cfg.dt_max_s)
-        self.last_stamp, self.last_rx, self.last_tick_rx = w.stamp, rx, rx
+        # The law integrates in stamp time (the sensed signal's own clock); the
+        # limits act in receipt time, so no backlog or burst can step the command.
+        dt_limit = dt if self.last_rx is None else min(dt, max(rx - self.last_rx, 0.0))
+        if self._gap(rx) or (self.last_rx is not None and rx - self.last_rx > self.cfg.wrench_timeout_ms * 1e-3):
+            self._resync(wall)
+        self.last_stamp, self.last_wall, self.last_rx, self.last_tick_rx = w.stamp, wall, rx, rx
         sup = self.supervisor
         sup.clear_fault("wrench_timeout", wall)
         if w.saturated:
@@ -91,15 +128,24 @@ class AdmittancePipeline:
             sup.clear_fault("sensor_status", wall)
         self._feed_tare(raw)
         t_ext = self.filter(raw, dt)
-        self._advance(t_ext, dt)
+        self._advance(t_ext, dt, dt_limit)
         return self._command(wall, w.seq, w.stamp)
+
+    def _gap(self, rx: float) -> bool:
+        """Whether this controller itself stood still (frozen) since its last call."""
+        stalled = self.last_seen_rx is not None and rx - self.last_seen_rx > STALL_S
+        self.last_seen_rx = rx
+        return stalled
 
     def on_tick(self, rx: float, wall: float) -> VelocityCommand | None:
         """The silence watchdog; call it often (``watchdog_hz``)."""
+        stalled = self._gap(rx)
         if self.last_rx is None:
             return None
         if rx - self.last_rx <= self.cfg.wrench_timeout_ms * 1e-3:
             return None
+        if stalled:
+            self._resync(wall)
         dt = min(max(rx - (self.last_tick_rx or rx), 0.0), self.cfg.dt_max_s)
         self.last_tick_rx = rx
         self.supervisor.raise_fault(
@@ -112,7 +158,9 @@ class AdmittancePipeline:
         return self._command(wall, None, None)
 
     # ----- the law under supervision -----------------------------------------
-    def _advance(self, t_ext: tuple[float, float, float], dt: float) -> None:
+    def _advance(self, t_ext: tuple[float, float, float], dt: float, dt_limit: float | None = None) -> None:
+        """One step of the law (over ``dt``) within the limits (over ``dt_limit``, default dt)."""
+        dt_limit = dt if dt_limit is None else dt_limit
         tare = self.filter.tare
         self.allowed = self.supervisor.motion_allowed(
             ready=tare.done and not tare.pending, at_rest=self.filter.deadband.at_rest
@@ -122,9 +170,9 @@ class AdmittancePipeline:
         elif self.allowed:
             # The limited command is the law's state (no wind-up), so a
             # limit releasing never makes the command jump.
-            self.v = limit_command(self.cfg.limits, self.v, zoh_step(self.gains, self.v, t_ext, dt), dt)
+            self.v = limit_command(self.cfg.limits, self.v, zoh_step(self.gains, self.v, t_ext, dt), dt_limit)
         else:
-            self.v = decelerate(self.cfg.limits, self.v, dt)
+            self.v = decelerate(self.cfg.limits, self.v, dt_limit)
 
     def _command(self, wall: float, wrench_seq: int | None, wrench_stamp: float | None) -> VelocityCommand:
         self.seq += 1
@@ -149,19 +197,33 @@ class AdmittancePipeline:
         block = tare.feed(raw)
         if block is None:
             return
-        std = block.std(axis=0)
-        if float(std[:3].max()) > self.cfg.tare_max_std_n:
-            self.tare_outcome = TareOutcome(
-                False,
-                f"not at rest: force std-dev {std[:3].max():.2f} N > {self.cfg.tare_max_std_n:g} N; tare kept",
-                tuple(tare.bias.tolist()),
-                len(block),
-            )
+        refused = self._tare_refusal(block)
+        if refused:
+            self.tare_outcome = TareOutcome(False, f"{refused}; tare kept", tuple(tare.bias.tolist()), len(block))
             return
         tare.bias = block.mean(axis=0)
         tare.done = True
         self.supervisor.need_rest = True
         self.tare_outcome = TareOutcome(True, "", tuple(tare.bias.tolist()), len(block))
+
+    def _tare_refusal(self, block: np.ndarray) -> str:
+        """Why this block is no zero ("" if it is one): the person moved, or
+        pushed steadily. A push shows as a mean far from the last zero in the
+        base frame; the first tare has no zero to compare with (a sensor's
+        offset and the weight it carries are unknown until then)."""
+        cfg = self.cfg
+        std = block.std(axis=0)
+        if float(std[:3].max()) > cfg.tare_max_std_n:
+            return f"not at rest: force std-dev {std[:3].max():.2f} N > {cfg.tare_max_std_n:g} N"
+        if not self.filter.tare.done:
+            return ""
+        fx, fy, tz = self.filter.transform.planar(*(block.mean(axis=0) - self.filter.tare.bias))
+        push, twist = math.hypot(fx, fy), abs(tz)
+        if push > cfg.tare_max_force_n:
+            return f"a steady push of {push:.0f} N (> {cfg.tare_max_force_n:g} N): nobody may push while taring"
+        if twist > cfg.tare_max_torque_nm:
+            return f"a steady twist of {twist:.1f} N m (> {cfg.tare_max_torque_nm:g} N m)"
+        return ""
 
     def cancel_tare(self) -> None:
         self.filter.tare.cancel()
@@ -230,4 +292,22 @@ class AdmittancePipeline:
         return (name, tuple(sorted(sup.faults)), sup.estop, sup.need_rest, self.filter.tare.done)
 
     def safety_state(self, wall: float, seq: int) -> SafetyState:
-        return self.supervisor.state(wall, seq, tared=self.filter.tare.done, allowed=self.allowed)
+        return self.supervisor.state(wall, seq, tared=self.filter.tare.done, allowed=self.allowed,
+                                     reason=self.waiting_for())
+
+    def waiting_for(self) -> str:
+        """What motion waits for, in words an operator can act on ("" when moving is allowed)."""
+        sup, tare, cfg = self.supervisor, self.filter.tare, self.cfg
+        if sup.estop:
+            return f"e-stop engaged by {sup.estop_by}; release with: wander estop --release"
+        if sup.faults:
+            return "fault: " + "; ".join(f"{code} ({detail})" for code, detail in sorted(sup.faults.items()))
+        if tare.pending:
+            return "taring: the person must stand still"
+        if not tare.done:
+            return "waiting for the tare (wander tare, nobody pushing)"
+        if self.allowed:
+            return ""
+        force, torque = self.filter.deadband.magnitude
+        return (f"waiting for the force to return inside the dead band: |F| = {force:.0f} N "
+                f"(band {cfg.force_deadband_n:g} N), |tau_z| = {torque:.1f} N m (band {cfg.torque_deadband_nm:g} N m)")

@@ -17,6 +17,7 @@ class Supervisor:
         self.source = source
         self.faults: dict[str, str] = {}
         self.estop = False
+        self.estop_by = ""  # who engaged it and why, for the operator
         self.need_rest = True
         self.events: list[FaultEvent] = []
 
@@ -38,6 +39,7 @@ class Supervisor:
                 FaultEvent(stamp=wall, source=self.source, code="estop", detail=f"by {who}: {reason}", active=True)
             )
         self.estop = True
+        self.estop_by = f"{who}: {reason}" if reason else who
         self.need_rest = True
 
     def release_estop(self, wall: float, who: str, reason: str) -> None:
@@ -46,6 +48,7 @@ class Supervisor:
                 FaultEvent(stamp=wall, source=self.source, code="estop", detail=f"released by {who}: {reason}", active=False)
             )
         self.estop = False
+        self.estop_by = ""  # who engaged it and why, for the operator
         self.need_rest = True
 
     def motion_allowed(self, ready: bool, at_rest: bool) -> bool:
@@ -59,7 +62,7 @@ class Supervisor:
         out, self.events = self.events, []
         return out
 
-    def state(self, wall: float, seq: int, tared: bool, allowed: bool) -> SafetyState:
+    def state(self, wall: float, seq: int, tared: bool, allowed: bool, reason: str = "") -> SafetyState:
         if self.estop:
             name = "estop"
         elif self.faults:
@@ -76,4 +79,5 @@ class Supervisor:
             estop_latched=self.estop,
             waiting_for_rest=self.need_rest,
             tared=tared,
+            reason=reason,
         )

@@ -123,6 +123,7 @@ class DeadBand:
         self.off = (force_n * (1.0 - hysteresis), torque_nm * (1.0 - hysteresis))
         self.release_s = release_s
         self.active = [False, False]
+        self.magnitude = (0.0, 0.0)  # the last |F_xy| [N] and |tau_z| [N m] seen, for the operator
         self._below = [0.0, 0.0]
 
     def _update(self, i: int, magnitude: float, dt: float) -> bool:
@@ -139,7 +140,8 @@ class DeadBand:
 
     def __call__(self, t, dt: float) -> tuple[float, float, float]:
         fx, fy, tz = float(t[0]), float(t[1]), float(t[2])
-        if not self._update(0, math.hypot(fx, fy), dt):
+        self.magnitude = (math.hypot(fx, fy), abs(tz))
+        if not self._update(0, self.magnitude[0], dt):
             fx = fy = 0.0
         if not self._update(1, abs(tz), dt):
             tz = 0.0

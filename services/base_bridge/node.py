@@ -18,7 +18,8 @@ from wander.base_bridge.drivers import BaseDriver, WireSample
 from wander.base_bridge.drivers.ros2 import Ros2Base
 from wander.base_bridge.drivers.simulated import SimulatedBase
 from wander.base_bridge.watchdog import BaseWatchdog, WatchdogStep
-from wander.bus.messages import BaseBridgeValues, EStop, FaultEvent, Odometry, VelocityCommand
+from wander.bus.errors import InputRejected, RejectKind
+from wander.bus.messages import BaseBridgeValues, BaseState, EStop, FaultEvent, Odometry, VelocityCommand
 from wander.bus.runtime import Service
 from wander.bus.session import CONTROL, STATE
 from wander.config.base_bridge import BaseBridgeConfig
@@ -45,6 +46,8 @@ class BaseBridgeNode(Service):
         self.wire_pub = self.publisher(self.driver.command_key, "twist", CONTROL) if self.driver.command_key else None
         self.subscribe(self.keys.cmd_vel, "cmd_vel", VelocityCommand, self.on_cmd, with_receipt=True)
         self.subscribe(self.keys.estop, "estop", EStop, self.on_estop)
+        self.subscribe(self.keys.estop_released, "estop_released", EStop, self.on_released)
+        self.serve(self.keys.base_state_get, "base_state_get", self.base_state)
         if self.driver.feedback_key:
             self.subscribe(self.driver.feedback_key, "robot_odom", self.driver.feedback, self.odom_pub.put)
         self.every(1.0 / self.driver.rate_hz, self.step, "base")
@@ -53,16 +56,32 @@ class BaseBridgeNode(Service):
     # ----- inputs ----------------------------------------------------------------------
     def on_cmd(self, cmd: VelocityCommand, rx_wall: float) -> None:
         with self.lock:
-            self.watchdog.accept(cmd, time.monotonic())
+            self.watchdog.accept(cmd, time.monotonic(), rx_wall)
         if cmd.wrench_stamp is not None and self.cfg.base_bridge.latency_log:
             self.latencies.append((cmd.wrench_seq, rx_wall - cmd.wrench_stamp))
 
     def on_estop(self, msg: EStop) -> None:
+        if not msg.engaged:
+            # One latch: only the controller's announcement releases this one.
+            raise InputRejected(RejectKind.INVALID, "a release on the engage key is ignored")
         with self.lock:
-            changed = self.watchdog.set_estop(msg.engaged)
+            changed = self.watchdog.engage()
         if changed:
-            self.log.warning("E-STOP engaged by %s: stopping the base" if msg.engaged else "e-stop released by %s",
-                             msg.source)
+            self.log.warning("E-STOP engaged by %s: stopping the base", msg.source)
+
+    def on_released(self, msg: EStop) -> None:
+        if msg.engaged:
+            raise InputRejected(RejectKind.INVALID, "an engage on the release announcement key")
+        with self.lock:
+            changed = self.watchdog.release()
+        if changed:
+            self.log.warning("e-stop released (by %s, announced by the controller)", msg.source)
+
+    def base_state(self) -> BaseState:
+        with self.lock:
+            wd = self.watchdog
+            mode = "estop" if wd.estop else "silent" if wd.timed_out or wd.last_cmd_at is None else "ok"
+            return BaseState(stamp=time.time(), estop_latched=wd.estop, mode=mode, cmd_timeout=wd.timed_out)
 
     # ----- the step: watchdog, driver, publish --------------------------------------------
     def step(self) -> None:

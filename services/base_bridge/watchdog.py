@@ -1,10 +1,12 @@
 """The base bridge's own safety line, as a pure object: what the base should
 be asked to do now, given the commands received so far.
 
-It is independent of the controller's supervisor: a command stream silent
-for ``cmd_timeout_ms`` ramps the last command to zero at the watchdog's
-deceleration (the same maths as the controller's stop, ``wander.motion``);
-an engaged e-stop asks for zero at once and latches until released.
+It is independent of the controller's supervisor: the base follows the
+command no faster than the bridge's own acceleration limit (in this clock's
+time, so no backlog or burst of commands steps the base); a command stream
+silent for ``cmd_timeout_ms`` ramps to zero at that limit (the same maths as
+the controller's, ``wander.motion``); an engaged e-stop asks for zero at once
+and latches until the controller announces its release.
 
 No I/O and no clock of its own: every call is given ``now``, a monotonic
 time in seconds. The node, the tests and any simulation drive this object.
@@ -19,7 +21,7 @@ from dataclasses import dataclass
 from wander.bus.errors import InputRejected, RejectKind
 from wander.bus.messages import VelocityCommand
 from wander.config.base_bridge import BaseBridgeConfig
-from wander.motion import StopLimits, decelerate
+from wander.motion import StopLimits, limit_command
 
 # A step longer than this (a stalled thread) is not integrated whole.
 MAX_STEP_S = 0.05
@@ -44,32 +46,50 @@ class WatchdogStep:
 
 class BaseWatchdog:
     def __init__(self, cfg: BaseBridgeConfig):
+        self.cfg = cfg
         self.timeout_s = cfg.cmd_timeout_ms * 1e-3
-        self.stop_limits = StopLimits(a_xy_max=cfg.watchdog_decel_xy, alpha_max=cfg.watchdog_decel_w)
+        self.limits = StopLimits(a_xy_max=cfg.accel_xy_max, alpha_max=cfg.accel_w_max)
         self.v_xy_max = cfg.model.v_xy_max
         self.w_max = cfg.model.w_max
+        self.commanded: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.target: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.last_cmd: VelocityCommand | None = None
         self.last_cmd_at: float | None = None
+        self.last_cmd_wall: float | None = None
         self.estop = False
         self.timed_out = False
         self._last_step_at: float | None = None
 
     # ----- inputs ------------------------------------------------------------------
-    def accept(self, cmd: VelocityCommand, now: float) -> None:
-        """Take a command received at ``now``, or raise InputRejected."""
+    def accept(self, cmd: VelocityCommand, now: float, wall: float) -> None:
+        """Take a command received at ``now`` (monotonic; ``wall``: the wall
+        clock then), or raise InputRejected: beyond the base's speed, stamped
+        in the future, too old, out of order, or jumping ahead of the stream."""
+        cfg = self.cfg
         if math.hypot(cmd.vx, cmd.vy) > self.v_xy_max or abs(cmd.wz) > self.w_max:
             raise InputRejected(RejectKind.INVALID, "command beyond the base's speed")
-        if self.last_cmd is not None and cmd.stamp <= self.last_cmd.stamp:
-            raise InputRejected(RejectKind.STALE, "command stamp not after the last one")
-        self.last_cmd = cmd
-        self.last_cmd_at = now
-        self.target = (cmd.vx, cmd.vy, cmd.wz)
+        if cmd.stamp > wall + cfg.max_clock_skew_s:
+            raise InputRejected(RejectKind.INVALID, f"command stamp {cmd.stamp - wall:.3f} s in the future")
+        if wall - cmd.stamp > cfg.max_cmd_age_ms * 1e-3:
+            raise InputRejected(RejectKind.STALE, f"command {1e3 * (wall - cmd.stamp):.0f} ms old "
+                                                  f"(> {cfg.max_cmd_age_ms:g} ms)")
+        if self.last_cmd is not None:
+            if cmd.stamp <= self.last_cmd.stamp:
+                raise InputRejected(RejectKind.STALE, "command stamp not after the last one")
+            jump = (cmd.stamp - self.last_cmd.stamp) - (wall - self.last_cmd_wall)
+            if jump > cfg.max_stamp_jump_ms * 1e-3:
+                raise InputRejected(RejectKind.INVALID, f"command stamp jumps {1e3 * jump:.0f} ms ahead of the stream")
+        self.last_cmd, self.last_cmd_at, self.last_cmd_wall = cmd, now, wall
+        self.commanded = (cmd.vx, cmd.vy, cmd.wz)
 
-    def set_estop(self, engaged: bool) -> bool:
-        """Latch or release; True if that changed anything."""
-        changed = engaged != self.estop
-        self.estop = engaged
+    def engage(self) -> bool:
+        """Latch; True if it was not latched."""
+        changed, self.estop = not self.estop, True
+        return changed
+
+    def release(self) -> bool:
+        """Release (on the controller's announcement only); True if it was latched."""
+        changed, self.estop = self.estop, False
         return changed
 
     # ----- the step ------------------------------------------------------------------
@@ -77,13 +97,16 @@ class BaseWatchdog:
         dt = 0.0 if self._last_step_at is None else min(max(now - self._last_step_at, 0.0), MAX_STEP_S)
         self._last_step_at = now
         silent = self.last_cmd_at is None or now - self.last_cmd_at > self.timeout_s
-        if silent and not self.estop:
-            # The last command ramps to zero; the base follows the ramp.
-            self.target = tuple(float(x) for x in decelerate(self.stop_limits, self.target, dt))
+        if self.estop:
+            self.target = (0.0, 0.0, 0.0)  # at once: the base's full deceleration
+        else:
+            # Follow the command, or on silence ramp to zero, no faster than
+            # the base's own limit in this clock's time.
+            goal = (0.0, 0.0, 0.0) if silent else self.commanded
+            self.target = tuple(float(x) for x in limit_command(self.limits, self.target, goal, dt))
         changed = None
         if silent != self.timed_out and self.last_cmd_at is not None:
             self.timed_out = silent
             changed = silent
-        if self.estop:
-            return WatchdogStep((0.0, 0.0, 0.0), BaseMode.ESTOP, dt, changed)
-        return WatchdogStep(self.target, BaseMode.SILENT if silent else BaseMode.OK, dt, changed)
+        mode = BaseMode.ESTOP if self.estop else BaseMode.SILENT if silent else BaseMode.OK
+        return WatchdogStep(self.target, mode, dt, changed)

@@ -47,6 +47,15 @@ def model_for_key(key: str, robot_prefix: str) -> type[messages.Message] | None:
     return None
 
 
+def _stamp_ns(stamp, fallback_ns: int) -> int:
+    """A message's stamp as MCAP's publish time, where it is one a clock could
+    give; otherwise ``fallback_ns`` (the receipt time). The message itself is
+    written as it came: only the index time is never trusted."""
+    if isinstance(stamp, (int, float)) and not isinstance(stamp, bool) and 0.0 < stamp < messages.STAMP_MAX:
+        return int(stamp * 1e9)
+    return fallback_ns
+
+
 def _leading_stamp(payload: bytes) -> float | None:
     """The top-level "stamp" of our messages, which is their first field,
     without parsing the whole document (this runs for every sample)."""
@@ -106,8 +115,7 @@ class McapLog:
         """A sample as received. Its stamp (if it has one) is the publish time."""
         if payload.lstrip()[:1] not in (b"{", b"["):
             raise ValueError(f"{key}: not JSON")
-        stamp = _leading_stamp(payload)
-        publish_ns = int(stamp * 1e9) if stamp is not None and stamp > 0 else log_time_ns
+        publish_ns = _stamp_ns(_leading_stamp(payload), log_time_ns)
         cid = self._channels.get(key)
         if cid is None:
             cid = self._channel(key, model_for_key(key, self.prefix))
@@ -118,7 +126,7 @@ class McapLog:
         stamp = time.time() if stamp is None else stamp
         cid = self._channel(EVENTS_TOPIC, schema=("SessionEvent", EVENT_SCHEMA))
         data = json.dumps({"stamp": stamp, "kind": kind, "detail": detail}).encode()
-        self._put(cid, data, time.time_ns(), int(stamp * 1e9))
+        self._put(cid, data, time.time_ns(), _stamp_ns(stamp, time.time_ns()))
 
     def _put(self, cid: int, data: bytes, log_ns: int, publish_ns: int) -> None:
         self._seq += 1

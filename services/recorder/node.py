@@ -19,7 +19,7 @@ from pathlib import Path
 
 import zenoh
 
-from wander.bus.errors import RequestRejected
+from wander.bus.errors import RejectKind, RequestRejected
 from wander.bus.messages import AdmittanceParams, Mark, RecordStart, RecordStatus
 from wander.recorder.mcap_log import McapLog, is_complete, recover
 from wander.bus.runtime import Service
@@ -53,6 +53,7 @@ class RecorderNode(Service):
         self.dropped = 0
         self.received = 0
         self._answers_seen: dict[str, int] = {}
+        self._max_bytes: dict[str, int] = {}
         self._recover_leftovers()
         for expr in rc.keys:
             sub = self.session.declare_subscriber(f"{self.keys.prefix}/{expr}", zenoh.handlers.RingChannel(rc.queue))
@@ -115,23 +116,34 @@ class RecorderNode(Service):
             if sample is None:
                 self.stop.wait(POLL_S)
                 continue
-            key, payload, now = str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()
+            key, now = str(sample.key_expr), time.time_ns()
             self.received += 1
+            limit = self._max_bytes.get(key)
+            if limit is None:
+                limit = self._max_bytes[key] = self.keys.max_bytes(key)
+            if len(sample.payload) > limit:  # not even copied
+                self.counters.reject("bus", RejectKind.INVALID, f"{key}: payload of {len(sample.payload)} bytes > {limit}")
+                continue
+            payload = sample.payload.to_bytes()
             self._count_gaps(key, payload)
             with self.lock:
                 if self.log_file is None:
                     continue
                 try:
                     self.log_file.write(key, payload, now)
-                    self._auto_event(key, payload)
                 except ValueError as exc:
-                    self.counters.reject("bus", "invalid", str(exc))
+                    self.counters.reject("bus", RejectKind.INVALID, str(exc))
+                    continue
+                try:
+                    self._auto_event(key, payload)
+                except Exception as exc:  # recorded as it came; only the event mark is lost
+                    self.counters.reject("events", RejectKind.INVALID, f"{key}: no event from it: {exc!r}")
 
     def _auto_event(self, key: str, payload: bytes) -> None:
         """E-stops and answers also go to /events, where a study looks for them."""
-        if key == self.keys.estop:
+        if key in (self.keys.estop, self.keys.estop_released):
             doc = json.loads(payload)
-            self.log_file.event("estop" if doc.get("engaged") else "estop_release", doc, doc.get("stamp"))
+            self.log_file.event("estop" if key == self.keys.estop else "estop_release", doc, doc.get("stamp"))
         elif key == self.keys.session_state:
             doc = json.loads(payload)
             n = len(doc.get("answers", []))

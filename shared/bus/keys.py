@@ -27,6 +27,9 @@ class KeySpec:
     message: str
     owner: str
     description: str
+    # Payloads larger than this are dropped unread (counted): a control
+    # message is a few hundred bytes; sessions and surrogate grids are larger.
+    max_bytes: int = 4096
     name: str = field(default="", compare=False)
 
     def __set_name__(self, owner, name: str) -> None:
@@ -55,25 +58,27 @@ class Keys:
     safety = KeySpec("safety/state", "pub", "SafetyState", "admittance", "supervisor state, on change and at 1 Hz")
     safety_get = KeySpec("safety/state/get", "query", "-> SafetyState", "admittance", "supervisor state on request")
     fault = KeySpec("safety/fault", "pub", "FaultEvent", "any service", "a fault raised or cleared")
-    estop = KeySpec("estop", "pub", "EStop", "any console; supervisor", "engage (engaged=true); release is announced (false)")
+    estop = KeySpec("estop", "pub", "EStop", "any console; supervisor", "engage (engaged=true); an engaged=false here is ignored and counted")
+    estop_released = KeySpec("estop/released", "pub", "EStop", "admittance", "the release, announced by the controller after an explicit release; the base bridge's latch follows it")
+    base_state_get = KeySpec("base/state/get", "query", "-> BaseState", "base_bridge", "the base bridge's latch and watchdog")
     estop_release = KeySpec("estop/release", "query", "EStopRelease -> SafetyState", "admittance", "explicit release of the latched e-stop")
-    session_start = KeySpec("optimizer/session/start", "query", "SessionStart -> SessionState", "optimizer", "start a tuning session")
-    session_status = KeySpec("optimizer/session/status", "query", "-> SessionState", "optimizer", "the session's state")
-    session_apply = KeySpec("optimizer/session/apply", "query", "ApplySet -> SessionState", "optimizer", "put set A (best) or B (candidate) on the robot, confirmed by the controller")
-    session_answer = KeySpec("optimizer/session/answer", "query", "Answer -> SessionState", "optimizer", "answer the current comparison (idempotent by answer_id)")
-    session_undo = KeySpec("optimizer/session/undo", "query", "-> SessionState", "optimizer", "take back the last answer")
-    session_finish = KeySpec("optimizer/session/finish", "query", "-> SessionState", "optimizer", "end the session; the best goes to the subject's profile")
-    session_surrogate = KeySpec("optimizer/session/surrogate", "query", "-> SurrogateGrid", "optimizer", "the learnt surrogate on a grid, for the picture")
-    session_state = KeySpec("optimizer/session/state", "pub", "SessionState", "optimizer", "the session's state, on change")
-    profiles_list = KeySpec("optimizer/profiles/list", "query", "-> ProfileList", "optimizer", "stored subject profiles")
-    profiles_apply = KeySpec("optimizer/profiles/apply", "query", "ProfileRequest -> AdmittanceParams", "optimizer", "put a subject's stored parameters on the robot")
+    session_start = KeySpec("optimizer/session/start", "query", "SessionStart -> SessionState", "optimizer", "start a tuning session", max_bytes=1 << 20)
+    session_status = KeySpec("optimizer/session/status", "query", "-> SessionState", "optimizer", "the session's state", max_bytes=1 << 20)
+    session_apply = KeySpec("optimizer/session/apply", "query", "ApplySet -> SessionState", "optimizer", "put set A (best) or B (candidate) on the robot, confirmed by the controller", max_bytes=1 << 20)
+    session_answer = KeySpec("optimizer/session/answer", "query", "Answer -> SessionState", "optimizer", "answer the current comparison (idempotent by answer_id)", max_bytes=1 << 20)
+    session_undo = KeySpec("optimizer/session/undo", "query", "-> SessionState", "optimizer", "take back the last answer", max_bytes=1 << 20)
+    session_finish = KeySpec("optimizer/session/finish", "query", "-> SessionState", "optimizer", "end the session; the best goes to the subject's profile", max_bytes=1 << 20)
+    session_surrogate = KeySpec("optimizer/session/surrogate", "query", "-> SurrogateGrid", "optimizer", "the learnt surrogate on a grid, for the picture", max_bytes=1 << 20)
+    session_state = KeySpec("optimizer/session/state", "pub", "SessionState", "optimizer", "the session's state, on change", max_bytes=1 << 20)
+    profiles_list = KeySpec("optimizer/profiles/list", "query", "-> ProfileList", "optimizer", "stored subject profiles", max_bytes=1 << 20)
+    profiles_apply = KeySpec("optimizer/profiles/apply", "query", "ProfileRequest -> AdmittanceParams", "optimizer", "put a subject's stored parameters on the robot", max_bytes=1 << 20)
     record_start = KeySpec("recorder/start", "query", "RecordStart -> RecordStatus", "recorder", "start a recording (files are written where the recorder runs)")
     record_stop = KeySpec("recorder/stop", "query", "-> RecordStatus", "recorder", "stop the recording")
     record_mark = KeySpec("recorder/mark", "query", "Mark -> RecordStatus", "recorder", "a session event on the recording's /events channel")
     record_status = KeySpec("recorder/status", "query", "-> RecordStatus", "recorder", "what is being recorded")
 
     # families: one key per service
-    diagnostics_family = KeySpec("diag/{service}", "pub", "Diagnostics", "every service", "counters and loop timing, 1 Hz")
+    diagnostics_family = KeySpec("diag/{service}", "pub", "Diagnostics", "every service", "counters and loop timing, 1 Hz", max_bytes=65536)
     alive_family = KeySpec("alive/{service}", "liveliness", "-", "every service", "liveliness token while the service runs")
 
     def __init__(self, robot_id: str):
@@ -90,12 +95,26 @@ class Keys:
     def everything(self) -> str:
         return f"{self.prefix}/**"
 
+    def max_bytes(self, key: str) -> int:
+        """The payload bound of one of this robot's keys (a family's by its
+        prefix); FOREIGN_MAX_BYTES for a key that is not ours (ROS 2)."""
+        suffix = key[len(self.prefix) + 1:] if key.startswith(self.prefix + "/") else None
+        for spec in KEY_TABLE:
+            if suffix == spec.suffix or (suffix and "{" in spec.suffix
+                                         and suffix.startswith(spec.suffix.split("{")[0])):
+                return spec.max_bytes
+        return FOREIGN_MAX_BYTES
+
+
+# A foreign key's payload (a ROS 2 Odometry is under 1 KiB).
+FOREIGN_MAX_BYTES = 65536
 
 KEY_TABLE: tuple[KeySpec, ...] = tuple(v for v in vars(Keys).values() if isinstance(v, KeySpec))
 
 
 def markdown_table() -> str:
-    rows = ["| key (under `wander/<robot_id>/`) | kind | message | owner | what |", "|---|---|---|---|---|"]
+    rows = ["| key (under `wander/<robot_id>/`) | kind | message | owner | what | max bytes |",
+            "|---|---|---|---|---|---|"]
     for s in KEY_TABLE:
-        rows.append(f"| `{s.suffix}` | {s.kind} | {s.message} | {s.owner} | {s.description} |")
+        rows.append(f"| `{s.suffix}` | {s.kind} | {s.message} | {s.owner} | {s.description} | {s.max_bytes} |")
     return "\n".join(rows)

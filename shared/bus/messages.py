@@ -35,7 +35,13 @@ class Message(BaseModel):
         return cls.model_json_schema()
 
 
-Stamp = Field(gt=0.0, description="seconds since the Unix epoch")
+# Before 2100: a stamp beyond is no clock's, and would poison "the last stamp".
+STAMP_MAX = 4_102_444_800.0
+Stamp = Field(gt=0.0, lt=STAMP_MAX, description="seconds since the Unix epoch")
+# A position or speed no robot reaches: larger values are corrupt, not data.
+Length = Field(ge=-1e6, le=1e6, description="m")
+Speed = Field(ge=-100.0, le=100.0)
+Accel = Field(0.0, ge=-1e4, le=1e4)
 Seq = Field(ge=0, description="per-publisher sequence number")
 
 
@@ -81,15 +87,15 @@ class Odometry(Message):
 
     stamp: float = Stamp
     seq: int = Seq
-    x: float
-    y: float
-    yaw: float
-    vx: float
-    vy: float
-    wz: float
-    ax: float = 0.0
-    ay: float = 0.0
-    alpha: float = 0.0
+    x: float = Length
+    y: float = Length
+    yaw: float = Field(ge=-1e6, le=1e6, description="rad")
+    vx: float = Speed
+    vy: float = Speed
+    wz: float = Speed
+    ax: float = Accel
+    ay: float = Accel
+    alpha: float = Accel
 
 
 class AdmittanceParams(Message):
@@ -124,6 +130,7 @@ class SafetyState(Message):
     estop_latched: bool = False
     waiting_for_rest: bool = False
     tared: bool = False
+    reason: str = Field("", description="what motion waits for, in words (empty when ok)")
 
 
 class FaultEvent(Message):
@@ -142,6 +149,15 @@ class EStop(Message):
     engaged: bool = True
     source: str = "unknown"
     reason: str = ""
+
+
+class BaseState(Message):
+    """The base bridge's own safety state: its latch and its watchdog."""
+
+    stamp: float = Stamp
+    estop_latched: bool
+    mode: Literal["ok", "silent", "estop"]
+    cmd_timeout: bool = Field(description="no valid command for base_bridge.cmd_timeout_ms")
 
 
 class EStopRelease(Message):
@@ -187,6 +203,7 @@ class AdmittanceValues(ServiceValues):
     M: float
     D: float
     state: str
+    reason: str = Field("", description="what motion waits for")
 
 
 class BaseBridgeValues(ServiceValues):
@@ -328,6 +345,7 @@ ALL_MESSAGES: tuple[type[Message], ...] = (
     SafetyState,
     FaultEvent,
     EStop,
+    BaseState,
     EStopRelease,
     TareRequest,
     TareReply,

@@ -28,6 +28,15 @@ from wander.bus.messages import Diagnostics, LoopTiming, Message, Rejection, Ser
 from wander.bus.session import STATE, TELEMETRY, open_session
 
 JOIN_TIMEOUT_S = 1.0
+# Exit code of a service whose thread died: it must not live on saying it works.
+THREAD_DIED_EXIT = 70
+# Samples queued per input. The bound in bytes is this times the key's
+# max_bytes (4 KiB for a control key: 1 MiB queued at the most); 256 samples
+# are a quarter of a second of the 1 kHz wrench.
+INPUT_CAPACITY = 256
+QUERY_CAPACITY = 64
+# A periodic loop failing on every call for this long takes the process down.
+LOOP_FAILING_S = 2.0
 
 R = TypeVar("R", bound=Message)
 # A decoder for a foreign encoding (ROS 2 CDR): (payload, attachment) -> the
@@ -175,7 +184,16 @@ class Service:
         return self.timings.setdefault(label, Timing())
 
     def _thread(self, target: Callable, name: str) -> None:
-        t = threading.Thread(target=target, name=f"{self.name}-{name}", daemon=True)
+        def guarded() -> None:
+            try:
+                target()
+            except BaseException:  # noqa: BLE001 - any escape means the service no longer works
+                self.log.critical("thread %s died; the process exits (code %d) so that it is seen and "
+                                  "restarted, and the others' watchdogs act", name, THREAD_DIED_EXIT, exc_info=True)
+                logging.shutdown()
+                os._exit(THREAD_DIED_EXIT)
+
+        t = threading.Thread(target=guarded, name=f"{self.name}-{name}", daemon=True)
         self._threads.append(t)
         t.start()
 
@@ -185,7 +203,7 @@ class Service:
         label: str,
         model: type[Message] | Decoder,
         handler: Callable[..., None],
-        capacity: int = 4096,
+        capacity: int = INPUT_CAPACITY,
         with_receipt: bool = False,
     ) -> None:
         """Parse every sample on ``key`` as ``model`` (a message model, or a
@@ -193,7 +211,9 @@ class Service:
         of its own. A sample that fails to parse, or that the handler refuses
         with InputRejected, is counted and dropped; no exception escapes.
         ``with_receipt``: the handler also gets the wall time at which the
-        sample left the channel, before it was parsed."""
+        sample left the channel, before it was parsed. A payload over the
+        key's ``max_bytes`` is dropped unread."""
+        max_bytes = self.keys.max_bytes(key)
         if isinstance(model, type):
             def parse(sample):
                 return model.from_bytes(sample.payload.to_bytes())
@@ -217,6 +237,10 @@ class Service:
                 except Exception:  # channel closed: the subscriber was undeclared
                     return
                 received_at = time.time()
+                if len(sample.payload) > max_bytes:
+                    self.counters.reject(label, RejectKind.INVALID,
+                                         f"payload of {len(sample.payload)} bytes > {max_bytes}", settled=True)
+                    continue
                 try:
                     msg = parse(sample)
                     if with_receipt:
@@ -247,7 +271,8 @@ class Service:
         ``handler()`` takes nothing. The handler returns the reply or raises
         RequestRejected; that and a validation error become an error reply
         (``Rejection``) with the reason and its code."""
-        qbl = self.session.declare_queryable(key, zenoh.handlers.FifoChannel(256))
+        qbl = self.session.declare_queryable(key, zenoh.handlers.FifoChannel(QUERY_CAPACITY))
+        max_bytes = self.keys.max_bytes(key)
         self._entities.append(qbl)
         channel = qbl.handler
 
@@ -266,8 +291,11 @@ class Service:
                 except Exception:
                     return
                 self.counters.add("received", label)
-                payload = query.payload.to_bytes() if query.payload is not None else None
                 try:
+                    if query.payload is not None and len(query.payload) > max_bytes:
+                        raise RequestRejected(f"payload of {len(query.payload)} bytes > {max_bytes}",
+                                              code=ErrorCode.INVALID_REQUEST)
+                    payload = query.payload.to_bytes() if query.payload is not None else None
                     reply = handler(parse(payload)) if request is not None else handler()
                     query.reply(key, reply.to_bytes())
                 except RequestRejected as exc:
@@ -288,17 +316,31 @@ class Service:
 
     def every(self, period_s: float, fn: Callable[[], None], label: str) -> None:
         """Call ``fn`` every ``period_s`` on absolute deadlines (no drift). A
-        loop that falls far behind skips ahead instead of bursting."""
+        loop that falls far behind skips ahead instead of bursting. A failing
+        call is logged once with its traceback, then counted once a second; a
+        loop that has failed on every call for LOOP_FAILING_S dies, and with
+        it the process."""
         timing = self.timing(label)
 
         def loop() -> None:
             next_t = time.monotonic()
+            failing_since: float | None = None
+            failures, last_report = 0, 0.0
             while not self.stop.is_set():
                 start = time.monotonic()
                 try:
                     fn()
+                    failing_since = None
                 except Exception:
-                    self.log.exception("loop %s failed", label)
+                    failures += 1
+                    if failing_since is None:
+                        failing_since = start
+                        self.log.exception("loop %s failed", label)
+                    elif start - failing_since > LOOP_FAILING_S:
+                        raise
+                    elif start - last_report >= 1.0:
+                        last_report = start
+                        self.log.error("loop %s failed %d times so far", label, failures)
                 end = time.monotonic()
                 timing.record(start, end)
                 next_t += period_s

@@ -79,6 +79,7 @@ def request(
     kwargs = {"timeout": timeout_s}
     if payload is not None:
         kwargs["payload"] = payload.to_bytes()
+    start = time.monotonic()
     for reply in session.get(key, **kwargs):
         if reply.ok is not None:
             return reply_model.from_bytes(reply.ok.payload.to_bytes())
@@ -87,7 +88,8 @@ def request(
         except ValueError:
             raise RequestRejected(reply.err.payload.to_bytes().decode(errors="replace")) from None
         raise RequestRejected(rej.reason, rej.field, rej.code)
-    raise Unreachable(f"no reply on {key} within {timeout_s:g} s (is the service running and reachable?)")
+    raise Unreachable(f"no reply on {key} after {time.monotonic() - start:.2f} s (waiting up to {timeout_s:g} s; "
+                      "is the service running and reachable?)")
 
 
 def alive_services(session: zenoh.Session, alive_key: str, timeout_s: float = 1.0) -> set[str]:

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any, Literal, Mapping
 
 import annotated_types
-from pydantic import BaseModel, Field, ValidationError, field_validator
+from pydantic import BaseModel, Field, ValidationError, field_validator, model_validator
 
 from wander.config.admittance import AdmittanceConfig
 from wander.config.base_bridge import BaseBridgeConfig
@@ -92,6 +92,19 @@ class WanderConfig(Section):
     @classmethod
     def _robot_id(cls, v: str) -> str:
         return validate_robot_id(v)
+
+    @model_validator(mode="after")
+    def _base_no_faster_than_the_controller(self):
+        # The base bridge's limit is the second line: it must never allow more
+        # than the controller's own.
+        lim, bb = self.admittance.limits, self.base_bridge
+        if bb.accel_xy_max > lim.a_xy_max:
+            raise ValueError(f"base_bridge.accel_xy_max = {bb.accel_xy_max:g} is above "
+                             f"admittance.limits.a_xy_max = {lim.a_xy_max:g}")
+        if bb.accel_w_max > lim.alpha_max:
+            raise ValueError(f"base_bridge.accel_w_max = {bb.accel_w_max:g} is above "
+                             f"admittance.limits.alpha_max = {lim.alpha_max:g}")
+        return self
 
 
 class ConfigError(Exception):

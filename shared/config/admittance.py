@@ -81,9 +81,20 @@ class AdmittanceConfig(Section):
     tare_on_start: bool = True
     tare_samples: int = Field(300, ge=1, le=100_000)
     tare_max_std_n: float = Field(3.0, gt=0.0, le=100.0, description="refuse to tare a person who is moving")
+    tare_max_force_n: float = Field(
+        40.0, gt=0.0, le=1000.0,
+        description="refuse a re-tare under a steady push: the planar force may differ this much from the "
+                    "last zero")
+    tare_max_torque_nm: float = Field(5.0, gt=0.0, le=100.0, description="the same for the yaw torque")
     wrench_timeout_ms: float = Field(50.0, ge=2.0, le=1000.0)
     dt_max_s: float = Field(0.02, gt=0.0, le=0.2, description="bound on a step's dt from stamps")
-    max_clock_skew_s: float = Field(0.5, gt=0.0, le=60.0, description="stamps further ahead are invalid")
+    max_clock_skew_s: float = Field(0.05, gt=0.0, le=60.0, description="stamps further ahead are invalid")
+    max_input_age_ms: float = Field(40.0, ge=1.0, le=1000.0,
+                                    description="older wrenches are dropped (stale): below the 50 ms timeout")
+    max_stamp_jump_ms: float = Field(
+        50.0, ge=1.0, le=10_000.0,
+        description="a stamp may run ahead of the last one by the receiver's elapsed time plus this; more is a "
+                    "second stream (invalid)")
     watchdog_hz: float = Field(500.0, ge=50.0, le=5000.0)
 
     def planned(self, m: float, d: float) -> tuple[float, float, float]:

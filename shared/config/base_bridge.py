@@ -35,7 +35,15 @@ class BaseBridgeConfig(Section):
     rate_hz: float = Field(200.0, ge=100.0, le=2000.0, description="base step and odometry rate")
     # 80 ms, so that the ramp has begun by 100 ms after the last command, jitter included
     cmd_timeout_ms: float = Field(80.0, ge=10.0, le=2000.0)
-    watchdog_decel_xy: float = Field(1.0, gt=0.0, le=10.0, description="m/s^2, ramp on a silent command stream")
-    watchdog_decel_w: float = Field(2.0, gt=0.0, le=20.0)
+    # The base bridge's own acceleration limit, applied in its own (wall-clock)
+    # time: commands are followed and silence ramps to zero no faster, whatever
+    # the controller sends (a backlog, a burst, a frozen controller resuming).
+    accel_xy_max: float = Field(1.0, gt=0.0, le=10.0, description="m/s^2; no higher than admittance.limits.a_xy_max")
+    accel_w_max: float = Field(2.0, gt=0.0, le=20.0, description="rad/s^2; no higher than admittance.limits.alpha_max")
+    max_cmd_age_ms: float = Field(40.0, ge=1.0, le=1000.0, description="older commands are dropped (stale)")
+    max_clock_skew_s: float = Field(0.05, gt=0.0, le=60.0, description="commands stamped further ahead are invalid")
+    max_stamp_jump_ms: float = Field(
+        50.0, ge=1.0, le=10_000.0,
+        description="a stamp may run ahead of the last one by the receiver's elapsed time plus this")
     model: BaseModelConfig = Field(default_factory=BaseModelConfig)
     latency_log: str | None = Field(None, description="write command latencies here at exit (benchmarks)")
