@@ -117,7 +117,7 @@ def _consoled(*needs: str):
                 session = open_session(cfg.zenoh)
             except zenoh.ZError as exc:
                 print(f"unreachable: cannot open a Zenoh {cfg.zenoh.mode} session to "
-                      f"{', '.join(cfg.zenoh.connect) or 'the network'}: {exc}", file=sys.stderr)
+                      f"{', '.join(cfg.zenoh.connect) or 'the network'}: {str(exc).split(' at /')[0]}", file=sys.stderr)
                 return 1
             try:
                 if needs:

@@ -30,6 +30,11 @@ ODOM_FRESH_S = 0.1
 # The controller's own threads stalled at least this long (a frozen process):
 # what it last commanded is history, the base's measured velocity is not.
 STALL_S = 0.05
+# Out-of-order wrenches this many within this window mean two streams interleave
+# on the wrench key (a second publisher): a fault, not a silent starvation.
+INTERLEAVED_DROPS = 10
+INTERLEAVED_WINDOW_S = 0.1
+INTERLEAVED_CLEAR_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -57,6 +62,7 @@ class AdmittancePipeline:
         self.last_rx: float | None = None
         self.last_seen_rx: float | None = None  # the last call of any kind: stalls show as gaps here
         self.measured: tuple[float, float, float, float] | None = None  # (stamp, vx, vy, wz) from odometry
+        self._order_drops: list[float] = []  # receipt times of recent out-of-order wrenches
         self.last_tick_rx: float | None = None
         self.last_idle_pub_rx = -math.inf
         self.seq = 0
@@ -89,6 +95,9 @@ class AdmittancePipeline:
         if self.last_stamp is not None:
             if w.stamp <= self.last_stamp:
                 raise InputRejected(RejectKind.STALE, "wrench stamp not after the last one")
+            # jump = the last sample's latency minus this one's: with ages
+            # bounded by max_input_age_ms, one stream on one clock never jumps
+            # more than that age; a stream stamped ahead does.
             jump = (w.stamp - self.last_stamp) - (wall - self.last_wall)
             if jump > cfg.max_stamp_jump_ms * 1e-3:
                 raise InputRejected(RejectKind.INVALID, f"wrench stamp jumps {1e3 * jump:.0f} ms ahead of the "
@@ -108,7 +117,15 @@ class AdmittancePipeline:
         self.v = np.array(m[1:]) if m is not None and abs(wall - m[0]) <= ODOM_FRESH_S else np.zeros(3)
 
     def on_wrench(self, w: Wrench, rx: float, wall: float) -> VelocityCommand:
-        raw = self.validate(w, wall)
+        try:
+            raw = self.validate(w, wall)
+        except InputRejected as exc:
+            if exc.kind is RejectKind.STALE and self.last_stamp is not None and w.stamp <= self.last_stamp:
+                self._out_of_order(rx, wall)
+            raise
+        if "second_wrench_stream" in self.supervisor.faults and \
+                (not self._order_drops or rx - self._order_drops[-1] > INTERLEAVED_CLEAR_S):
+            self.supervisor.clear_fault("second_wrench_stream", wall)
         dt = 0.0 if self.last_stamp is None else min(w.stamp - self.last_stamp, self.cfg.dt_max_s)
         # The law integrates in stamp time (the sensed signal's own clock); the
         # limits act in receipt time, so no backlog or burst can step the command.
@@ -130,6 +147,14 @@ class AdmittancePipeline:
         t_ext = self.filter(raw, dt)
         self._advance(t_ext, dt, dt_limit)
         return self._command(wall, w.seq, w.stamp)
+
+    def _out_of_order(self, rx: float, wall: float) -> None:
+        drops = [t for t in self._order_drops if rx - t <= INTERLEAVED_WINDOW_S] + [rx]
+        self._order_drops = drops
+        if len(drops) >= INTERLEAVED_DROPS:
+            self.supervisor.raise_fault("second_wrench_stream",
+                                        f"{len(drops)} wrenches out of order within {1e3 * INTERLEAVED_WINDOW_S:.0f} ms: "
+                                        "two streams on the wrench key", wall)
 
     def _gap(self, rx: float) -> bool:
         """Whether this controller itself stood still (frozen) since its last call."""

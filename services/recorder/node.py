@@ -109,6 +109,7 @@ class RecorderNode(Service):
         # Polled in batches: waking once per sample (2,000+ a second with the
         # stack running) would cost more than writing them.
         while not self.stop.is_set():
+            sample = payload = None  # not kept alive while waiting: it may be a large payload
             try:
                 sample = channel.try_recv()
             except Exception:

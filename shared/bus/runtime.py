@@ -9,6 +9,7 @@ runs inside a Zenoh callback, and a slow handler only backs up its own input.
 
 from __future__ import annotations
 
+import ctypes
 import logging
 import os
 import signal
@@ -42,6 +43,38 @@ R = TypeVar("R", bound=Message)
 # A decoder for a foreign encoding (ROS 2 CDR): (payload, attachment) -> the
 # value its handler takes; any exception means an invalid sample.
 Decoder = Callable[[bytes, bytes | None], object]
+
+
+# glibc's malloc: allocations from this size up are mapped and unmapped one by
+# one. Without a fixed threshold glibc raises it after each large free, and a
+# burst of big payloads (Zenoh defragments each in a buffer of its size) would
+# stay in the heap for good.
+MMAP_THRESHOLD_BYTES = 256 << 10
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+
+
+def _libc():
+    try:
+        return ctypes.CDLL("libc.so.6")
+    except OSError:
+        return None  # not glibc: its own policy applies
+
+
+def return_large_buffers_to_the_system() -> None:
+    """Before any thread starts: large buffers go back to the system when freed."""
+    libc = _libc()
+    if libc is not None and hasattr(libc, "mallopt"):
+        libc.mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)
+        libc.mallopt(_M_TRIM_THRESHOLD, 2 * MMAP_THRESHOLD_BYTES)
+
+
+def trim_free_memory() -> None:
+    """Hand the free pages of every malloc arena back to the system. Zenoh's
+    threads reassemble a large message from many 64 KiB batches, each below
+    the mmap threshold; freed, they would stay in those threads' arenas."""
+    libc = _libc()
+    if libc is not None and hasattr(libc, "malloc_trim"):
+        libc.malloc_trim(0)
 
 
 def setup_logging(level: str) -> None:
@@ -232,6 +265,7 @@ class Service:
 
         def drain() -> None:
             while True:
+                sample = msg = None  # not kept alive while waiting: it may be a large payload
                 try:
                     sample = channel.recv()
                 except Exception:  # channel closed: the subscriber was undeclared
@@ -286,6 +320,7 @@ class Service:
 
         def drain() -> None:
             while True:
+                query = payload = None  # not kept alive while waiting
                 try:
                     query = channel.recv()
                 except Exception:
@@ -400,7 +435,11 @@ class Service:
             return
         diag = self.publisher(self.keys.diagnostics(self.name), "diagnostics", TELEMETRY)
         self.setup()
-        self.every(self.cfg.diagnostics_period_s, lambda: diag.put(self.diagnostics()), "diagnostics")
+        def diagnose() -> None:
+            diag.put(self.diagnostics())
+            trim_free_memory()  # off every hot path, once a period
+
+        self.every(self.cfg.diagnostics_period_s, diagnose, "diagnostics")
         # Declared last: "alive" means every input, output and queryable is in place.
         self._entities.append(self.session.liveliness().declare_token(self.keys.alive(self.name)))
         self.log.info("%s up: robot %s, zenoh %s", self.name, self.cfg.robot_id, self._where())
@@ -466,6 +505,7 @@ class Service:
 
     def run(self) -> int:
         """Start, wait for SIGINT/SIGTERM, shut down. Returns the exit code."""
+        return_large_buffers_to_the_system()
         self._set_priority()
         self._hold_wakeup_latency()
         for sig in (signal.SIGINT, signal.SIGTERM):
