@@ -1,7 +1,13 @@
 """A fake ROS 2 base for tests and demos: it speaks the same Zenoh keys as
 a real one (Twist in, nav_msgs/Odometry out, CDR, either key mapping),
 integrates the simulated base, and stops on its own after 0.5 s without a
-Twist, as the SUMMIT-XL's twist_mux does."""
+Twist, as the SUMMIT-XL's twist_mux does.
+
+In rmw_zenoh mode it behaves as an rmw_zenoh node of the configured
+distribution would: it subscribes to the exact key (another distribution's
+type hash never matches), drops a Twist whose attachment is not the current
+layout, declares its node's liveliness tokens, and reads the ROS 2 graph from
+everyone else's tokens, as ``ros2 topic info -v`` would show it."""
 
 from __future__ import annotations
 
@@ -17,6 +23,7 @@ from wander.bus.runtime import Service
 from wander.bus.session import STATE
 
 MUX_TIMEOUT_S = 0.5
+GRAPH_NODE = "robotnik_base_control"
 
 
 class FakeRos2BaseNode(Service):
@@ -30,10 +37,11 @@ class FakeRos2BaseNode(Service):
         self.last_twist: float | None = None
         self.last_step: float | None = None
         self.twists = 0
-        self.odom_key = ros2.key_for(rc.odom_topic, ros2.ODOMETRY, rc.mapping, rc.domain_id)
+        self.odom_key = ros2.key_for(rc.odom_topic, ros2.ODOMETRY, rc)
         self.odom_pub = self.publisher(self.odom_key, "odom", STATE)
         self.attachment = ros2.Attachment() if rc.mapping == "rmw_zenoh" else None
         self.attachments_ok = 0
+        self.graph = ""
 
         def parse(payload: bytes, attachment: bytes | None):
             twist = ros2.decode_twist(payload)
@@ -44,9 +52,14 @@ class FakeRos2BaseNode(Service):
                 self.attachments_ok += 1
             return twist
 
-        self.subscribe(ros2.subscribe_key(rc.cmd_topic, ros2.TWIST, rc.mapping, rc.domain_id), "twist", parse,
-                       self.on_twist)
+        self.subscribe(ros2.key_for(rc.cmd_topic, ros2.TWIST, rc), "twist", parse, self.on_twist)
+        zid = str(self.session.info.zid())
+        for key in ros2.graph_tokens(rc, zid, GRAPH_NODE, publishes=((rc.odom_topic, ros2.ODOMETRY),),
+                                     subscribes=((rc.cmd_topic, ros2.TWIST),)):
+            self.token(key)
         self.every(0.01, self.step, "base")
+        if rc.mapping == "rmw_zenoh":
+            self.every(0.5, lambda: self.read_graph(zid), "graph")
 
     def on_twist(self, twist) -> None:
         with self.lock:
@@ -70,5 +83,21 @@ class FakeRos2BaseNode(Service):
         else:
             self.odom_pub.put_bytes(data)
 
+    def read_graph(self, own_zid: str) -> None:
+        """The other sessions' endpoints, from a liveliness query (on this
+        loop's thread, never in a Zenoh callback)."""
+        found = []
+        for reply in self.session.liveliness().get(ros2.graph_query(self.cfg.base_bridge.ros2), timeout=0.4):
+            if reply.ok is None:
+                continue
+            try:
+                e = ros2.GraphEntity.parse(str(reply.ok.key_expr))
+            except ValueError:
+                continue  # rmw_zenoh logs it and leaves it out of the graph
+            if e.zid != own_zid and e.kind != ros2.NODE:
+                found.append(f"{e.kind} {e.topic} {e.dds_type} {e.type_hash} {e.node}")
+        self.graph = "; ".join(sorted(found))  # Diagnostics values are scalars
+
     def values(self) -> dict:
-        return {"twists": self.twists, "attachments_ok": self.attachments_ok, "x": float(self.base.pose[0])}
+        return {"twists": self.twists, "attachments_ok": self.attachments_ok, "x": float(self.base.pose[0]),
+                "graph": self.graph}

@@ -47,6 +47,8 @@ class BaseBridgeNode(Service):
         self.subscribe(self.keys.estop, "estop", EStop, self.on_estop)
         if self.driver.feedback_key:
             self.subscribe(self.driver.feedback_key, "robot_odom", self.driver.feedback, self.odom_pub.put)
+        for key in self.driver.graph_tokens(str(self.session.info.zid())):
+            self.token(key)
         self.every(1.0 / self.driver.rate_hz, self.step, "base")
         self.log.info("driver %s: %s", bb.driver, type(self.driver).__name__)
 

@@ -171,6 +171,10 @@ class Service:
         self._entities.append(pub)
         return pub
 
+    def token(self, key: str) -> None:
+        """A liveliness token on ``key``, held while the service runs."""
+        self._entities.append(self.session.liveliness().declare_token(key))
+
     def timing(self, label: str) -> Timing:
         return self.timings.setdefault(label, Timing())
 
@@ -360,7 +364,7 @@ class Service:
         self.setup()
         self.every(self.cfg.diagnostics_period_s, lambda: diag.put(self.diagnostics()), "diagnostics")
         # Declared last: "alive" means every input, output and queryable is in place.
-        self._entities.append(self.session.liveliness().declare_token(self.keys.alive(self.name)))
+        self.token(self.keys.alive(self.name))
         self.log.info("%s up: robot %s, zenoh %s", self.name, self.cfg.robot_id, self._where())
 
     def _where(self) -> str:

@@ -23,6 +23,8 @@ class Ros2Config(Section):
     """A ROS 2 base through Zenoh. Defaults: Robotnik SUMMIT-XL STEEL, ROS 2 stack."""
 
     mapping: Literal["bridge", "rmw_zenoh"] = Field("bridge", description="zenoh-bridge-ros2dds or rmw_zenoh keys")
+    distro: Literal["humble", "jazzy", "kilted", "rolling"] = Field(
+        "jazzy", description="the robot's ROS 2 distribution (rmw_zenoh: Humble keys carry no type hash)")
     domain_id: int = Field(0, ge=0, le=232)
     cmd_topic: str = "robot/robotnik_base_controller/cmd_vel"
     odom_topic: str = "robot/robotnik_base_controller/odom"

@@ -40,6 +40,11 @@ class BaseDriver(Protocol):
     command_key: str | None
     feedback_key: str | None
 
+    def graph_tokens(self, zid: str) -> list[str]:
+        """Liveliness tokens that announce the driver's endpoints to the base's
+        own discovery (ROS 2's graph) for the session ``zid``; held while the
+        node runs."""
+
     def drive(self, target: tuple[float, float, float], dt: float, wall: float) -> Odometry | WireSample | None:
         """Move toward ``target`` (body frame) for ``dt`` seconds: the base's
         odometry when the driver knows it at once (a simulated base), or the

@@ -10,16 +10,24 @@ from wander.bus.errors import InputRejected, RejectKind
 from wander.bus.messages import Odometry
 from wander.config.base_bridge import BaseBridgeConfig
 
+# The ROS 2 node our Twist publisher and Odometry subscription show under (ros2 node list).
+NODE_NAME = "wander_base_bridge"
+
 
 class Ros2Base:
     def __init__(self, cfg: BaseBridgeConfig):
-        rc = cfg.ros2
+        rc = self.ros2 = cfg.ros2
         self.rate_hz = rc.rate_hz
-        self.command_key = wire.key_for(rc.cmd_topic, wire.TWIST, rc.mapping, rc.domain_id)
-        self.feedback_key = wire.subscribe_key(rc.odom_topic, wire.ODOMETRY, rc.mapping, rc.domain_id)
+        self.command_key = wire.key_for(rc.cmd_topic, wire.TWIST, rc)
+        self.feedback_key = wire.key_for(rc.odom_topic, wire.ODOMETRY, rc)
         self.attachment = wire.Attachment() if rc.mapping == "rmw_zenoh" else None
         self.last: wire.OdomSample | None = None
         self.seq = 0
+
+    def graph_tokens(self, zid: str) -> list[str]:
+        rc = self.ros2
+        return wire.graph_tokens(rc, zid, NODE_NAME, publishes=((rc.cmd_topic, wire.TWIST),),
+                                 subscribes=((rc.odom_topic, wire.ODOMETRY),))
 
     def drive(self, target, dt: float, wall: float) -> WireSample:
         payload = wire.encode_twist(*map(float, target))

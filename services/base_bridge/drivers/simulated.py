@@ -17,6 +17,9 @@ class SimulatedBase:
         self.base = OmniBase(cfg.model)
         self.seq = 0
 
+    def graph_tokens(self, zid: str) -> list[str]:
+        return []
+
     def drive(self, target, dt: float, wall: float) -> Odometry:
         self.base.step(target, dt)
         self.seq += 1
