@@ -164,6 +164,7 @@ class Service:
         self._entities: list = []
         self._started = time.monotonic()
         self._diag_seq = 0
+        self._set_up = False  # teardown() only undoes a setup() that finished
 
     # ----- declaring ----------------------------------------------------------
     def publisher(self, key: str, label: str, qos: dict = STATE) -> Publisher:
@@ -319,7 +320,7 @@ class Service:
         raise NotImplementedError
 
     def teardown(self) -> None:
-        """Called after the inputs stop, before the session closes."""
+        """Called after the inputs stop, before the session closes, if setup() finished."""
 
     def values(self) -> ServiceValues | dict:
         """Service-specific figures for Diagnostics (a ServiceValues model
@@ -362,6 +363,7 @@ class Service:
             return
         diag = self.publisher(self.keys.diagnostics(self.name), "diagnostics", TELEMETRY)
         self.setup()
+        self._set_up = True
         self.every(self.cfg.diagnostics_period_s, lambda: diag.put(self.diagnostics()), "diagnostics")
         # Declared last: "alive" means every input, output and queryable is in place.
         self.token(self.keys.alive(self.name))
@@ -388,7 +390,8 @@ class Service:
             t.join(JOIN_TIMEOUT_S)
         self._undeclare(outputs)
         try:
-            self.teardown()
+            if self._set_up:
+                self.teardown()
         finally:
             if self.session is not None:
                 self.session.close()
@@ -432,7 +435,15 @@ class Service:
         self._hold_wakeup_latency()
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: self.stop.set())
-        self.start()
+        try:
+            self.start()
+        except Exception as exc:
+            # Stop what setup() had started first: Zenoh threads still running
+            # at interpreter exit abort the process ("FATAL: exception not
+            # rethrown", exit 134) instead of reporting the error.
+            self.log.error("%s cannot start: %s", self.name, exc, exc_info=True)
+            self.shutdown()
+            return 1
         if self.session is None:
             return 0
         try:
