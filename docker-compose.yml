@@ -4,8 +4,12 @@
 #   sim    everything on one host with the mock drivers
 #   robot  the robot PC: the router (the only entry point from outside), bridges, controller
 #   lab    the lab workstation: optimizer and recorder, reaching the robot through its router
-#          (WANDER_ROBOT_ROUTER=tcp/<robot>:7447); the consoles run with `wander tune`, `wander record`...
-# Real or mock drivers: WANDER_SENSOR_DRIVER (mock | netft), WANDER_BASE_DRIVER (mock | ros2).
+#          (WANDER_ZENOH__CONNECT='["tcp/<robot>:7447"]'); the consoles run with `wander tune`, `wander record`...
+# The variables read from the host are settings themselves (WANDER_<SECTION>__<FIELD>), so the
+# same export configures `wander run` and `wander up` alike: real or mock drivers with
+# WANDER_SENSOR_BRIDGE__DRIVER (mock | netft) and WANDER_BASE_BRIDGE__DRIVER (mock | ros2),
+# the sensor's address WANDER_SENSOR_BRIDGE__NETFT__HOST, the walking path
+# WANDER_SENSOR_BRIDGE__PERSON__PATH.
 # On the robot, the loop's real-time tuning (README "Real-time tuning on the robot", which
 # `wander up --profile robot` applies by itself): WANDER_REALTIME_PRIORITY=10 and
 # WANDER_CPU_WAKEUP_LATENCY_US=0 on the three loop services; each is granted SYS_NICE and the
@@ -24,7 +28,7 @@ x-wander: &wander
 x-lab-env: &lab-env
   <<: *wander-env
   WANDER_ZENOH__MODE: client          # through the robot's router only
-  WANDER_ZENOH__CONNECT: '["${WANDER_ROBOT_ROUTER:-tcp/router:7447}"]'
+  WANDER_ZENOH__CONNECT: '${WANDER_ZENOH__CONNECT:-["tcp/router:7447"]}'
 
 services:
   router:
@@ -42,7 +46,7 @@ services:
     depends_on: [router]
     environment:
       <<: *wander-env
-      WANDER_BASE_BRIDGE__DRIVER: ${WANDER_BASE_DRIVER:-mock}
+      WANDER_BASE_BRIDGE__DRIVER: ${WANDER_BASE_BRIDGE__DRIVER:-mock}
 
   admittance:
     <<: *wander
@@ -61,9 +65,9 @@ services:
     depends_on: [router]
     environment:
       <<: *wander-env
-      WANDER_SENSOR_BRIDGE__DRIVER: ${WANDER_SENSOR_DRIVER:-mock}
-      WANDER_SENSOR_BRIDGE__NETFT__HOST: ${WANDER_NETFT_HOST:-192.168.1.1}
-      WANDER_SENSOR_BRIDGE__PERSON__PATH: ${WANDER_PERSON_PATH:-demo}
+      WANDER_SENSOR_BRIDGE__DRIVER: ${WANDER_SENSOR_BRIDGE__DRIVER:-mock}
+      WANDER_SENSOR_BRIDGE__NETFT__HOST: ${WANDER_SENSOR_BRIDGE__NETFT__HOST:-192.168.1.1}
+      WANDER_SENSOR_BRIDGE__PERSON__PATH: ${WANDER_SENSOR_BRIDGE__PERSON__PATH:-demo}
 
   optimizer:
     <<: *wander

@@ -75,6 +75,35 @@ def test_bad_config_exits_non_zero_with_the_message():
     assert "admittance.wrench_timeout_ms" in r.stderr and "2.0 <= value <= 1000.0" in r.stderr
 
 
+@pytest.mark.parametrize("name,closest", [
+    ("WANDER_BASE_DRIVER", "WANDER_BASE_BRIDGE__DRIVER"),          # README's and compose's names until now
+    ("WANDER_SENSOR_DRIVER", "WANDER_SENSOR_BRIDGE__DRIVER"),
+    ("WANDER_NETFT_HOST", "WANDER_SENSOR_BRIDGE__NETFT__HOST"),
+    ("WANDER_ROBOT_ROUTER", "WANDER_ZENOH__CONNECT"),
+    ("WANDER_ADMITTANCE__LIMITS__V_XY_MAXX", "WANDER_ADMITTANCE__LIMITS__V_XY_MAX"),  # a typo must not keep 1 m/s
+])
+def test_an_unknown_variable_is_refused_naming_the_closest_setting(name, closest):
+    with pytest.raises(ConfigError) as exc:
+        load_config(env={name: "1"})
+    assert str(exc.value) == f"unknown environment variable {name} (did you mean {closest}?)"
+
+
+def test_every_setting_and_section_has_its_variable():
+    env = {"WANDER_BASE_BRIDGE__DRIVER": "ros2", "WANDER_BASE_BRIDGE__ROS2__DISTRO": "humble",
+           "WANDER_ZENOH__TLS": '{"root_ca": "ca.pem"}', "WANDER_CONFIG_JSON": "{}"}
+    cfg = load_config(env=env)
+    assert cfg.base_bridge.ros2.distro == "humble" and cfg.zenoh.tls.root_ca == "ca.pem"
+
+
+def test_an_unknown_variable_is_one_line_and_exit_2_for_any_command():
+    env = dict(os.environ, WANDER_BASE_DRIVER="ros2")
+    for cmd in (["run", "base_bridge"], ["status"]):
+        r = subprocess.run([sys.executable, "-m", "wander.consoles.cli", *cmd], env=env,
+                           capture_output=True, text=True, timeout=30)
+        assert r.returncode == 2 and r.stderr.splitlines() == [
+            "wander: unknown environment variable WANDER_BASE_DRIVER (did you mean WANDER_BASE_BRIDGE__DRIVER?)"]
+
+
 def _subcommands(parser, prefix=()):
     for action in parser._actions:
         if action.__class__.__name__ == "_SubParsersAction":

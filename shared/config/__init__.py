@@ -12,9 +12,11 @@ configuration to the processes it starts); it is the first layer.
 
 from __future__ import annotations
 
+import difflib
 import json
 import os
 import tomllib
+import typing
 from pathlib import Path
 from typing import Any, Literal, Mapping
 
@@ -29,6 +31,16 @@ from wander.config.section import Section, validate_robot_id
 from wander.config.sensor_bridge import SensorBridgeConfig
 
 ENV_PREFIX = "WANDER_"
+# Variables of ours that are not settings.
+ENV_RESERVED = ("WANDER_CONFIG", "WANDER_CONFIG_JSON")
+# docker-compose.yml's own variables before they became settings: what each is now.
+ENV_RENAMED = {
+    "WANDER_BASE_DRIVER": "WANDER_BASE_BRIDGE__DRIVER",
+    "WANDER_SENSOR_DRIVER": "WANDER_SENSOR_BRIDGE__DRIVER",
+    "WANDER_NETFT_HOST": "WANDER_SENSOR_BRIDGE__NETFT__HOST",
+    "WANDER_PERSON_PATH": "WANDER_SENSOR_BRIDGE__PERSON__PATH",
+    "WANDER_ROBOT_ROUTER": "WANDER_ZENOH__CONNECT",
+}
 
 
 class TlsConfig(Section):
@@ -115,10 +127,51 @@ def _parse_env_value(raw: str) -> Any:
         return raw
 
 
+def _section_of(annotation: Any) -> type[BaseModel] | None:
+    """The section a field holds (directly or as ``Section | None``), or None for a value."""
+    for t in (annotation, *typing.get_args(annotation)):
+        if isinstance(t, type) and issubclass(t, BaseModel):
+            return t
+    return None
+
+
+def env_names(model: type[BaseModel] | None = None, prefix: str = ENV_PREFIX) -> tuple[list[str], list[str]]:
+    """The environment variables that name a setting: (fields, sections); a
+    section takes a JSON object."""
+    fields, sections = [], []
+    for field, info in (model or WanderConfig).model_fields.items():
+        name = prefix + field.upper()
+        sub = _section_of(info.annotation)
+        if sub is None:
+            fields.append(name)
+        else:
+            sections.append(name)
+            more_fields, more_sections = env_names(sub, name + "__")
+            fields += more_fields
+            sections += more_sections
+    return fields, sections
+
+
+def _check_env_name(name: str, fields: list[str], sections: list[str]) -> None:
+    upper = name.upper()
+    if upper in fields or upper in sections or name in ENV_RESERVED:
+        return
+    close = [ENV_RENAMED[upper]] if upper in ENV_RENAMED else difflib.get_close_matches(upper, fields, n=1)
+    hint = f"did you mean {close[0]}?" if close else "settings are WANDER_<SECTION>__<FIELD>, e.g. WANDER_ROBOT_ID"
+    raise ConfigError(f"unknown environment variable {name} ({hint})")
+
+
 def env_overrides(env: Mapping[str, str]) -> dict:
+    """The settings in ``env``. A WANDER_* variable that names none is a
+    ConfigError naming the closest one: a misspelt limit must not leave the
+    default in force."""
     out: dict = {}
+    fields, sections = env_names()
     for name, raw in env.items():
-        if not name.startswith(ENV_PREFIX) or name in ("WANDER_CONFIG", "WANDER_CONFIG_JSON"):
+        if not name.startswith(ENV_PREFIX):
+            continue
+        _check_env_name(name, fields, sections)
+        if name in ENV_RESERVED:
             continue
         path = [p.lower() for p in name[len(ENV_PREFIX):].split("__")]
         node = out
