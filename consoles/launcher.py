@@ -16,7 +16,7 @@ from wander.bus.keys import Keys
 from wander.bus.messages import AdmittanceValues, BaseBridgeValues, Diagnostics
 from wander.bus.session import open_session, wait_alive
 from wander.config import WanderConfig
-from wander.processes import PROFILES, LocalStack, robot_tuned
+from wander.processes import PROFILES, LocalStack, PortTaken, robot_tuned
 
 # Services that ``wander up`` restarts after a crash: they are off the control
 # loop and resume from disk (session logs, recordings). The control loop's
@@ -48,12 +48,21 @@ def up(cfg: WanderConfig, args) -> int:
     if args.profile == "robot":
         router_listen = f"tcp/0.0.0.0:{args.port}"
         cfg = robot_tuned(cfg)
-    stack = LocalStack(cfg, args.port, services, router_listen=router_listen, remote=remote)
+    # Outside the lab profile, --connect names routers ours connects to (on the robot, the ROS side's).
+    router_connect = [] if remote else list(cfg.zenoh.connect)
+    stack = LocalStack(cfg, args.port, services, router_listen=router_listen, remote=remote,
+                       router_connect=router_connect)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     try:
         stack.start()
+    except PortTaken:
+        print(f"wander up: something already listens on port {args.port}. If it is the ROS side's router "
+              f"(zenoh-bridge-ros2dds and rmw_zenohd listen on 7447 by default), run ours beside it and connect "
+              f"the two: wander up --profile {args.profile} --port {args.port + 1} --connect tcp/127.0.0.1:{args.port} "
+              f"(README, \"Running on the real robot\"); otherwise stop it or choose another --port.", file=sys.stderr)
+        return 1
     except TimeoutError as exc:
         print(f"wander up: the router did not start: {exc} (is port {args.port} taken? use --port)", file=sys.stderr)
         stack.stop()

@@ -27,15 +27,25 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def listening(port: int, host: str = "127.0.0.1") -> bool:
+    try:
+        with socket.create_connection((host, port), timeout=0.2):
+            return True
+    except OSError:
+        return False
+
+
 def wait_for_port(port: int, timeout_s: float = 10.0, host: str = "127.0.0.1") -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        try:
-            with socket.create_connection((host, port), timeout=0.2):
-                return
-        except OSError:
-            time.sleep(0.05)
+        if listening(port, host):
+            return
+        time.sleep(0.05)
     raise TimeoutError(f"nothing listens on {host}:{port} after {timeout_s:g} s")
+
+
+class PortTaken(Exception):
+    """Something (another Zenoh router, often) already listens on the stack's router port."""
 
 
 def _die_with_parent() -> None:
@@ -122,6 +132,8 @@ class LocalStack:
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
     router_listen: str | None = None  # default: loopback only
     remote: str | None = None
+    # Routers ours connects to: the ROS side's (zenoh-bridge-ros2dds, rmw_zenohd).
+    router_connect: list[str] = field(default_factory=list)
 
     @property
     def endpoint(self) -> str:
@@ -137,8 +149,12 @@ class LocalStack:
 
     def start(self) -> None:
         if self.remote is None:
-            router = with_zenoh(self.cfg, mode="router", listen=[self.router_listen or self.endpoint], connect=[],
-                                multicast_scouting=False)
+            # Checked first: with the port taken, our router would fail while
+            # the services joined whatever listens there, unnoticed.
+            if listening(self.port):
+                raise PortTaken(f"port {self.port} is taken")
+            router = with_zenoh(self.cfg, mode="router", listen=[self.router_listen or self.endpoint],
+                                connect=self.router_connect, multicast_scouting=False)
             self.procs["router"] = spawn_service("router", router, self.output)
             wait_for_port(self.port)
         peer = self.peer_config()

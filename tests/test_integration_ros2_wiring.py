@@ -1,0 +1,144 @@
+"""README's wiring beside the ROS side's router, followed as written. A Zenoh
+router stands in for rmw_zenohd (or zenoh-bridge-ros2dds) on its default port
+7447, and the fake ROS 2 base is an rmw_zenoh node on it: a peer connected to
+that router. Where 7447 or 7448 is taken on this machine, README's port
+numbers are rewritten to free ones; nothing else is changed."""
+
+from __future__ import annotations
+
+import json
+import os
+import shlex
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import zenoh
+
+from test_deployment import readme_wiring
+from wander.base_bridge.drivers import ros2_wire as ros2
+from wander.bus.keys import Keys
+from wander.bus.messages import Diagnostics, Odometry
+from wander.processes import CLI_MODULE, free_port, listening, wait_for_port
+
+pytestmark = pytest.mark.integration
+
+ROS_PORT, OUR_PORT = 7447, 7448  # as README names them
+
+
+def _port(default: int) -> int:
+    return default if not listening(default) else free_port()
+
+
+class Procs:
+    """The test's processes, each in its own process group, all reaped."""
+
+    def __init__(self, tmp_path):
+        self.tmp_path = tmp_path
+        self.procs: list[tuple[subprocess.Popen, object]] = []
+        self.env = dict(os.environ, PYTHONUNBUFFERED="1", WANDER_SENSOR_BRIDGE__PERSON__PATH="push_forward")
+
+    def wander(self, args: list[str]) -> subprocess.Popen:
+        log = open(self.tmp_path / f"{len(self.procs)}-{args[1]}.log", "w+")
+        p = subprocess.Popen([sys.executable, "-m", CLI_MODULE, *args], cwd=self.tmp_path, env=self.env,
+                             stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
+        self.procs.append((p, log))
+        return p
+
+    @staticmethod
+    def _read(log) -> str:
+        log.flush()
+        log.seek(0)
+        return log.read()
+
+    def log_of(self, proc: subprocess.Popen) -> str:
+        return next(self._read(log) for p, log in self.procs if p is proc)
+
+    def logs(self) -> str:
+        return "\n".join(f"--- {p.args[3:]} (exit {p.poll()})\n" + self._read(log)[-2000:] for p, log in self.procs)
+
+    def stop(self) -> None:
+        for p, _ in reversed(self.procs):  # the ROS side's router last
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGINT)
+                try:
+                    p.wait(5.0)
+                except subprocess.TimeoutExpired:
+                    os.killpg(p.pid, signal.SIGKILL)
+                    p.wait()
+        for _, log in self.procs:
+            log.close()
+
+
+@pytest.fixture
+def procs(tmp_path):
+    made = Procs(tmp_path)
+    yield made
+    made.stop()
+
+
+def _ros_side(procs: Procs, port: int) -> None:
+    procs.wander(["run", "router", "--mode", "router", "--listen", f"tcp/127.0.0.1:{port}"])
+    wait_for_port(port)
+
+
+def _watch(endpoint: str):
+    """A client session recording odometry and the fake base's diagnostics."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    session = zenoh.open(conf)
+    keys = Keys("wander1")
+    return session, session.declare_subscriber(keys.odom), session.declare_subscriber(
+        keys.diagnostics("fake_ros2_base"))
+
+
+@pytest.mark.parametrize("wiring", ["beside", "clients"])
+def test_readme_wiring_beside_the_ros_sides_router(wiring, procs):
+    ros_port, our_port = _port(ROS_PORT), _port(OUR_PORT)
+
+    def as_here(text: str) -> str:
+        return text.replace(str(ROS_PORT), str(ros_port)).replace(str(OUR_PORT), str(our_port))
+
+    toml, commands = readme_wiring()[wiring]
+    config_name = toml.splitlines()[0].lstrip("# ").strip()
+    (procs.tmp_path / config_name).write_text(as_here(toml))
+    _ros_side(procs, ros_port)
+    # The robot's ROS 2 base: an rmw_zenoh node, a peer of its router.
+    procs.wander(["run", "fake_ros2_base", "--config", config_name, "--mode", "peer",
+                  "--connect", f"tcp/127.0.0.1:{ros_port}"])
+    for command in commands:
+        procs.wander(shlex.split(as_here(command))[1:])
+    # The lab reaches our router where there is one, else the robot's only router.
+    lab_port = our_port if wiring == "beside" else ros_port
+    wait_for_port(lab_port, 20.0)
+    session, odom_sub, diag_sub = _watch(f"tcp/127.0.0.1:{lab_port}")
+    try:
+        deadline, x, diag = time.monotonic() + 40.0, 0.0, None
+        while time.monotonic() < deadline and not (x > 0.5 and diag and diag.values["twists"] > 200):
+            for s in iter(odom_sub.try_recv, None):
+                x = Odometry.from_bytes(s.payload.to_bytes()).x
+            for s in iter(diag_sub.try_recv, None):
+                diag = Diagnostics.from_bytes(s.payload.to_bytes())
+            time.sleep(0.05)
+        assert x > 0.5 and diag is not None, f"the base did not move (x = {x:.2f})\n{procs.logs()}"
+        assert diag.values["attachments_ok"] == diag.values["twists"] > 200
+        assert f"MP /robot/robotnik_base_controller/cmd_vel {ros2.dds_type_name(ros2.TWIST)} " \
+               f"{ros2.HUMBLE_TYPE_HASH} wander_base_bridge" in diag.values["graph"], diag.values["graph"]
+    finally:
+        odom_sub.undeclare()
+        diag_sub.undeclare()
+        session.close()
+
+
+def test_wander_up_on_the_ros_sides_port_says_what_to_do(procs):
+    ros_port = _port(ROS_PORT)
+    _ros_side(procs, ros_port)
+    p = procs.wander(["up", "--profile", "robot", "--port", str(ros_port)])
+    assert p.wait(30) == 1, procs.logs()
+    out = procs.log_of(p)
+    assert f"something already listens on port {ros_port}" in out
+    assert f"--port {ros_port + 1} --connect tcp/127.0.0.1:{ros_port}" in out
+    assert "up: robot" not in out  # no service of ours joined the ROS side's router
