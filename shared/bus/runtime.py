@@ -206,12 +206,17 @@ class Service:
         self._entities: list = []
         self._started = time.monotonic()
         self._diag_seq = 0
+        self._set_up = False  # teardown() only undoes a setup() that finished
 
     # ----- declaring ----------------------------------------------------------
     def publisher(self, key: str, label: str, qos: dict = STATE) -> Publisher:
         pub = Publisher(self, key, label, qos)
         self._entities.append(pub)
         return pub
+
+    def token(self, key: str) -> None:
+        """A liveliness token on ``key``, held while the service runs."""
+        self._entities.append(self.session.liveliness().declare_token(key))
 
     def timing(self, label: str) -> Timing:
         return self.timings.setdefault(label, Timing())
@@ -392,7 +397,7 @@ class Service:
         raise NotImplementedError
 
     def teardown(self) -> None:
-        """Called after the inputs stop, before the session closes."""
+        """Called after the inputs stop, before the session closes, if setup() finished."""
 
     def values(self) -> ServiceValues | dict:
         """Service-specific figures for Diagnostics (a ServiceValues model
@@ -435,13 +440,15 @@ class Service:
             return
         diag = self.publisher(self.keys.diagnostics(self.name), "diagnostics", TELEMETRY)
         self.setup()
+        self._set_up = True
+
         def diagnose() -> None:
             diag.put(self.diagnostics())
             trim_free_memory()  # off every hot path, once a period
 
         self.every(self.cfg.diagnostics_period_s, diagnose, "diagnostics")
         # Declared last: "alive" means every input, output and queryable is in place.
-        self._entities.append(self.session.liveliness().declare_token(self.keys.alive(self.name)))
+        self.token(self.keys.alive(self.name))
         self.log.info("%s up: robot %s, zenoh %s", self.name, self.cfg.robot_id, self._where())
 
     def _where(self) -> str:
@@ -465,7 +472,8 @@ class Service:
             t.join(JOIN_TIMEOUT_S)
         self._undeclare(outputs)
         try:
-            self.teardown()
+            if self._set_up:
+                self.teardown()
         finally:
             if self.session is not None:
                 self.session.close()
@@ -510,7 +518,15 @@ class Service:
         self._hold_wakeup_latency()
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: self.stop.set())
-        self.start()
+        try:
+            self.start()
+        except Exception as exc:
+            # Stop what setup() had started first: Zenoh threads still running
+            # at interpreter exit abort the process ("FATAL: exception not
+            # rethrown", exit 134) instead of reporting the error.
+            self.log.error("%s cannot start: %s", self.name, exc, exc_info=True)
+            self.shutdown()
+            return 1
         if self.session is None:
             return 0
         try:

@@ -16,6 +16,9 @@ class SimulatedBase:
         self.base = OmniBase(cfg.model)
         self.last: Odometry | None = None
 
+    def graph_tokens(self, zid: str) -> list[str]:
+        return []
+
     def drive(self, target, dt: float, wall: float) -> Odometry:
         self.base.step(target, dt)
         self.last = self.base.odometry(wall, 1 if self.last is None else self.last.seq + 1)
