@@ -9,12 +9,17 @@ $(VENV)/.installed: pyproject.toml
 	$(PY) -m pip install -q -e '.[test]'
 	touch $@
 
-.PHONY: run test bench bench-pbo
+.PHONY: run test test-loaded bench bench-pbo bench-faults
 run: $(VENV)/.installed
 	$(VENV)/bin/wander up --tune demo
 
 test: $(VENV)/.installed
 	$(PY) -m pytest -q
+
+# The suite on a busy machine: two CPU-bound processes beside it the whole time.
+test-loaded: $(VENV)/.installed
+	@pids=""; for i in 1 2; do python3 -c 'while True: pass' & pids="$$pids $$!"; done; \
+	$(PY) -m pytest -q; rc=$$?; kill $$pids; exit $$rc
 
 bench: $(VENV)/.installed
 	$(VENV)/bin/wander bench loop --seconds 30 --rate 1000 --json

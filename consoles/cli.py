@@ -275,6 +275,18 @@ def cmd_profiles(args, session, keys) -> int:
     return 0
 
 
+def cmd_bench_faults(args) -> int:
+    from wander.evaluation.bench.faults import FAULTS, bench_faults, table
+
+    unknown = [f for f in args.only or [] if f not in FAULTS]
+    if unknown:
+        print(f"wander bench faults: unknown fault {unknown[0]!r}; known: {', '.join(FAULTS)}", file=sys.stderr)
+        return 2
+    rows = bench_faults(config_from_args(args), args.only, progress=True)
+    print(json.dumps(rows) if args.json else table(rows))
+    return 0
+
+
 def cmd_bench_recorder(args) -> int:
     from wander.evaluation.bench.recorder import bench_recorder
 
@@ -550,6 +562,12 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--workers", type=int, default=2, help="parallel processes")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.set_defaults(fn=cmd_bench_pbo)
+
+    b = bsub.add_parser("faults", help="the fault table on the simulated stack: standstill, steps, drops, recovery")
+    b.add_argument("--only", action="append", metavar="FAULT", help="run only this fault (repeatable)")
+    b.add_argument("--json", action="store_true", help="every row as JSON")
+    add_common(b)
+    b.set_defaults(fn=cmd_bench_faults)
 
     b = bsub.add_parser("recorder", help="recorder throughput with no drops, and its CPU share at 1 kHz")
     b.add_argument("--seconds", type=float, default=10.0, help="the CPU measurement window")

@@ -153,13 +153,16 @@ class LocalStack:
             # the services joined whatever listens there, unnoticed.
             if listening(self.port):
                 raise PortTaken(f"port {self.port} is taken")
-            router = with_zenoh(self.cfg, mode="router", listen=[self.router_listen or self.endpoint],
-                                connect=self.router_connect, multicast_scouting=False)
-            self.procs["router"] = spawn_service("router", router, self.output)
-            wait_for_port(self.port)
+            self.start_router()
         peer = self.peer_config()
         for name in self.services:
             self.procs[name] = spawn_service(name, peer, self.output)
+
+    def start_router(self) -> None:
+        router = with_zenoh(self.cfg, mode="router", listen=[self.router_listen or self.endpoint],
+                            connect=self.router_connect, multicast_scouting=False)
+        self.procs["router"] = spawn_service("router", router, self.output)
+        wait_for_port(self.port)
 
     def restart(self, name: str) -> None:
         """Start a service again (after it died), as it was started."""

@@ -60,9 +60,14 @@ def test_a_status_fault_or_an_unplugged_sensor_stops_the_robot(fault, netft_devi
     cmds = bus.record(bus.keys.cmd_vel, VelocityCommand)
     odom = bus.record(bus.keys.odom, Odometry)
     bus.wait_for(lambda: odom and odom[-1].msg.vx > 0.2, 20.0, "the push to move the robot")
+    # On a busy machine the robot may already stand, waiting for the push to
+    # end after a transient silence (a timeout, then "back at rest" first): so
+    # wait for the fault itself, then for the robot to stand.
+    expected = "sensor_status" if fault == "--fault-after" else "wrench_timeout"
+    st = bus.wait_for(lambda: (s := request(bus.session, bus.keys.safety_get, None, SafetyState)).state == "fault"
+                      and expected in s.faults and s, 20.0, f"the {expected} fault")
     bus.wait_for(lambda: odom[-1].msg.x > 0.5 and abs(odom[-1].msg.vx) < 1e-3, 20.0, "the robot to stop")
     st = request(bus.session, bus.keys.safety_get, None, SafetyState)
-    expected = "sensor_status" if fault == "--fault-after" else "wrench_timeout"
     assert st.state == "fault" and expected in st.faults
     last = cmds[-1].msg
     assert math.hypot(last.vx, last.vy) == 0.0

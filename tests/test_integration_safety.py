@@ -357,8 +357,8 @@ def test_waiting_after_a_transient_timeout_says_for_what(make_stack, make_bus):
     try:
         time.sleep(0.3)
         stream.fx = 23.0
-        stream.paused.set()  # a transient silence: wrench_timeout
-        time.sleep(0.2)
+        stream.paused.set()  # a silence longer than a transient dropout: wrench_timeout
+        time.sleep(0.2 + stack.cfg.admittance.transient_timeout_ms * 1e-3)
         stream.paused.clear()  # back, but the person keeps pushing
         time.sleep(0.5)
         st = request(bus.session, bus.keys.safety_get, None, SafetyState)

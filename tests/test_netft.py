@@ -103,7 +103,12 @@ def test_a_lost_start_request_is_sent_again(device):
         starts = [c for c, _ in dev.requests if c == netft.CMD_START]
         assert len(starts) >= 2
         drv.bias()
-        time.sleep(0.05)
+        # Records the device sent before it took the bias are still on their
+        # way (in the socket or in flight): the first biased one marks the change.
+        deadline = time.monotonic() + 2.0
+        while time.monotonic() < deadline and not any(abs(w[2]) < 1.0 for _, w in drv.read()):
+            pass
+        assert time.monotonic() < deadline, "the bias never took effect"
         assert abs(np.mean([w[2] for _, w in read_for(drv, 0.3)])) < 1.0  # biased to zero by the device
     finally:
         drv.close()

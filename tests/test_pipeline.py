@@ -98,13 +98,34 @@ def test_after_a_fault_motion_resumes_only_when_the_force_is_back_inside_the_dea
     d.push(1)
     d.push(1000, fx=40)
     d.pipe.on_tick(d.t + 0.1, d.t + 0.1)  # timeout fault
-    d.t += 0.1
+    d.t += 0.1 + d.cfg.transient_timeout_ms * 1e-3 + 0.05  # longer than a transient dropout
     d.push(2000, fx=40)  # fresh data, but the person still pushes
     assert d.speed() == 0.0 and "wrench_timeout" not in d.pipe.supervisor.faults
     assert d.pipe.safety_state(d.t, 1).waiting_for_rest
     d.push(1, fx=0)
     d.push(500, fx=40)
     assert d.speed() > 0.1
+
+
+def test_a_transient_dropout_resumes_from_the_measured_velocity_without_waiting_for_rest():
+    d = Driver()
+    d.push(1)
+    d.push(1000, fx=40)
+    v_before = d.speed()
+    assert v_before > 0.1
+    # the base's odometry says what it really does now (slower than commanded)
+    d.pipe.observe_odometry(d.t, 0.5 * v_before, 0.0, 0.0)
+    d.pipe.on_tick(d.t + 0.06, d.t + 0.06)  # a 60 ms dropout: timeout fault
+    assert "wrench_timeout" in d.pipe.supervisor.faults
+    d.t += 0.08
+    cmds = [d.pipe.on_wrench(d.wrench(fx=40), rx=d.t, wall=d.t) for _ in range(3)]
+    assert "wrench_timeout" not in d.pipe.supervisor.faults
+    assert not d.pipe.safety_state(d.t, 1).waiting_for_rest  # the person pushes on; so does the robot
+    # resumed from the measured velocity (within one step of the acceleration limit, a step's dt being
+    # at most dt_max_s), not from the old command
+    assert abs(cmds[0].vx - 0.5 * v_before) <= d.cfg.limits.a_xy_max * d.cfg.dt_max_s + 1e-9
+    assert v_before - cmds[0].vx > 0.2
+    assert all(not c.stopping for c in cmds)
 
 
 def test_estop_zeroes_at_once_and_latches_until_released():

@@ -55,7 +55,7 @@ class AdmittancePipeline:
         self.gains = Gains(M=cfg.initial.M, D=cfg.initial.D, Jz=jz, Dz=dz, eta=eta)
         self.filter = WrenchFilter(cfg)
         self._range = cfg.sensor_range.force_n + cfg.sensor_range.torque_nm
-        self.supervisor = Supervisor(source)
+        self.supervisor = Supervisor(source, transient_s=cfg.transient_timeout_ms * 1e-3)
         self.v = np.zeros(3)
         self.last_stamp: float | None = None
         self.last_wall: float | None = None

@@ -13,9 +13,16 @@ from wander.bus.messages import FaultEvent, SafetyState
 
 
 class Supervisor:
-    def __init__(self, source: str = "admittance"):
+    def __init__(self, source: str = "admittance", transient_s: float = 0.0):
+        """``transient_s``: a ``wrench_timeout`` that clears within this long
+        (a dropout: the command ramped only that long, and resumes from the
+        base's measured velocity under the acceleration limits) does not ask
+        the person to come back to rest first; a person who pushes on would
+        otherwise stand frozen after every dropout of a busy link."""
         self.source = source
+        self.transient_s = transient_s
         self.faults: dict[str, str] = {}
+        self._raised: dict[str, tuple[float, bool]] = {}  # code -> (raised at, need_rest before)
         self.estop = False
         self.estop_by = ""  # who engaged it and why, for the operator
         self.need_rest = True
@@ -24,13 +31,16 @@ class Supervisor:
     def raise_fault(self, code: str, detail: str, wall: float) -> None:
         if code not in self.faults:
             self.faults[code] = detail
+            self._raised[code] = (wall, self.need_rest)
             self.events.append(FaultEvent(stamp=wall, source=self.source, code=code, detail=detail, active=True))
         self.need_rest = True
 
     def clear_fault(self, code: str, wall: float) -> None:
         if code in self.faults:
             del self.faults[code]
-            self.need_rest = True
+            raised_at, rest_before = self._raised.pop(code)
+            transient = code == "wrench_timeout" and wall - raised_at <= self.transient_s and not self.faults
+            self.need_rest = rest_before if transient else True
             self.events.append(FaultEvent(stamp=wall, source=self.source, code=code, active=False))
 
     def engage_estop(self, wall: float, who: str, reason: str) -> None:

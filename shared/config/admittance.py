@@ -87,6 +87,10 @@ class AdmittanceConfig(Section):
                     "last zero")
     tare_max_torque_nm: float = Field(5.0, gt=0.0, le=100.0, description="the same for the yaw torque")
     wrench_timeout_ms: float = Field(50.0, ge=2.0, le=1000.0)
+    transient_timeout_ms: float = Field(
+        250.0, ge=0.0, le=2000.0,
+        description="a wrench timeout that clears within this long does not wait for the person to come back to "
+                    "rest (0: every timeout does)")
     dt_max_s: float = Field(0.02, gt=0.0, le=0.2, description="bound on a step's dt from stamps")
     max_clock_skew_s: float = Field(0.05, gt=0.0, le=60.0, description="stamps further ahead are invalid")
     max_input_age_ms: float = Field(40.0, ge=1.0, le=1000.0,

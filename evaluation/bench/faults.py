@@ -1,0 +1,272 @@
+"""``wander bench faults``: the fault table, measured on the simulated stack.
+
+For each fault, a fresh stack (router, sensor bridge, controller, base
+bridge as OS processes over Zenoh) walks the person forward at about
+0.5 m/s; the fault is injected; the base's odometry and the commands are
+recorded. Each row says how long the base took to stand still, whether the
+base's acceleration ever exceeded the limits (a step) or its speed rose after
+the fault, what was dropped, and whether and when the loop moved again after
+the fault ended.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import zenoh
+
+from wander.bus.keys import Keys
+from wander.bus.messages import Diagnostics, Odometry, Vector3, VelocityCommand, Wrench
+from wander.bus.session import open_session, wait_alive
+from wander.config import WanderConfig
+from wander.processes import LocalStack, free_port
+
+WALK = {"name": "bench_walk", "loop": False, "segments": [{"pause": 2.0}, {"move": [40.0, 0, 0], "duration": 80.0}]}
+STANDSTILL = 1e-3  # m/s
+WINDOW_S = 0.05  # acceleration is judged over windows this long
+FAULT_S = 2.0  # how long a fault that ends lasts
+
+
+@dataclass
+class Row:
+    fault: str
+    speed_at_fault: float = 0.0
+    standstill_s: float | None = None  # after the fault began; None: it never stood still
+    max_accel: float = 0.0  # m/s^2 over any 50 ms window after the fault
+    stepped: bool = False  # max_accel above the limit (1.1 m/s^2, the base's 1.0 and margin)
+    rose: bool = False  # faster after the fault than at it
+    dropped: dict = field(default_factory=dict)  # inputs the controller and base bridge refused
+    recovered_s: float | None = None  # after the fault ended, until the loop commanded motion again
+    note: str = ""
+
+
+class Observer:
+    def __init__(self, stack: LocalStack):
+        self.keys = Keys(stack.cfg.robot_id)
+        self.session = open_session(stack.peer_config().zenoh)
+        self.odom: list[tuple[float, Odometry]] = []
+        self.cmds: list[tuple[float, VelocityCommand]] = []
+        self.diag: dict[str, Diagnostics] = {}
+        self.lock = threading.Lock()
+        self._subs, self._threads = [], []
+        self._record(self.keys.odom, Odometry, self.odom.append)
+        self._record(self.keys.cmd_vel, VelocityCommand, self.cmds.append)
+        self._record(self.keys.diagnostics("*"), Diagnostics, lambda d: self.diag.__setitem__(d[1].service, d[1]))
+        wait_alive(self.session, self.keys.alive(), stack.services, 30.0)
+
+    def _record(self, key, model, keep) -> None:
+        """Samples on ``key`` drained on a thread of ours (no Python in Zenoh's callbacks)."""
+        sub = self.session.declare_subscriber(key, zenoh.handlers.FifoChannel(100_000))
+        channel = sub.handler
+
+        def drain():
+            while True:
+                try:
+                    sample = channel.recv()
+                except Exception:
+                    return
+                try:
+                    msg = model.from_bytes(sample.payload.to_bytes())
+                except ValueError:
+                    continue
+                with self.lock:
+                    keep((time.monotonic(), msg))
+
+        t = threading.Thread(target=drain, daemon=True)
+        t.start()
+        self._subs.append(sub)
+        self._threads.append(t)
+
+    def speed(self) -> float:
+        with self.lock:
+            return math.hypot(self.odom[-1][1].vx, self.odom[-1][1].vy) if self.odom else 0.0
+
+    def wait_walking(self, timeout_s: float = 40.0) -> None:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline and self.speed() < 0.3:
+            time.sleep(0.05)
+        if self.speed() < 0.3:
+            raise TimeoutError("the simulated person never walked the robot to 0.3 m/s")
+
+    def dropped(self) -> dict:
+        with self.lock:
+            out = {}
+            for name in ("admittance", "base_bridge"):
+                d = self.diag.get(name)
+                if d is not None:
+                    out[name] = {k: v for k, v in {**d.dropped_invalid, **{f"{k} (stale)": v for k, v in
+                                                                          d.dropped_stale.items()}}.items() if v}
+            return out
+
+    def close(self) -> None:
+        for s in self._subs:
+            try:
+                s.undeclare()
+            except Exception:
+                pass
+        for t in self._threads:
+            t.join(1.0)
+        self.session.close()
+
+
+def _judge(row: Row, obs: Observer, t_fault: float, t_end: float, accel_limit: float) -> None:
+    with obs.lock:
+        odom = [(t, m) for t, m in obs.odom if t >= t_fault - 0.05]
+        moving = [t for t, c in obs.cmds if t > t_end and not c.stopping and math.hypot(c.vx, c.vy) > 0.02]
+    speeds = [(m.stamp, math.hypot(m.vx, m.vy), t) for t, m in odom]
+    row.standstill_s = next((t - t_fault for _, v, t in speeds if t >= t_fault and v < STANDSTILL), None)
+    for i, (s0, v0, _) in enumerate(speeds):
+        j = next((j for j in range(i, len(speeds)) if speeds[j][0] - s0 >= WINDOW_S), None)
+        if j is None:
+            break
+        s1 = speeds[j][0]
+        row.max_accel = max(row.max_accel, abs(speeds[j][1] - v0) / (s1 - s0))
+    row.stepped = row.max_accel > accel_limit * 1.1
+    after = [v for _, v, t in speeds if t_fault + 0.1 < t <= t_end]
+    row.rose = bool(after) and max(after) > row.speed_at_fault + 0.05
+    row.recovered_s = (moving[0] - t_end) if moving else None
+    row.dropped = obs.dropped()
+
+
+def _signal(name: str, sig: int) -> Callable:
+    def inject(stack: LocalStack, obs: Observer) -> float:
+        stack.procs[name].send_signal(sig)
+        return 0.0
+    return inject
+
+
+def _freeze(name: str) -> Callable:
+    def inject(stack: LocalStack, obs: Observer) -> float:
+        p = stack.procs[name]
+        p.send_signal(signal.SIGSTOP)
+        time.sleep(FAULT_S)
+        p.send_signal(signal.SIGCONT)
+        return FAULT_S
+    return inject
+
+
+def _router_restart(stack: LocalStack, obs: Observer) -> float:
+    stack.procs["router"].kill()
+    stack.procs["router"].wait()
+    time.sleep(FAULT_S)
+    stack.start_router()
+    return FAULT_S
+
+
+def _wrenches(offset_s: float) -> Callable:
+    """A second wrench stream (a stand-in sensor) stamped ``offset_s`` from now, pushing 60 N."""
+    def inject(stack: LocalStack, obs: Observer) -> float:
+        pub = obs.session.declare_publisher(obs.keys.wrench, congestion_control=zenoh.CongestionControl.DROP)
+        end, seq = time.monotonic() + FAULT_S, 0
+        while time.monotonic() < end:
+            seq += 1
+            pub.put(Wrench(stamp=time.time() + offset_s, seq=seq, force=Vector3(x=60.0), torque=Vector3()).to_bytes())
+            time.sleep(0.002)
+        pub.undeclare()
+        return FAULT_S
+    return inject
+
+
+def _flood(key_of: Callable[[Keys], str], payload: bytes, rate_hz: float = 50_000) -> Callable:
+    def inject(stack: LocalStack, obs: Observer) -> float:
+        pub = obs.session.declare_publisher(key_of(obs.keys), congestion_control=zenoh.CongestionControl.DROP)
+        end, sent, start = time.monotonic() + FAULT_S, 0, time.monotonic()
+        while time.monotonic() < end:
+            for _ in range(100):
+                pub.put(payload)
+            sent += 100
+            ahead = sent / rate_hz - (time.monotonic() - start)
+            if ahead > 0:
+                time.sleep(ahead)
+        pub.undeclare()
+        return FAULT_S
+    return inject
+
+
+def _big_payloads(stack: LocalStack, obs: Observer) -> float:
+    big = b"{" + b" " * (10 << 20) + b"}"
+    pubs = [obs.session.declare_publisher(k) for k in (obs.keys.wrench, obs.keys.cmd_vel, obs.keys.estop,
+                                                       obs.keys.odom)]
+    t0 = time.monotonic()
+    for _ in range(3):
+        for pub in pubs:
+            for _ in range(5):
+                pub.put(big)
+    for pub in pubs:
+        pub.undeclare()
+    return time.monotonic() - t0
+
+
+FAULTS: dict[str, tuple[Callable, str]] = {
+    "SIGKILL sensor_bridge": (_signal("sensor_bridge", signal.SIGKILL), "ends never: the sensor is gone"),
+    "SIGKILL admittance": (_signal("admittance", signal.SIGKILL), "ends never: the controller is gone"),
+    "SIGKILL base_bridge": (_signal("base_bridge", signal.SIGKILL), "the simulated base dies with it"),
+    "SIGSTOP/SIGCONT sensor_bridge 2 s": (_freeze("sensor_bridge"), ""),
+    "SIGSTOP/SIGCONT admittance 2 s": (_freeze("admittance"), "the controller freeze"),
+    "SIGSTOP/SIGCONT base_bridge 2 s": (_freeze("base_bridge"), ""),
+    "router kill, restart after 2 s": (_router_restart, "the loop's peers talk directly"),
+    "wrenches stamped 1 s old, 2 s": (_wrenches(-1.0), ""),
+    "wrenches stamped 0.4 s ahead, 2 s": (_wrenches(0.4), ""),
+    "flood on sensor/wrench, 50k/s junk, 2 s": (_flood(lambda k: k.wrench, b'{"stamp": 1}'), ""),
+    "flood on estop, 50k/s junk, 2 s": (_flood(lambda k: k.estop, b'{"engaged": "yes"}'), ""),
+    "10 MB payloads x 60 on 4 keys": (_big_payloads, ""),
+}
+
+
+def bench_faults(cfg: WanderConfig, faults: list[str] | None = None, progress: bool = True) -> list[dict]:
+    tmp = Path(tempfile.mkdtemp(prefix="wander-faults-"))
+    path = tmp / "walk.json"
+    path.write_text(__import__("json").dumps(WALK))
+    rows = []
+    for name in faults or list(FAULTS):
+        inject, note = FAULTS[name]
+        c = cfg.model_copy(deep=True)
+        c.sensor_bridge.person.path = str(path)
+        stack = LocalStack(c, free_port(), ("base_bridge", "admittance", "sensor_bridge"),
+                           output=open(tmp / f"{len(rows):02d}.log", "w"))
+        row = Row(name, note=note)
+        obs = None
+        try:
+            stack.start()
+            obs = Observer(stack)
+            obs.wait_walking()
+            row.speed_at_fault = obs.speed()
+            t_fault = time.monotonic()
+            t_end = t_fault + inject(stack, obs)
+            time.sleep(4.0)
+            _judge(row, obs, t_fault, t_end, c.base_bridge.accel_xy_max)
+        except Exception as exc:  # a row that could not be measured says why
+            row.note = f"not measured: {exc}"
+        finally:
+            if obs is not None:
+                obs.close()
+            stack.stop()
+        rows.append(asdict(row))
+        if progress:
+            print(f"  {name}: standstill {_s(row.standstill_s)}, max accel {row.max_accel:.2f} m/s^2, "
+                  f"recovered {_s(row.recovered_s)}", file=sys.stderr, flush=True)
+    return rows
+
+
+def _s(x: float | None) -> str:
+    return "never" if x is None else f"{x:.2f} s"
+
+
+def table(rows: list[dict]) -> str:
+    out = ["| fault | speed at fault | to standstill | max accel (50 ms) | stepped or rose | dropped | moving again after | note |",
+           "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        dropped = "; ".join(f"{svc}: " + ", ".join(f"{k} {v}" for k, v in d.items()) for svc, d in r["dropped"].items()
+                            if d) or "-"
+        out.append(f"| {r['fault']} | {r['speed_at_fault']:.2f} m/s | {_s(r['standstill_s'])} | "
+                   f"{r['max_accel']:.2f} m/s^2 | {'STEPPED' if r['stepped'] else 'no'}"
+                   f"{', ROSE' if r['rose'] else ''} | {dropped} | {_s(r['recovered_s'])} | {r['note']} |")
+    return "\n".join(out)
