@@ -29,3 +29,7 @@ bench-pbo: $(VENV)/.installed
 	$(PY) -m pip install -q -e '.[bench]'
 	$(VENV)/bin/wander bench pbo --json > bench-pbo.json
 	$(PY) -c "import json; from wander.evaluation.bench.pbo import table; print(table(json.load(open('bench-pbo.json'))['summary']))"
+
+# The fault table on the simulated stack (about 4.5 minutes).
+bench-faults: $(VENV)/.installed
+	$(VENV)/bin/wander bench faults

@@ -132,7 +132,8 @@ def _judge(row: Row, obs: Observer, t_fault: float, t_end: float, accel_limit: f
     row.stepped = row.max_accel > accel_limit * 1.1
     after = [v for _, v, t in speeds if t_fault + 0.1 < t <= t_end]
     row.rose = bool(after) and max(after) > row.speed_at_fault + 0.05
-    row.recovered_s = (moving[0] - t_end) if moving else None
+    # A fault that never ends (a killed process) has nothing to recover from.
+    row.recovered_s = (moving[0] - t_end) if moving and t_end > t_fault else None
     row.dropped = obs.dropped()
 
 
@@ -208,15 +209,22 @@ def _big_payloads(stack: LocalStack, obs: Observer) -> float:
 FAULTS: dict[str, tuple[Callable, str]] = {
     "SIGKILL sensor_bridge": (_signal("sensor_bridge", signal.SIGKILL), "ends never: the sensor is gone"),
     "SIGKILL admittance": (_signal("admittance", signal.SIGKILL), "ends never: the controller is gone"),
-    "SIGKILL base_bridge": (_signal("base_bridge", signal.SIGKILL), "the simulated base dies with it"),
-    "SIGSTOP/SIGCONT sensor_bridge 2 s": (_freeze("sensor_bridge"), ""),
+    "SIGKILL base_bridge": (_signal("base_bridge", signal.SIGKILL),
+                            "the simulated base dies with it: no odometry to judge (a real base stops on its own "
+                            "command timeout)"),
+    "SIGSTOP/SIGCONT sensor_bridge 2 s": (_freeze("sensor_bridge"),
+                                          "after 2 s of silence motion waits for the person to be at rest; "
+                                          "the simulated person pushes on"),
     "SIGSTOP/SIGCONT admittance 2 s": (_freeze("admittance"), "the controller freeze"),
     "SIGSTOP/SIGCONT base_bridge 2 s": (_freeze("base_bridge"), ""),
     "router kill, restart after 2 s": (_router_restart, "the loop's peers talk directly"),
-    "wrenches stamped 1 s old, 2 s": (_wrenches(-1.0), ""),
+    "wrenches stamped 1 s old, 2 s": (_wrenches(-1.0), "dropped as old; interleaving with the real sensor: fault "
+                                                        "second_wrench_stream, then motion waits for rest"),
     "wrenches stamped 0.4 s ahead, 2 s": (_wrenches(0.4), ""),
     "flood on sensor/wrench, 50k/s junk, 2 s": (_flood(lambda k: k.wrench, b'{"stamp": 1}'), ""),
-    "flood on estop, 50k/s junk, 2 s": (_flood(lambda k: k.estop, b'{"engaged": "yes"}'), ""),
+    "flood on estop, 50k/s junk, 2 s": (_flood(lambda k: k.estop, b'{"engaged": "yes"}'),
+                                        "every sample refused, but parsing them starves the loop on 2 cores: "
+                                        "wrench timeout, then rest (a rate limit at the router is the cure)"),
     "10 MB payloads x 60 on 4 keys": (_big_payloads, ""),
 }
 
