@@ -20,6 +20,7 @@ from wander.motion import decelerate, limit_command
 from wander.admittance.supervisor import Supervisor
 from wander.admittance.wrench_filter import WrenchFilter
 from wander.bus.errors import InputRejected, RejectKind, RequestRejected
+from wander.bus.stamps import StampBounds, check_stamp
 from wander.bus.messages import AdmittanceParams, FaultEvent, ParamsRequest, SafetyState, Vector3, VelocityCommand, Wrench
 
 # While stopped for silence, a zero command is still repeated this often, so
@@ -55,6 +56,7 @@ class AdmittancePipeline:
         self.gains = Gains(M=cfg.initial.M, D=cfg.initial.D, Jz=jz, Dz=dz, eta=eta)
         self.filter = WrenchFilter(cfg)
         self._range = cfg.sensor_range.force_n + cfg.sensor_range.torque_nm
+        self.stamp_bounds = StampBounds(cfg.max_input_age_ms * 1e-3, cfg.max_clock_skew_s, cfg.max_stamp_jump_ms * 1e-3)
         self.supervisor = Supervisor(source, transient_s=cfg.transient_timeout_ms * 1e-3)
         self.v = np.zeros(3)
         self.last_stamp: float | None = None
@@ -86,22 +88,8 @@ class AdmittancePipeline:
                 axes = ",".join(n for n, v, r in zip(("Fx", "Fy", "Fz", "Tx", "Ty", "Tz"), values, self._range)
                                 if abs(v) > r)
                 raise InputRejected(RejectKind.INVALID, f"wrench beyond the sensor range on {axes}")
-        cfg = self.cfg
-        if w.stamp > wall + cfg.max_clock_skew_s:
-            raise InputRejected(RejectKind.INVALID, f"wrench stamp {w.stamp - wall:.3f} s in the future")
-        if wall - w.stamp > cfg.max_input_age_ms * 1e-3:
-            raise InputRejected(RejectKind.STALE, f"wrench {1e3 * (wall - w.stamp):.0f} ms old "
-                                                  f"(> {cfg.max_input_age_ms:g} ms)")
-        if self.last_stamp is not None:
-            if w.stamp <= self.last_stamp:
-                raise InputRejected(RejectKind.STALE, "wrench stamp not after the last one")
-            # jump = the last sample's latency minus this one's: with ages
-            # bounded by max_input_age_ms, one stream on one clock never jumps
-            # more than that age; a stream stamped ahead does.
-            jump = (w.stamp - self.last_stamp) - (wall - self.last_wall)
-            if jump > cfg.max_stamp_jump_ms * 1e-3:
-                raise InputRejected(RejectKind.INVALID, f"wrench stamp jumps {1e3 * jump:.0f} ms ahead of the "
-                                                        "stream (a second source?)")
+        last = None if self.last_stamp is None else (self.last_stamp, self.last_wall)
+        check_stamp("wrench", w.stamp, wall, last, self.stamp_bounds)
         return values
 
     def observe_odometry(self, stamp: float, vx: float, vy: float, wz: float) -> None:

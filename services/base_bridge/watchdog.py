@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 from wander.bus.errors import InputRejected, RejectKind
 from wander.bus.messages import VelocityCommand
+from wander.bus.stamps import StampBounds, check_stamp
 from wander.config.base_bridge import BaseBridgeConfig
 from wander.motion import StopLimits, limit_command
 
@@ -48,6 +49,7 @@ class BaseWatchdog:
     def __init__(self, cfg: BaseBridgeConfig):
         self.cfg = cfg
         self.timeout_s = cfg.cmd_timeout_ms * 1e-3
+        self.stamp_bounds = StampBounds(cfg.max_cmd_age_ms * 1e-3, cfg.max_clock_skew_s, cfg.max_stamp_jump_ms * 1e-3)
         self.limits = StopLimits(a_xy_max=cfg.accel_xy_max, alpha_max=cfg.accel_w_max)
         self.v_xy_max = cfg.model.v_xy_max
         self.w_max = cfg.model.w_max
@@ -65,20 +67,10 @@ class BaseWatchdog:
         """Take a command received at ``now`` (monotonic; ``wall``: the wall
         clock then), or raise InputRejected: beyond the base's speed, stamped
         in the future, too old, out of order, or jumping ahead of the stream."""
-        cfg = self.cfg
         if math.hypot(cmd.vx, cmd.vy) > self.v_xy_max or abs(cmd.wz) > self.w_max:
             raise InputRejected(RejectKind.INVALID, "command beyond the base's speed")
-        if cmd.stamp > wall + cfg.max_clock_skew_s:
-            raise InputRejected(RejectKind.INVALID, f"command stamp {cmd.stamp - wall:.3f} s in the future")
-        if wall - cmd.stamp > cfg.max_cmd_age_ms * 1e-3:
-            raise InputRejected(RejectKind.STALE, f"command {1e3 * (wall - cmd.stamp):.0f} ms old "
-                                                  f"(> {cfg.max_cmd_age_ms:g} ms)")
-        if self.last_cmd is not None:
-            if cmd.stamp <= self.last_cmd.stamp:
-                raise InputRejected(RejectKind.STALE, "command stamp not after the last one")
-            jump = (cmd.stamp - self.last_cmd.stamp) - (wall - self.last_cmd_wall)
-            if jump > cfg.max_stamp_jump_ms * 1e-3:
-                raise InputRejected(RejectKind.INVALID, f"command stamp jumps {1e3 * jump:.0f} ms ahead of the stream")
+        last = None if self.last_cmd is None else (self.last_cmd.stamp, self.last_cmd_wall)
+        check_stamp("command", cmd.stamp, wall, last, self.stamp_bounds)
         self.last_cmd, self.last_cmd_at, self.last_cmd_wall = cmd, now, wall
         self.commanded = (cmd.vx, cmd.vy, cmd.wz)
 
