@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import os
 import json
 import sys
 import time
 from pathlib import Path
 
-from wander.config import ConfigError, WanderConfig, load_config
+from wander.config import ConfigError, WanderConfig, load_config, without_unknown_env
 from wander.consoles.services import SERVICES
 
 DEFAULT_PORT = 7447
@@ -38,7 +39,8 @@ def add_common(p: argparse.ArgumentParser) -> None:
                    help="override any setting, e.g. --set admittance.limits.v_xy_max=0.8 (repeatable)")
 
 
-def config_from_args(args: argparse.Namespace, default_connect: bool = False) -> WanderConfig:
+def config_from_args(args: argparse.Namespace, default_connect: bool = False,
+                     env: dict | None = None) -> WanderConfig:
     over: dict = {}
     if args.robot_id:
         over["robot_id"] = args.robot_id
@@ -58,7 +60,7 @@ def config_from_args(args: argparse.Namespace, default_connect: bool = False) ->
             raise ConfigError(f"--set {item!r}: expected SECTION.FIELD=VALUE")
         key, _, raw = item.partition("=")
         _set_path(over, key.strip(), raw.strip())
-    cfg = load_config(args.config, overrides=over)
+    cfg = load_config(args.config, env=env, overrides=over)
     if default_connect and not cfg.zenoh.connect and not cfg.zenoh.multicast_scouting:
         cfg.zenoh.connect = [f"tcp/127.0.0.1:{DEFAULT_PORT}"]
     return cfg
@@ -85,7 +87,12 @@ def console_config(args) -> WanderConfig:
     """A one-shot console is a Zenoh client of the router unless the
     configuration says otherwise: a fresh peer session sends before its
     routes exist; a client's router already has them."""
-    cfg = config_from_args(args, default_connect=True)
+    # A console must work whatever is exported (the e-stop above all): an
+    # unknown WANDER_* variable is said and left out; services refuse it.
+    env, unknown = without_unknown_env(os.environ)
+    for line in unknown:
+        print(f"wander: {line}; ignored by this console", file=sys.stderr)
+    cfg = config_from_args(args, default_connect=True, env=env)
     if "mode" not in cfg.zenoh.model_fields_set:
         cfg.zenoh.mode = "client"
     return cfg
@@ -111,7 +118,7 @@ def _consoled(*needs: str):
             from wander.bus.session import Unreachable, open_session
             from wander.consoles.robot import wait_for_services
 
-            cfg = console_config(args)
+            cfg = args.console_cfg = console_config(args)
             keys = Keys(cfg.robot_id)
             try:
                 session = open_session(cfg.zenoh)
@@ -232,7 +239,7 @@ def cmd_tune(args, session, keys) -> int:
 
     from wander.consoles.tuning import TuningConsole, parse_answers
 
-    cfg = config_from_args(args, default_connect=True)
+    cfg = args.console_cfg
     console = TuningConsole(session, keys, cfg)
     mass = args.mass if args.mass is not None else cfg.sensor_bridge.person.mass_kg
     height = args.height if args.height is not None else cfg.sensor_bridge.person.height_m
@@ -375,7 +382,7 @@ def cmd_study(args) -> int:
 def cmd_protocol(args, session, keys) -> int:
     from wander.consoles.protocol import ask_tlx, pbo_from_profiles, run_protocol
 
-    cfg = config_from_args(args, default_connect=True)
+    cfg = args.console_cfg
     pbo = tuple(args.pbo) if args.pbo else pbo_from_profiles(session, keys, args.subject)
     script = json.loads(Path(args.script).read_text()) if args.script else None
     if script is None and not sys.stdin.isatty():

@@ -95,13 +95,23 @@ def test_every_setting_and_section_has_its_variable():
     assert cfg.base_bridge.ros2.distro == "humble" and cfg.zenoh.tls.root_ca == "ca.pem"
 
 
-def test_an_unknown_variable_is_one_line_and_exit_2_for_any_command():
+def test_an_unknown_variable_is_one_line_and_exit_2_for_a_service():
     env = dict(os.environ, WANDER_BASE_DRIVER="ros2")
-    for cmd in (["run", "base_bridge"], ["status"]):
-        r = subprocess.run([sys.executable, "-m", "wander.consoles.cli", *cmd], env=env,
-                           capture_output=True, text=True, timeout=30)
-        assert r.returncode == 2 and r.stderr.splitlines() == [
-            "wander: unknown environment variable WANDER_BASE_DRIVER (did you mean WANDER_BASE_BRIDGE__DRIVER?)"]
+    r = subprocess.run([sys.executable, "-m", "wander.consoles.cli", "run", "base_bridge"], env=env,
+                       capture_output=True, text=True, timeout=30)
+    assert r.returncode == 2 and r.stderr.splitlines() == [
+        "wander: unknown environment variable WANDER_BASE_DRIVER (did you mean WANDER_BASE_BRIDGE__DRIVER?)"]
+
+
+def test_a_console_says_so_and_works_whatever_is_exported():
+    # The e-stop console above all: a stray variable must not stop it.
+    env = dict(os.environ, WANDER_BASE_DRIVER="ros2")
+    r = subprocess.run([sys.executable, "-m", "wander.consoles.cli", "estop", "--connect", "tcp/127.0.0.1:1"],
+                       env=env, capture_output=True, text=True, timeout=30)
+    lines = r.stderr.splitlines()
+    assert lines[0] == ("wander: unknown environment variable WANDER_BASE_DRIVER (did you mean "
+                        "WANDER_BASE_BRIDGE__DRIVER?); ignored by this console")
+    assert r.returncode == 1 and lines[1].startswith("unreachable: cannot open a Zenoh client session")
 
 
 def _subcommands(parser, prefix=()):

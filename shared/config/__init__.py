@@ -174,6 +174,21 @@ def _check_env_name(name: str, fields: list[str], sections: list[str]) -> None:
     raise ConfigError(f"unknown environment variable {name} ({hint})")
 
 
+def without_unknown_env(env: Mapping[str, str]) -> tuple[dict, list[str]]:
+    """``env`` less the WANDER_* variables that name no setting, and one line
+    about each left out (for the consoles, which must work whatever is set)."""
+    fields, sections = env_names()
+    kept, dropped = {}, []
+    for name, raw in env.items():
+        try:
+            if name.startswith(ENV_PREFIX):
+                _check_env_name(name, fields, sections)
+            kept[name] = raw
+        except ConfigError as exc:
+            dropped.append(str(exc))
+    return kept, dropped
+
+
 def env_overrides(env: Mapping[str, str]) -> dict:
     """The settings in ``env``. A WANDER_* variable that names none is a
     ConfigError naming the closest one: a misspelt limit must not leave the
