@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import os
 import json
+import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -610,6 +611,9 @@ def main(argv: list[str] | None = None) -> int:
 
         return netft_sim(argv[1:])
     args = build_parser().parse_args(argv)
+    if args.fn is not cmd_run and args.fn is not cmd_up:
+        # A console's output piped into head: end quietly, as any shell tool does.
+        signal.signal(signal.SIGPIPE, signal.SIG_DFL)
     try:
         return args.fn(args)
     except ConfigError as exc:
