@@ -514,9 +514,11 @@ def build_parser() -> argparse.ArgumentParser:
     b.set_defaults(fn=cmd_bench)
 
     b = bsub.add_parser("pbo", help="the preference optimizer against the reference glis on test problems")
+    from wander.evaluation.bench.pbo import ORACLES as PBO_ORACLES
     b.add_argument("--seeds", type=int, default=20, help="seeds per problem, budget and oracle")
-    b.add_argument("--budgets", type=int, nargs="+", default=[16, 30], help="evaluations per run")
-    b.add_argument("--oracle", nargs="+", choices=["exact", "noisy"], default=["exact", "noisy"])
+    b.add_argument("--budgets", type=int, nargs="+", default=[16, 31], help="evaluations per run")
+    b.add_argument("--oracle", nargs="+", choices=list(PBO_ORACLES), default=["exact", "wrong20", "wrong20-ties"],
+                   help="exact; wrongP: a share P %% of answers on random pairs wrong (probit); -ties: close calls answered 0")
     b.add_argument("--problems", metavar="FILE.py", help="a file defining PROBLEMS (name, bounds, f)")
     b.add_argument("--optimizers", nargs="+", choices=["wander", "glis"], default=["wander", "glis"])
     b.add_argument("--workers", type=int, default=2, help="parallel processes")

@@ -4,7 +4,16 @@
 Gap of a run: (f(x_best) - f_min) / (f_median over the box - f_min); 0 is the
 optimum, 1 is no better than a typical point. Ask time: the wall time of each
 call that produces the next point (``ask()`` here, ``initialize()`` and
-``update()`` in glis).
+``update()`` in glis); "model" asks are those past the initial design (for
+glis, every ``update()``).
+
+Oracles. ``exact`` answers the sign of f(a) - f(b). ``wrongP`` is a person
+with probit answer noise: the felt difference is f(a) - f(b) + s e, e ~ N(0, 1),
+and the answer its sign; s is calibrated per problem so that P % of the
+answers on uniformly random pairs of the box are wrong. ``wrongP-ties`` is the
+same person who answers "comparable" (0) when the felt difference is below
+TIE_WIDTH s, so the closest calls become ties instead of coin flips. ``noisy``
+is the older ad-hoc oracle (flip probability 0.5 exp(-|df| / (0.05 R))).
 """
 
 from __future__ import annotations
@@ -27,6 +36,13 @@ from wander.optimizer.preference_optimizer import PreferenceOptimizer
 FLIP_SCALE = 0.05
 SAME_BELOW = 0.005
 
+# Calibrated oracles: name -> (share of wrong answers on random pairs, ties?).
+WRONG_RATES = (10, 20, 30)
+CALIBRATED = {f"wrong{p}{t}": (p / 100, bool(t)) for p in WRONG_RATES for t in ("", "-ties")}
+ORACLES = ("exact", "noisy", *CALIBRATED)
+TIE_WIDTH = 0.5  # a felt difference below 0.5 s is "comparable"
+CALIBRATION_PAIRS = 4000
+
 
 def load_problems(path: str | None) -> list[dict]:
     if path is None:
@@ -42,16 +58,47 @@ def load_problems(path: str | None) -> list[dict]:
     return problems
 
 
+def calibrate_noise(f, bounds, wrong: float, pairs: int = CALIBRATION_PAIRS) -> float:
+    """The probit scale s at which a share ``wrong`` of the answers on random
+    pairs of the box are wrong: mean Phi(-|df| / s) = wrong (fixed pairs)."""
+    from scipy.optimize import brentq
+    from scipy.stats import norm
+
+    b = np.asarray(bounds, dtype=float)
+    rng = np.random.default_rng(12345)
+    pts = b[:, 0] + rng.random((2 * pairs, len(b))) * (b[:, 1] - b[:, 0])
+    df = np.abs(np.array([f(p) for p in pts[:pairs]]) - np.array([f(p) for p in pts[pairs:]]))
+    df = df[df > 0]
+    share = lambda s: float(np.mean(norm.cdf(-df / s))) - wrong  # noqa: E731
+    return float(brentq(share, 1e-9 * df.max() + 1e-300, 1e3 * df.max(), xtol=1e-12 * df.max()))
+
+
 class Oracle:
-    def __init__(self, f, kind: str, levels: tuple[float, float], seed: int):
-        self.f, self.kind = f, kind
+    """pi(a, b) as a person would answer it; counts its wrong answers."""
+
+    def __init__(self, f, kind: str, levels: tuple[float, float], seed: int, noise: float | None = None):
+        if kind in CALIBRATED and noise is None:
+            raise ValueError(f"oracle {kind} needs its calibrated noise scale")
+        self.f, self.kind, self.noise = f, kind, noise
         self.range = max(levels[1] - levels[0], 1e-12)
         self.rng = np.random.default_rng(10_000 + seed)
+        self.answers = self.wrong = 0
 
     def __call__(self, a, b) -> int:
         df = self.f(a) - self.f(b)
+        answer = self._answer(df)
+        self.answers += 1
+        self.wrong += answer != 0 and df != 0 and (answer < 0) != (df < 0)
+        return answer
+
+    def _answer(self, df: float) -> int:
         if self.kind == "exact":
             return -1 if df < 0 else 1 if df > 0 else 0
+        if self.kind in CALIBRATED:
+            felt = df + self.noise * self.rng.standard_normal()
+            if CALIBRATED[self.kind][1] and abs(felt) < TIE_WIDTH * self.noise:
+                return 0
+            return -1 if felt < 0 else 1
         if abs(df) < SAME_BELOW * self.range:
             return 0
         answer = -1 if df < 0 else 1
@@ -61,11 +108,14 @@ class Oracle:
 
 
 def run_wander(f, bounds, budget, oracle, seed):
+    """Returns the result and (ask time, model-based?) per ask; an ask is
+    model-based once the initial design is used up."""
     opt = PreferenceOptimizer(bounds, max_evals=budget, seed=seed)
     times = []
-    t0 = time.perf_counter(); opt.ask(); times.append(time.perf_counter() - t0)
+    t0 = time.perf_counter(); opt.ask(); times.append((time.perf_counter() - t0, False))
     while opt.remaining:
-        t0 = time.perf_counter(); x = opt.ask(); times.append(time.perf_counter() - t0)
+        model = opt.n_evals >= len(opt.design)
+        t0 = time.perf_counter(); x = opt.ask(); times.append((time.perf_counter() - t0, model))
         opt.tell(oracle(x, opt.best))
     return opt.best, times
 
@@ -78,29 +128,37 @@ def run_glis(f, bounds, budget, oracle, seed):
     prob = GLISp(bounds=(b[:, 0], b[:, 1]), n_initial_random=4, expected_max_evals=budget, display=0)
     times = []
     with contextlib.redirect_stdout(io.StringIO()):
-        t0 = time.perf_counter(); xbest, x = prob.initialize(); times.append(time.perf_counter() - t0)
+        t0 = time.perf_counter(); xbest, x = prob.initialize(); times.append((time.perf_counter() - t0, False))
         for _ in range(budget - 1):
             pref = oracle(x, xbest)
-            t0 = time.perf_counter(); x = prob.update(pref); times.append(time.perf_counter() - t0)
+            t0 = time.perf_counter(); x = prob.update(pref); times.append((time.perf_counter() - t0, True))
             xbest = prob.xbest
     return np.asarray(xbest, dtype=float), times
 
 
 def _one(job):
-    problem, levels, budget, oracle_kind, seed, optimizer = job
+    problem, (levels, noise), budget, oracle_kind, seed, optimizer = job
     f = problem["f"]
-    oracle = Oracle(f, oracle_kind, levels, seed)
+    oracle = Oracle(f, oracle_kind, levels, seed, noise.get(oracle_kind))
     runner = run_wander if optimizer == "wander" else run_glis
     best, times = runner(f, problem["bounds"], budget, oracle, seed)
     gap = (f(best) - levels[0]) / max(levels[1] - levels[0], 1e-12)
     return {"problem": problem["name"], "optimizer": optimizer, "oracle": oracle_kind, "budget": budget,
-            "seed": seed, "x_best": [float(v) for v in best], "gap": float(gap), "ask_s": times}
+            "seed": seed, "x_best": [float(v) for v in best], "gap": float(gap),
+            "wrong": oracle.wrong, "answers": oracle.answers,
+            "ask_s": [t for t, _ in times], "model_ask_s": [t for t, m in times if m]}
+
+
+def problem_constants(problem: dict, oracles) -> tuple[tuple[float, float], dict[str, float]]:
+    """(f_min, f_median) and the calibrated noise scale of each oracle that has one."""
+    noise = {o: calibrate_noise(problem["f"], problem["bounds"], CALIBRATED[o][0]) for o in oracles if o in CALIBRATED}
+    return reference_levels(problem["f"], problem["bounds"]), noise
 
 
 def bench_pbo(problems, budgets, oracles, seeds, optimizers, workers: int = 2, progress: bool = True,
               problems_file: str | None = None) -> dict:
-    levels = {p["name"]: reference_levels(p["f"], p["bounds"]) for p in problems}
-    jobs = [(p, levels[p["name"]], b, o, s, opt) for p in problems for b in budgets for o in oracles
+    consts = {p["name"]: problem_constants(p, oracles) for p in problems}
+    jobs = [(p, consts[p["name"]], b, o, s, opt) for p in problems for b in budgets for o in oracles
             for s in range(seeds) for opt in optimizers]
     runs = []
     # A user's problems file is loaded in the workers too (functions by reference).
@@ -114,8 +172,9 @@ def bench_pbo(problems, budgets, oracles, seeds, optimizers, workers: int = 2, p
                 print(f"\r[{'#' * int(40 * frac):<40}] {k + 1}/{len(jobs)} runs", end="", file=sys.stderr, flush=True)
     if progress:
         print(file=sys.stderr)
-    return {"levels": {k: {"f_min": v[0], "f_median": v[1]} for k, v in levels.items()},
-            "summary": summarize(runs), "runs": [{k: v for k, v in r.items() if k != "ask_s"} for r in runs]}
+    return {"levels": {k: {"f_min": v[0][0], "f_median": v[0][1], "noise": v[1]} for k, v in consts.items()},
+            "summary": summarize(runs),
+            "runs": [{k: v for k, v in r.items() if k not in ("ask_s", "model_ask_s")} for r in runs]}
 
 
 _WORKER_PROBLEMS: dict = {}
@@ -131,30 +190,45 @@ def _one_named(job):
     return _one((_WORKER_PROBLEMS[name], *rest))
 
 
+POOLED = "pooled"
+
+
+def _stats(problem, budget, oracle, optimizer, rs) -> dict:
+    gaps = np.array([r["gap"] for r in rs])
+    asks = 1e3 * np.concatenate([r["ask_s"] for r in rs])
+    model = 1e3 * np.concatenate([r.get("model_ask_s", []) for r in rs] + [np.zeros(0)])
+    answers = sum(r.get("answers", 0) for r in rs)
+    return {
+        "problem": problem, "budget": budget, "oracle": oracle, "optimizer": optimizer, "runs": len(rs),
+        "gap_median": float(np.median(gaps)), "gap_p90": float(np.percentile(gaps, 90)),
+        "wrong_share": sum(r.get("wrong", 0) for r in rs) / answers if answers else 0.0,
+        "ask_ms_median": float(np.median(asks)), "ask_ms_p90": float(np.percentile(asks, 90)),
+        "ask_ms_max": float(np.max(asks)),
+        "model_ask_ms_p90": float(np.percentile(model, 90)) if model.size else float("nan"),
+        "model_ask_ms_max": float(np.max(model)) if model.size else float("nan"),
+    }
+
+
 def summarize(runs: list[dict]) -> list[dict]:
+    """Median / p90 per problem, budget, oracle and optimizer, and pooled over
+    the problems (problem = "pooled")."""
     groups: dict[tuple, list[dict]] = {}
     for r in runs:
         groups.setdefault((r["problem"], r["budget"], r["oracle"], r["optimizer"]), []).append(r)
-    out = []
-    for (problem, budget, oracle, optimizer), rs in sorted(groups.items()):
-        gaps = np.array([r["gap"] for r in rs])
-        asks = 1e3 * np.concatenate([r["ask_s"] for r in rs])
-        out.append({
-            "problem": problem, "budget": budget, "oracle": oracle, "optimizer": optimizer, "runs": len(rs),
-            "gap_median": float(np.median(gaps)), "gap_p90": float(np.percentile(gaps, 90)),
-            "ask_ms_median": float(np.median(asks)), "ask_ms_p90": float(np.percentile(asks, 90)),
-            "ask_ms_max": float(np.max(asks)),
-        })
-    return out
+        groups.setdefault((POOLED, r["budget"], r["oracle"], r["optimizer"]), []).append(r)
+    order = lambda k: (k[0] == POOLED, k)  # noqa: E731 -- pooled rows last
+    return [_stats(*key, rs) for key, rs in sorted(groups.items(), key=lambda kv: order(kv[0]))]
 
 
 def table(summary: list[dict]) -> str:
-    lines = [f"{'problem':<22} {'budget':>6} {'oracle':<6} {'optimizer':<8} {'gap med':>8} {'gap p90':>8} "
-             f"{'ask med':>8} {'ask p90':>8} {'ask max':>8}  (ask in ms)"]
+    lines = [f"{'problem':<22} {'budget':>6} {'oracle':<12} {'optimizer':<8} {'gap med':>8} {'gap p90':>8} "
+             f"{'wrong':>6} {'ask med':>8} {'ask p90':>8} {'ask max':>8} {'model p90':>9} {'model max':>9}"
+             "  (ask in ms; wrong: share of answers)"]
     for s in summary:
-        lines.append(f"{s['problem']:<22} {s['budget']:>6} {s['oracle']:<6} {s['optimizer']:<8} "
-                     f"{s['gap_median']:8.4f} {s['gap_p90']:8.4f} {s['ask_ms_median']:8.1f} "
-                     f"{s['ask_ms_p90']:8.1f} {s['ask_ms_max']:8.1f}")
+        lines.append(f"{s['problem']:<22} {s['budget']:>6} {s['oracle']:<12} {s['optimizer']:<8} "
+                     f"{s['gap_median']:8.4f} {s['gap_p90']:8.4f} {s['wrong_share']:6.1%} {s['ask_ms_median']:8.1f} "
+                     f"{s['ask_ms_p90']:8.1f} {s['ask_ms_max']:8.1f} {s['model_ask_ms_p90']:9.1f} "
+                     f"{s['model_ask_ms_max']:9.1f}")
     return "\n".join(lines)
 
 
