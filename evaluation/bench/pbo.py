@@ -88,7 +88,7 @@ class Oracle:
         df = self.f(a) - self.f(b)
         answer = self._answer(df)
         self.answers += 1
-        self.wrong += answer != 0 and df != 0 and (answer < 0) != (df < 0)
+        self.wrong += int(answer != 0 and df != 0 and (answer < 0) != (df < 0))
         return answer
 
     def _answer(self, df: float) -> int:
