@@ -1,5 +1,6 @@
 """The picture at the end of a tuning session: the learnt surrogate over the
-(M, D) box, the tested sets numbered in order, the best one starred."""
+(M, D) box, the tested sets numbered in order, the best one starred and the
+region that likely holds the optimum dashed."""
 
 from __future__ import annotations
 
@@ -26,6 +27,10 @@ def surrogate_png(grid: SurrogateGrid, path: Path) -> Path:
     ax.plot(pts[:, 0], pts[:, 1], "o", color="white", markeredgecolor="black", markersize=6, label="tested sets")
     for k, (x, y) in enumerate(pts, 1):
         ax.annotate(str(k), (x, y), textcoords="offset points", xytext=(4, 4), color="white", fontsize=8)
+    if grid.region is not None:
+        (m_lo, m_hi), (d_lo, d_hi) = grid.region
+        ax.add_patch(plt.Rectangle((m_lo, d_lo), m_hi - m_lo, d_hi - d_lo, fill=False, edgecolor="red",
+                                   linestyle="--", linewidth=1.5, label="region that likely holds the optimum"))
     ax.plot(*grid.best, "*", color="red", markersize=18, markeredgecolor="black",
             label=f"best: M = {grid.best[0]:.1f} kg, D = {grid.best[1]:.1f} N s/m")
     ax.set_xlabel("virtual mass M [kg]")

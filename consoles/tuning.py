@@ -146,7 +146,8 @@ class TuningConsole:
             last = st.answers[-1]
             word = {1: "A better", 0: "same", -1: "B better"}[last.pi]
             bar = "#" * int(30 * st.iteration / total)
-            self.out(f"[{bar:<30}] {st.iteration:2d}/{total}  A {fmt(last.a)} | B {fmt(last.b)} -> {word:8s} "
+            self.out(f"[{bar:<30}] {st.iteration:2d}/{total}  A {fmt(last.a)} | B {fmt(last.b)}"
+                     f"{' (re-test)' if last.retest else ''} -> {word:8s} "
                      f"best {fmt(st.a)}  ({time.monotonic() - started:5.1f} s)")
         return st
 
@@ -195,7 +196,8 @@ class TuningConsole:
             if st.active is None:
                 raise RequestRejected("try both sets first (keys a and b)")
             st = self.answer(st, ANSWER_KEYS[key])
-            print(f"\n  answered comparison {st.iteration}; next candidate B: {fmt(st.b)}")
+            print(f"\n  answered comparison {st.iteration}; next candidate B: {fmt(st.b)}"
+                  f"{' (a re-test of a set already tried)' if st.retest else ''}")
             return st
         if key == "u":
             st = self.undo()
@@ -219,5 +221,6 @@ class TuningConsole:
         on = "" if st.active_since is None else f" for {time.time() - st.active_since:4.0f} s"
         active = st.active or "-"
         shown = st.a if st.active == "A" else st.b if st.active == "B" else None
-        return (f"comparison {min(st.iteration + 1, st.max_comparisons)}/{st.max_comparisons}  "
+        retest = " (re-test)" if st.retest else ""
+        return (f"comparison {min(st.iteration + 1, st.max_comparisons)}/{st.max_comparisons}{retest}  "
                 f"on robot: {active} {fmt(shown)}{on}  | answered {st.iteration}")

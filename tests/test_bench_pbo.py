@@ -1,9 +1,10 @@
 """The pbo benchmark's own machinery (the glis comparison itself is a command)."""
 
 import numpy as np
+import pytest
 
 from wander.evaluation.bench.pbo_problems import PROBLEMS, branin, reference_levels, six_hump_camel
-from wander.evaluation.bench.pbo import Oracle, bench_pbo, load_problems
+from wander.evaluation.bench.pbo import CALIBRATED, TIE_WIDTH, Oracle, bench_pbo, calibrate_noise, load_problems, summarize
 
 
 def test_reference_levels_find_the_known_minima():
@@ -27,7 +28,33 @@ def test_user_problems_file_runs_through_the_benchmark(tmp_path):
                  " 'f': lambda x: ((x[0] - 50) / 90) ** 2 + ((x[1] - 90) / 160) ** 2}]\n")
     problems = load_problems(str(f))
     out = bench_pbo(problems, [6], ["exact"], 2, ["wander"], workers=1, progress=False, problems_file=str(f))
-    (row,) = out["summary"]
+    row, pooled = out["summary"]
+    assert pooled["problem"] == "pooled" and pooled["gap_median"] == row["gap_median"]
     assert row["problem"] == "lab_bowl" and row["runs"] == 2 and 0 <= row["gap_median"] < 1
     assert {r["seed"] for r in out["runs"]} == {0, 1}
     assert len(PROBLEMS) >= 4
+
+
+def test_calibrated_oracles_are_wrong_as_often_as_named_on_random_pairs():
+    f = lambda x: float((x[0] - 0.3) ** 2 + x[1])  # noqa: E731
+    bounds = [[0.0, 1.0], [0.0, 1.0]]
+    rng = np.random.default_rng(3)
+    for name, (wrong, ties) in CALIBRATED.items():
+        s = calibrate_noise(f, bounds, wrong)
+        o = Oracle(f, name, (0.0, 1.0), seed=1, noise=s)
+        answers = [o(rng.random(2), rng.random(2)) for _ in range(4000)]
+        assert abs(o.wrong / o.answers - wrong) < (0.03 if not ties else wrong)  # ties replace some wrong answers
+        assert (answers.count(0) > 0) == ties
+        if not ties:
+            assert abs(o.wrong / o.answers - wrong) < 0.03
+    assert TIE_WIDTH > 0
+
+
+def test_the_summary_pools_the_problems():
+    runs = [{"problem": p, "budget": 16, "oracle": "exact", "optimizer": "wander", "seed": s, "gap": g,
+             "wrong": 1, "answers": 15, "ask_s": [0.01], "model_ask_s": [0.02]}
+            for p, gaps in (("a", [0.0, 0.1]), ("b", [0.2, 0.3])) for s, g in enumerate(gaps)]
+    rows = {r["problem"]: r for r in summarize(runs)}
+    assert rows["pooled"]["runs"] == 4 and rows["pooled"]["gap_median"] == pytest.approx(0.15)
+    assert rows["a"]["gap_median"] == pytest.approx(0.05) and abs(rows["pooled"]["wrong_share"] - 1 / 15) < 1e-12
+    assert list(rows)[-1] == "pooled"

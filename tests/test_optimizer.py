@@ -125,15 +125,16 @@ def test_ask_tell_protocol_and_budget():
     opt = PreferenceOptimizer(BOX, max_evals=3, seed=0)
     with pytest.raises(OptimizerError, match="ask"):
         opt.tell(1)
-    first = opt.ask()
-    assert np.allclose(opt.best, first) and opt.remaining == 2
+    x0 = opt.best  # the reference is known before any ask
+    assert opt.remaining == 2 and opt.n_evals == 1
     c = opt.ask()
-    assert np.array_equal(opt.ask(), c)  # idempotent until told
+    assert np.array_equal(opt.ask(), c) and not np.array_equal(c, x0)  # idempotent until told
+    assert np.array_equal(opt.best, x0) and opt.remaining == 2
     for bad in (2, 0.5, "a", True, None):
-        with pytest.raises(OptimizerError, match="must be -1"):
+        with pytest.raises(OptimizerError, match="must be"):
             opt.tell(bad)
     opt.tell(-1)
-    assert np.allclose(opt.best, c)
+    assert np.allclose(opt.best, c)  # two sets, one answer: the model follows it
     opt.ask()
     opt.tell(1)
     assert opt.remaining == 0
@@ -146,11 +147,71 @@ def test_ask_tell_protocol_and_budget():
         PreferenceOptimizer(BOX, gama=2)
 
 
+def test_the_first_ask_is_repeatable_and_remaining_counts_comparisons():
+    opt = PreferenceOptimizer(BOX, max_evals=16, seed=1)
+    assert opt.remaining == 15
+    x0 = opt.best
+    first = opt.ask()
+    assert np.array_equal(opt.ask(), first) and np.array_equal(opt.best, x0)
+    assert opt.remaining == 15  # the pending comparison is one of the 15
+    # the old loop (an ask before the loop) still asks the same 15 comparisons
+    a, b = PreferenceOptimizer(BOX, max_evals=8, seed=4), PreferenceOptimizer(BOX, max_evals=8, seed=4)
+    a.ask()
+    told = 0
+    while a.remaining:
+        ca, cb = a.ask(), b.ask()
+        assert np.array_equal(ca, cb)
+        a.tell(oracle(bowl)(ca, a.best)); b.tell(oracle(bowl)(cb, b.best)); told += 1
+    assert told == 7 and np.array_equal(a.best, b.best)
+
+
+@pytest.mark.parametrize("bad", [np.True_, np.False_, np.array(1), np.array([1]), 1 + 0j, 1.0, True, "1"])
+def test_tell_accepts_integers_only(bad):
+    opt = PreferenceOptimizer(BOX, max_evals=4, seed=0)
+    opt.ask()
+    with pytest.raises(OptimizerError, match="must be"):
+        opt.tell(bad)
+    assert opt.prefs == [] and opt.pending is not None  # nothing was recorded
+    opt.tell(np.int64(-1))  # a numpy integer is an integer
+    assert opt.prefs[-1].pi == -1 and type(opt.prefs[-1].pi) is int
+
+
+@pytest.mark.parametrize("setting", [
+    {"gamma": float("inf")}, {"gamma": float("nan")}, {"gamma": -1.0}, {"delta": float("inf")},
+    {"n_initial": 0}, {"n_initial": 1.5}, {"n_initial": True}, {"n_initial": 17},
+    {"pso_swarm": 0}, {"pso_iters": -1}, {"pso_iters": 2.5},
+    {"thetas": []}, {"thetas": [1.0, -2.0]}, {"thetas": "abc"}, {"amplitudes": []}, {"taus": [0.0]},
+    {"recalibrate_at": [0]}, {"recalibrate_at": 9}, {"min_accuracy": 0.3}, {"retest_share": 2.0},
+    {"rbf": "cubic"}, {"sigma": float("inf")}, {"lam": 0},
+])
+def test_every_setting_is_validated(setting):
+    with pytest.raises(OptimizerError):
+        PreferenceOptimizer(BOX, max_evals=16, seed=0, **setting)
+
+
+def test_from_state_refuses_a_design_or_gamma_that_cannot_be_resumed():
+    opt = PreferenceOptimizer(BOX, max_evals=8, seed=0)
+    opt.ask()
+    opt.tell(1)
+    state = json.loads(json.dumps(opt.state_dict()))
+    for mutate in (lambda s: s.update(design=[[0.1, 0.2, 0.3]] * 3),  # 3-D design in a 2-D box
+                   lambda s: s.update(gamma=-3.0), lambda s: s.update(gamma=0.0),
+                   lambda s: s.update(design=[]), lambda s: s.update(design=[[1.5, 0.2]] * 3),
+                   lambda s: s.update(pending=True), lambda s: s.update(best_index=0.0),
+                   lambda s: s.update(prefs=[[1, 0, 2]]), lambda s: s.update(prefs=[[1, 1, 1]]),
+                   lambda s: s["hyperparameters"].update(pso_iters=-1)):
+        s = json.loads(json.dumps(state))
+        mutate(s)
+        with pytest.raises(OptimizerError, match="corrupt"):
+            PreferenceOptimizer.from_state(s)
+    again = PreferenceOptimizer.from_state(state)
+    assert np.array_equal(again.ask(), opt.ask())
+
+
 def test_state_round_trip_is_exact_and_resumes_identically():
     compare = oracle(bowl)
     a = PreferenceOptimizer(BOX, max_evals=14, seed=3)
-    a.ask()
-    for _ in range(8):
+    for _ in range(9):
         a.tell(compare(a.ask(), a.best))
     state = json.loads(json.dumps(a.state_dict()))
     b = PreferenceOptimizer.from_state(state)
@@ -184,3 +245,122 @@ def test_surrogate_and_acquisition_on_a_grid():
     assert f.shape == a.shape == (900,) and np.all(np.isfinite(a))
     # the learnt surrogate is lower near the optimum than at the far corner
     assert r.optimizer.surrogate([[70, 60]])[0] < r.optimizer.surrogate([[10, 200]])[0]
+
+
+# ----- answers that may be wrong -----------------------------------------------------------------
+def _samples_and_prefs(consistent: bool, ties: bool = False):
+    rng = np.random.default_rng(5)
+    x = rng.random((12, 2))
+    f = ((x - 0.4) ** 2).sum(axis=1)
+    prefs = []
+    for k in range(1, 12):
+        for j in range(k):
+            if rng.random() < 0.4:
+                if ties and abs(f[k] - f[j]) < 0.03:
+                    pi = 0
+                else:
+                    pi = -1 if f[k] < f[j] else 1
+                if not consistent:
+                    pi = int(rng.choice([-1, 1]))
+                prefs.append(Preference(k, j, pi))
+    return x, prefs
+
+
+def test_the_noise_level_is_estimated_from_the_answers():
+    from wander.optimizer.preference_model import best_posterior
+
+    amps = HYPERPARAMETERS["amplitudes"][0]
+    x, exact = _samples_and_prefs(consistent=True)
+    _, coin = _samples_and_prefs(consistent=False)
+    a_exact = best_posterior(x, exact, (3.0,), "gaussian", amps, (0.0,)).amplitude
+    a_coin = best_posterior(x, coin, (3.0,), "gaussian", amps, (0.0,)).amplitude
+    assert a_exact > 2 * a_coin  # consistent answers: the function is large against the noise
+
+
+def test_ties_are_their_own_observation():
+    from wander.optimizer.preference_model import best_posterior, fit_posterior
+
+    x, prefs = _samples_and_prefs(consistent=True, ties=True)
+    tied = [p for p in prefs if p.pi == 0]
+    assert tied
+    post = best_posterior(x, prefs, (3.0,), "gaussian", (4.0,), HYPERPARAMETERS["taus"][0])
+    assert post.tau > 0
+    for p in tied:  # a tie is the likeliest answer on its pair, and pulls the two together
+        d = abs(post.f[p.i] - post.f[p.j])
+        assert post.answer_probability(p) > 0.3 and d < 2 * post.tau
+    strict = fit_posterior(x, [p for p in prefs if p.pi != 0], 3.0, "gaussian", 4.0, 0.0)
+    assert np.mean([abs(post.f[p.i] - post.f[p.j]) for p in tied]) < np.mean(
+        [abs(strict.f[p.i] - strict.f[p.j]) for p in tied])
+
+
+def _liar(f, lie_from: int):
+    """Truthful, except that once (from comparison lie_from on) it says a
+    clearly worse candidate is preferred."""
+    state = {"lied": None}
+
+    def compare(opt, c, b):
+        h = len(opt.prefs)
+        if state["lied"] is None and h >= lie_from and f(c) > f(b) + 0.05:
+            state["lied"] = h
+            return -1
+        return -1 if f(c) < f(b) else 1
+    return compare, state
+
+
+def test_one_wrong_answer_does_not_promote_a_point_the_other_answers_contradict():
+    promoted = lied = 0
+    for seed in range(6):
+        opt = PreferenceOptimizer(BOX, max_evals=16, seed=seed)
+        compare, state = _liar(bowl, lie_from=5)
+        while opt.remaining:
+            c = opt.ask()
+            opt.tell(compare(opt, c, opt.best))
+            if state["lied"] == len(opt.prefs) - 1:
+                lied += 1
+                promoted += bool(np.array_equal(opt.best, c))
+        assert bowl(opt.best) < 0.06, seed
+    assert lied >= 2 and promoted == 0
+
+
+def test_a_conflict_is_re_tested_and_shown_as_a_re_test():
+    seen = 0
+    for seed in range(6):
+        opt = PreferenceOptimizer(BOX, max_evals=16, seed=seed)
+        compare, _ = _liar(bowl, lie_from=5)
+        while opt.remaining:
+            n = len(opt.x)
+            c = opt.ask()
+            if opt.retest:  # a set already compared, no new sample
+                assert len(opt.x) == n
+                assert any(np.allclose(c, h.candidate) or np.allclose(c, h.best) for h in opt.history)
+            opt.tell(compare(opt, c, opt.best))
+        flags = [h.retest for h in opt.history]
+        seen += sum(flags)
+        assert sum(flags) <= opt.max_retests
+        u = np.array(opt.x)
+        assert len(u) == 16 - sum(flags)  # a re-test adds no sample
+    assert seen > 0
+
+
+def test_schedules_scale_with_the_budget():
+    small, large = PreferenceOptimizer(BOX, max_evals=16), PreferenceOptimizer(BOX, max_evals=31)
+    assert small.n_initial == 6 and small.recalibrate_at == (9, 12)  # the paper's h = 9, and h = 12
+    assert large.n_initial > small.n_initial and large.recalibrate_at == (18, 24)
+    assert large.max_retests > small.max_retests
+    assert PreferenceOptimizer(BOX, max_evals=3).n_initial == 3
+
+
+def test_the_optimum_region_narrows_with_answers_and_holds_the_recommendation():
+    opt = PreferenceOptimizer(BOX, max_evals=16, seed=0)
+    assert opt.optimum_region() == [(10.0, 100.0), (40.0, 200.0)]
+    while opt.remaining:
+        opt.tell(oracle(bowl)(opt.ask(), opt.best))
+    region = opt.optimum_region()
+    width = [hi - lo for lo, hi in region]
+    assert width[0] * width[1] < 0.9 * 90 * 160
+    assert all(lo <= v <= hi for v, (lo, hi) in zip(opt.best, region))
+    p = opt.optimum_probability(opt.from_unit(np.array(opt.x)))
+    assert p.sum() == pytest.approx(1.0) and np.argmax(p) == opt.best_index
+    # asking for the region does not touch the proposals' random stream
+    twin = PreferenceOptimizer.from_state(json.loads(json.dumps(opt.state_dict())))
+    assert twin.rng.bit_generator.state == opt.rng.bit_generator.state

@@ -1,5 +1,6 @@
-"""Exploration (eq. 10), acquisition (eq. 11) and its minimisation by
-particle swarm optimisation (eq. 12), vectorised over the swarm (equations numbered as in the paper's source, wander-paper.tex).
+"""Exploration (eq. 10), acquisition (eq. 11, or the expected improvement)
+and its minimisation by particle swarm optimisation (eq. 12), vectorised over
+the swarm (equations numbered as in the paper's source, wander-paper.tex).
 
     z_N(x) = (1 - N/N_max) atan(sum_k w_k(x*) / sum_k w_k(x)) + N/N_max atan(1 / sum_k w_k(x))
     w_k(x) = 1 / |x - x_k|^2,   z_N = 0 at the samples                      (eq. 10)
@@ -12,6 +13,8 @@ library does. Distances are in the unit box.
 from __future__ import annotations
 
 import numpy as np
+
+from scipy.special import ndtr
 
 from wander.optimizer.surrogate import rbf_matrix
 
@@ -39,25 +42,50 @@ def exploration(x: np.ndarray, samples: np.ndarray, best: int, n_max: int) -> np
     return np.where(at_sample, 0.0, z)
 
 
-class Acquisition:
-    """a_N of eq. 11 for fixed samples and surrogate; points closer than
-    ``min_distance`` to a sample are excluded (+inf), so the minimiser can
-    never return an already sampled point."""
+GAUSS_HERMITE = np.polynomial.hermite_e.hermegauss(16)  # nodes, weights for E over N(0, 1)
 
-    def __init__(self, samples, beta, best, n_max, gamma, rbf, delta, min_distance, eps_df=1e-4):
+
+def answer_accuracy(d_mean: np.ndarray, d_var: np.ndarray) -> np.ndarray:
+    """P(the answer has the sign of f(x) - f(x*)) for a person whose felt
+    difference is f(x) - f(x*) + e, e ~ N(0, 1) (the likelihood of
+    preference_model.py), averaged over the posterior d ~ N(d_mean, d_var): 0.5 is a
+    coin flip, a comparison the person cannot distinguish."""
+    t, w = GAUSS_HERMITE
+    d = d_mean[:, None] + np.sqrt(d_var)[:, None] * t[None, :]
+    return (ndtr(np.abs(d)) @ w) / w.sum()
+
+
+class Acquisition:
+    """a_N of eq. 11 for fixed samples and surrogate. Points closer than
+    ``min_distance`` to a sample are excluded (+inf), so the minimiser can
+    never return an already sampled point; and, given the noisy-answer
+    posterior ``post``, so are points whose answer it predicts right with
+    less than ``min_accuracy``: candidates the person cannot tell from x*."""
+
+    def __init__(self, samples, beta, best, n_max, gamma, rbf, delta, min_distance, post=None,
+                 min_accuracy=0.5, eps_df=1e-4):
         self.samples, self.beta, self.best = samples, beta, best
         self.n_max, self.gamma, self.rbf, self.delta = n_max, gamma, rbf, delta
         self.min_d2 = min_distance ** 2
+        self.post, self.min_accuracy = post, min_accuracy
         at_samples = rbf_matrix(samples, samples, gamma, rbf) @ beta
         self.df = max(float(at_samples.max() - at_samples.min()), eps_df)
 
     def surrogate(self, x: np.ndarray) -> np.ndarray:
         return rbf_matrix(x, self.samples, self.gamma, self.rbf) @ self.beta
 
-    def __call__(self, x: np.ndarray, exclude: bool = True) -> np.ndarray:
+    def accuracy(self, x: np.ndarray) -> np.ndarray:
+        """The predicted probability that the answer on (x, x*) is right."""
+        if self.post is None:
+            return np.ones(len(x))
+        return answer_accuracy(*self.post.difference(x, self.samples[self.best]))
+
+    def __call__(self, x: np.ndarray, exclude: bool = True, distinguishable: bool = True) -> np.ndarray:
         a = self.surrogate(x) / self.df - self.delta * exploration(x, self.samples, self.best, self.n_max)
         if exclude:
             too_close = np.min(sq_dist(x, self.samples), axis=1) < self.min_d2
+            if distinguishable and self.post is not None:
+                too_close |= self.accuracy(x) < self.min_accuracy
             a = np.where(too_close, np.inf, a)
         return a
 

@@ -86,8 +86,9 @@ class OptimizerNode(Service):
             stamp=time.time(), seq=self.seq, session_id=s.session_id, subject=s.start["subject"],
             iteration=s.iteration, max_comparisons=s.max_comparisons, active=s.active, active_since=s.active_since,
             a=self._params(s.optimizer.best), b=None if b is None else self._params(b),
-            answers=[AnsweredComparison(answer_id=e.answer_id, iteration=i + 1, pi=e.pi,
-                                        a=self._params(e.a), b=self._params(e.b)) for i, e in enumerate(s.answers)],
+            retest=s.optimizer.retest, region=s.optimizer.optimum_region(),
+            answers=[AnsweredComparison(answer_id=e.answer_id, iteration=i + 1, pi=e.pi, a=self._params(e.a),
+                                        b=self._params(e.b), retest=e.retest) for i, e in enumerate(s.answers)],
             finished=s.finished,
         )
 
@@ -180,8 +181,9 @@ class OptimizerNode(Service):
             f = opt.surrogate(points).reshape(mm.shape)
             samples = [[float(p[im]), float(p[idd])] for p in (opt.from_unit(u) for u in opt.x)]
             best = [float(opt.best[im]), float(opt.best[idd])]
+            region = opt.optimum_region()
             return SurrogateGrid(session_id=s.session_id, subject=s.start["subject"], m=m.tolist(), d=d.tolist(),
-                                 f=f.tolist(), samples=samples, best=best)
+                                 f=f.tolist(), samples=samples, best=best, region=[region[im], region[idd]])
 
     def on_profile_apply(self, req: ProfileRequest) -> AdmittanceParams:
         profile = self.store.get(req.subject)

@@ -1,46 +1,64 @@
-"""Preference-based optimisation (GLISp, paper Section III) behind an
-ask/tell API.
+"""Preference-based optimisation (GLISp, paper Section III) that expects
+wrong answers, behind an ask/tell API.
 
     opt = PreferenceOptimizer(bounds, max_evals=16, seed=0)
-    x_best = opt.ask()            # the first point: the first x*
-    while opt.remaining:
-        x = opt.ask()             # a candidate to compare with opt.best
+    opt.best                      # the reference point x0 (set "A")
+    while opt.remaining:          # 15 comparisons for 16 evaluations
+        x = opt.ask()             # set "B", to compare with opt.best (same until told)
         opt.tell(pi)              # pi = pi(candidate, best), eq. 6
 
-``max_evals`` counts points, so 16 evaluations are 15 comparisons (the
-paper's H_max = 15). Everything is deterministic for a seed, and
-``state_dict()`` / ``from_state()`` round-trip exactly (the random generator's
-state included), so a session rebuilt from its log proposes the same points.
+``max_evals`` counts evaluations, so 16 are 15 comparisons (the paper's
+H_max = 15). ``best`` is the model's recommendation, the sample of lowest
+posterior mean (see surrogate.py), not the winner of the last comparison, so a
+single wrong answer cannot promote a point the other answers contradict. When
+the answers about the recommendation or its runner-up conflict, a comparison
+may re-test the two (``retest`` is then true and the candidate is a set
+already tested). Everything is deterministic for a seed, and ``state_dict()``
+/ ``from_state()`` round-trip exactly (the random generator's state included),
+so a session rebuilt from its log proposes the same points.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import numpy as np
+from scipy.linalg import cholesky, eigh
+from scipy.special import ndtr
 
 from wander.optimizer.acquisition import Acquisition, pso_minimize
 from wander.optimizer.design import maximin_lhs
-from wander.optimizer.surrogate import RBFS, Preference, fit_surrogate, loo_success
+from wander.optimizer.preference_model import Posterior, best_posterior
+from wander.optimizer.surrogate import RBFS, Fit, Preference, fit_surrogate, loo_success, rbf_matrix
+from wander.params import H_MAX
 
-STATE_VERSION = 1
+STATE_VERSION = 2
 
 # name: (default, the paper's value (Table I), meaning)
 HYPERPARAMETERS: dict[str, tuple[object, str, str]] = {
     "gamma": (3.0, "3.0 (library default)", "RBF shape gamma of eq. 7, in the unit box"),
     "delta": (0.5, "0.5 (library default)", "exploration weight delta of eq. 11"),
-    "rbf": ("gaussian", "Gaussian", "RBF phi: gaussian or inverse_quadratic"),
+    "rbf": ("gaussian", "Gaussian", "RBF phi of eq. 7 (and the noisy-answer model's prior covariance): gaussian or inverse_quadratic"),
     "sigma": (1000.0, "1000", "separation sigma of eqs. 8-9"),
     "lam": (1e-6, "lambda (not stated; library 1e-6)", "regularisation lambda of eq. 9"),
-    "n_initial": (6, "library: initial random samples", "points of the maximin Latin hypercube design (6 beat 4 on the p90 of wander bench pbo)"),
-    "recalibrate_at": ((9, 12), "h = 9", "comparison counts h at which gamma is recalibrated by leave-one-out CV (a second at h = 12 helps the benchmark)"),
+    "n_initial": (None, "library: initial random samples", "points of the maximin Latin hypercube design; None: 3/8 of max_evals, at least dim + 2"),
+    "recalibrate_at": (None, "h = 9", "comparison counts h at which gamma is recalibrated by leave-one-out CV; None: at 3/5 and 4/5 of the budget (9 and 12 of 15)"),
     "thetas": (tuple(np.round(np.logspace(-1, 1, 11), 6)), "library grid", "gamma multipliers tried by the CV"),
+    "amplitudes": ((0.5, 1.0, 2.0, 4.0, 8.0, 16.0), "- (eq. 9 has none)", "prior amplitudes of f in units of the answer noise; the evidence picks one at every answer"),
+    "taus": ((0.25, 0.5, 1.0), "- (eq. 8: sigma)", "tie widths tried once an answer was 0 (comparable), in noise units"),
+    "min_accuracy": (0.6, "-", "no candidate whose answer the model predicts right with less than this probability"),
+    "retest_share": (0.15, "-", "at most this share of the comparisons re-test the recommendation against its runner-up"),
     "min_distance": (0.01, "-", "no proposal closer than this to a sample (unit box)"),
     "pso_swarm": (40, "PSO (Kennedy & Eberhart)", "particles in the swarm of eq. 12"),
     "pso_iters": (100, "-", "PSO iterations"),
 }
+
+RETEST_DOUBT = 0.2  # re-test only while P(runner-up better than the recommendation) is at least this
+REGION_LEVEL = 0.8  # the optimum region holds this much of the posterior's argmin mass
+REGION_DRAWS = 256
 
 
 class OptimizerError(Exception):
@@ -52,6 +70,7 @@ class Comparison:
     candidate: list[float]
     best: list[float]
     pi: int
+    retest: bool = False
 
 
 @dataclass
@@ -62,7 +81,10 @@ class Result:
 
 
 def _as_bounds(bounds) -> np.ndarray:
-    b = np.asarray(bounds, dtype=float)
+    try:
+        b = np.asarray(bounds, dtype=float)
+    except (TypeError, ValueError):
+        raise OptimizerError("bounds must be a sequence of (low, high) pairs, one per variable") from None
     if b.ndim != 2 or b.shape[1] != 2 or b.shape[0] < 1:
         raise OptimizerError("bounds must be a sequence of (low, high) pairs, one per variable")
     if not np.all(np.isfinite(b)) or not np.all(b[:, 0] < b[:, 1]):
@@ -70,38 +92,134 @@ def _as_bounds(bounds) -> np.ndarray:
     return b
 
 
+# ----- validation: one rule per kind of value ---------------------------------------------------
+def _is_int(v) -> bool:
+    return isinstance(v, numbers.Integral) and not isinstance(v, (bool, np.bool_))
+
+
+def _is_real(v) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_)) and math.isfinite(v)
+
+
+def _positive(name, v):
+    if not (_is_real(v) and v > 0):
+        raise OptimizerError(f"{name} must be a finite number > 0, not {v!r}")
+    return float(v)
+
+
+def _count(name, v, lowest=1):
+    if not (_is_int(v) and v >= lowest):
+        raise OptimizerError(f"{name} must be an integer >= {lowest}, not {v!r}")
+    return int(v)
+
+
+def _positives(name, v):
+    if isinstance(v, (str, bytes)) or not isinstance(v, Sequence) or not v:
+        raise OptimizerError(f"{name} must be a non-empty sequence of numbers > 0, not {v!r}")
+    return tuple(_positive(name, t) for t in v)
+
+
+def _fraction(name, v, lo, hi):
+    if not (_is_real(v) and lo <= v <= hi):
+        raise OptimizerError(f"{name} must be a number in [{lo}, {hi}], not {v!r}")
+    return float(v)
+
+
+def _choice(name, v, options):
+    if v not in options:
+        raise OptimizerError(f"{name} must be one of {sorted(options)}, not {v!r}")
+    return v
+
+
+def _validate(hp: dict, max_evals: int, dim: int) -> dict:
+    out = dict(hp)
+    out["gamma"] = _positive("gamma", hp["gamma"])
+    out["min_distance"] = _positive("min_distance", hp["min_distance"])
+    if not (_is_real(hp["delta"]) and hp["delta"] >= 0):
+        raise OptimizerError(f"delta must be a finite number >= 0, not {hp['delta']!r}")
+    out["delta"] = float(hp["delta"])
+    out["sigma"] = _positive("sigma", hp["sigma"])
+    out["lam"] = _positive("lam", hp["lam"])
+    out["rbf"] = _choice("rbf", hp["rbf"], RBFS)
+    if hp["n_initial"] is not None:
+        n = _count("n_initial", hp["n_initial"])
+        if n > max_evals:
+            raise OptimizerError(f"n_initial ({n}) cannot exceed max_evals ({max_evals})")
+        out["n_initial"] = n
+    if hp["recalibrate_at"] is not None:
+        if isinstance(hp["recalibrate_at"], (str, bytes)) or not isinstance(hp["recalibrate_at"], Sequence):
+            raise OptimizerError(f"recalibrate_at must be None or a sequence of comparison counts, not {hp['recalibrate_at']!r}")
+        out["recalibrate_at"] = tuple(_count("recalibrate_at", h) for h in hp["recalibrate_at"])
+    out["thetas"] = _positives("thetas", hp["thetas"])
+    out["amplitudes"] = _positives("amplitudes", hp["amplitudes"])
+    out["taus"] = _positives("taus", hp["taus"])
+    out["min_accuracy"] = _fraction("min_accuracy", hp["min_accuracy"], 0.5, 0.99)
+    out["retest_share"] = _fraction("retest_share", hp["retest_share"], 0.0, 1.0)
+    out["pso_swarm"] = _count("pso_swarm", hp["pso_swarm"])
+    out["pso_iters"] = _count("pso_iters", hp["pso_iters"])
+    return out
+
+
+def _answer(pi) -> int:
+    if not _is_int(pi) or int(pi) not in (-1, 0, 1):
+        raise OptimizerError("the answer must be the integer -1 (candidate preferred), 0 (comparable) "
+                             f"or +1 (best preferred), not {pi!r}")
+    return int(pi)
+
+
 class PreferenceOptimizer:
-    def __init__(self, bounds: Sequence[Sequence[float]], max_evals: int = 16, seed: int = 0, **hyperparameters):
+    def __init__(self, bounds: Sequence[Sequence[float]], max_evals: int = H_MAX + 1, seed: int = 0,
+                 **hyperparameters):
         self.bounds = _as_bounds(bounds)
-        if int(max_evals) != max_evals or max_evals < 2:
+        if not _is_int(max_evals) or max_evals < 2:
             raise OptimizerError("max_evals must be an integer >= 2 (one reference and one candidate)")
+        if not _is_int(seed) or seed < 0:
+            raise OptimizerError(f"seed must be an integer >= 0, not {seed!r}")
         unknown = set(hyperparameters) - set(HYPERPARAMETERS)
         if unknown:
             raise OptimizerError(f"unknown hyperparameters {sorted(unknown)}; known: {sorted(HYPERPARAMETERS)}")
         hp = {k: v[0] for k, v in HYPERPARAMETERS.items()}
         hp.update(hyperparameters)
-        if hp["rbf"] not in RBFS:
-            raise OptimizerError(f"rbf must be one of {sorted(RBFS)}")
-        for k in ("gamma", "sigma", "lam", "min_distance"):
-            if not (isinstance(hp[k], (int, float)) and hp[k] > 0):
-                raise OptimizerError(f"{k} must be a positive number")
-        if not (isinstance(hp["delta"], (int, float)) and hp["delta"] >= 0):
-            raise OptimizerError("delta must be >= 0")
-        hp["recalibrate_at"] = tuple(int(h) for h in hp["recalibrate_at"])
-        hp["thetas"] = tuple(float(t) for t in hp["thetas"])
-        self.hp = hp
         self.max_evals = int(max_evals)
+        dim = len(self.bounds)
+        self.hp = _validate(hp, self.max_evals, dim)
         self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
-        dim = len(self.bounds)
-        self.design = maximin_lhs(min(int(hp["n_initial"]), self.max_evals), dim, self.rng)
-        self.x: list[np.ndarray] = []  # samples, unit box
+        self.design = maximin_lhs(self.n_initial, dim, self.rng)
+        self.x: list[np.ndarray] = []  # samples, unit box; x[0] is design[0]
         self.prefs: list[Preference] = []
-        self.best_index: int | None = None
+        self.best_index = 0
         self.pending: int | None = None
-        self.gamma = float(hp["gamma"])
+        self.gamma = self.hp["gamma"]
+        self.calibrated: int | None = None  # the comparison count of the last recalibration
+        # derived from (x, prefs, gamma), never stored: eq. 9's fit and the noisy-answer posterior
+        self._fit: Fit | None = None
+        self._post: Posterior | None = None
+        self._fitted_at: int | None = None  # the comparison count they were fitted at
+        self._region: tuple[int, list] | None = None
 
-    # ----- units -------------------------------------------------------------------
+    # ----- schedules that scale with the budget -----------------------------------------------
+    @property
+    def n_initial(self) -> int:
+        n = self.hp["n_initial"]
+        if n is None:
+            n = max(len(self.bounds) + 2, round(3 * self.max_evals / 8))
+        return min(n, self.max_evals)
+
+    @property
+    def recalibrate_at(self) -> tuple[int, ...]:
+        """Comparison counts h at which gamma is re-chosen (eq. 9's CV): at
+        3/5 and 4/5 of the comparisons, so 9 and 12 of the paper's 15."""
+        if self.hp["recalibrate_at"] is not None:
+            return self.hp["recalibrate_at"]
+        total = self.max_evals - 1
+        return tuple(sorted({max(1, round(3 * total / 5)), max(1, round(4 * total / 5))}))
+
+    @property
+    def max_retests(self) -> int:
+        return int(self.hp["retest_share"] * (self.max_evals - 1))
+
+    # ----- units -------------------------------------------------------------------------------
     def to_unit(self, x: np.ndarray) -> np.ndarray:
         lo, hi = self.bounds[:, 0], self.bounds[:, 1]
         return (np.asarray(x, dtype=float) - lo) / (hi - lo)
@@ -110,116 +228,215 @@ class PreferenceOptimizer:
         lo, hi = self.bounds[:, 0], self.bounds[:, 1]
         return lo + np.asarray(u, dtype=float) * (hi - lo)
 
-    # ----- the loop ----------------------------------------------------------------
+    # ----- the loop ----------------------------------------------------------------------------
     @property
     def n_evals(self) -> int:
-        return len(self.x)
+        """Evaluations so far: the reference, every answered candidate and the pending one."""
+        return 1 + len(self.prefs) + (self.pending is not None)
 
     @property
     def remaining(self) -> int:
-        """Candidates still to be compared, the pending one included."""
-        return self.max_evals - len(self.x) + (1 if self.pending is not None else 0)
+        """Comparisons still to be answered, the pending one included."""
+        return self.max_evals - 1 - len(self.prefs)
+
+    def _start(self) -> None:
+        if not self.x:
+            self.x.append(np.asarray(self.design[0], dtype=float))
 
     @property
     def best(self) -> np.ndarray:
-        if self.best_index is None:
-            raise OptimizerError("no point yet: call ask() first")
+        """The recommendation: set "A" of the next comparison, and the result."""
+        self._start()
+        self._update()
         return self.from_unit(self.x[self.best_index])
 
     @property
     def candidate(self) -> np.ndarray | None:
         return None if self.pending is None else self.from_unit(self.x[self.pending])
 
-    def ask(self) -> np.ndarray:
-        if self.pending is not None:
-            return self.from_unit(self.x[self.pending])  # idempotent until told
-        if not self.x:
-            self.x.append(self.design[0])
-            self.best_index = 0
-            return self.from_unit(self.x[0])
-        if len(self.x) >= self.max_evals:
-            raise OptimizerError(f"the budget of {self.max_evals} evaluations is spent; read opt.best")
-        u = self.design[len(self.x)] if len(self.x) < len(self.design) else self._propose()
-        self.x.append(np.asarray(u, dtype=float))
-        self.pending = len(self.x) - 1
-        return self.from_unit(u)
+    @property
+    def retest(self) -> bool:
+        """Whether the pending comparison re-tests a set already tested."""
+        return self.pending is not None and self._seen_before(self.pending, len(self.prefs))
 
-    def tell(self, pi: int) -> None:
+    def _seen_before(self, i: int, h: int) -> bool:
+        return i == 0 or any(i in (p.i, p.j) for p in self.prefs[:h])
+
+    def ask(self) -> np.ndarray:
+        """The candidate to compare with ``best``; the same until told."""
+        if self.pending is not None:
+            return self.from_unit(self.x[self.pending])
+        if self.remaining <= 0:
+            raise OptimizerError(f"the budget of {self.max_evals} evaluations is spent; read opt.best")
+        self._start()
+        self._update()
+        if len(self.x) < len(self.design):
+            self.pending = self._add(self.design[len(self.x)])
+        else:
+            runner_up = self._retest_candidate()
+            self.pending = runner_up if runner_up is not None else self._add(self._propose())
+        return self.from_unit(self.x[self.pending])
+
+    def tell(self, pi) -> None:
         if self.pending is None:
             raise OptimizerError("tell() without a candidate: call ask() for one first")
-        if isinstance(pi, bool) or pi not in (-1, 0, 1) or int(pi) != pi:
-            raise OptimizerError(f"the answer must be -1 (candidate preferred), 0 (comparable) or +1 (best preferred), not {pi!r}")
-        pi = int(pi)
+        pi = _answer(pi)
         self.prefs.append(Preference(self.pending, self.best_index, pi))
-        if pi == -1:
-            self.best_index = self.pending
         self.pending = None
+
+    def _add(self, u) -> int:
+        self.x.append(np.asarray(u, dtype=float))
+        return len(self.x) - 1
 
     @property
     def history(self) -> list[Comparison]:
-        out = []
-        best = 0
-        for p in self.prefs:
-            out.append(Comparison(self.from_unit(self.x[p.i]).tolist(), self.from_unit(self.x[best]).tolist(), p.pi))
-            if p.pi == -1:
-                best = p.i
-        return out
+        return [Comparison(self.from_unit(self.x[p.i]).tolist(), self.from_unit(self.x[p.j]).tolist(), p.pi,
+                           self._seen_before(p.i, h)) for h, p in enumerate(self.prefs)]
 
-    # ----- GLISp --------------------------------------------------------------------
+    # ----- the model -------------------------------------------------------------------------
     def _samples(self) -> np.ndarray:
         return np.array(self.x)
 
-    def _fit(self, gamma: float | None = None):
-        from wander.optimizer.surrogate import rbf_matrix
+    def _model_samples(self) -> np.ndarray:
+        """The samples that have answers: all but a pending new one."""
+        return np.array(self.x[: 1 + max((max(p.i, p.j) for p in self.prefs), default=0)])
 
-        x = self._samples()
-        g = self.gamma if gamma is None else gamma
-        return fit_surrogate(rbf_matrix(x, x, g, self.hp["rbf"]), self.prefs, self.hp["sigma"], self.hp["lam"])
+    def _update(self) -> None:
+        """Refit after new answers: gamma at the recalibration points (eq. 9's
+        leave-one-out CV), the GLISp surrogate (eq. 9) for the acquisition,
+        and the noisy-answer posterior (noise level and tie width by the
+        evidence at every answer), whose lowest posterior mean over the
+        tested sets is the recommendation."""
+        h = len(self.prefs)
+        if self._fitted_at == h:
+            return
+        self._fitted_at = h
+        hp, x = self.hp, self._model_samples()
+        if not self.prefs:
+            self._fit, self._post = fit_surrogate(np.zeros((1, 1)), [], hp["sigma"], hp["lam"]), None
+            return
+        if h in self.recalibrate_at and self.calibrated != h:
+            self._recalibrate()
+            self.calibrated = h
+        self._fit = fit_surrogate(rbf_matrix(x, x, self.gamma, hp["rbf"]), self.prefs, hp["sigma"], hp["lam"])
+        taus = hp["taus"] if any(p.pi == 0 for p in self.prefs) else (0.0,)
+        self._post = best_posterior(x, self.prefs, (self.gamma,), hp["rbf"], hp["amplitudes"], taus)
+        f = self._post.f
+        tested = sorted({0} | {k for p in self.prefs for k in (p.i, p.j)})
+        self.best_index = min(tested, key=lambda k: (f[k], k))
 
     def _recalibrate(self) -> None:
         """gamma = gamma_0 theta with theta maximising leave-one-out successes;
         ties keep the theta closest to the current gamma."""
-        x = self._samples()
+        x = self._model_samples()
         scores = []
         for theta in self.hp["thetas"]:
             g = self.hp["gamma"] * theta
-            ok, total = loo_success(x, self.prefs, self.best_index, g, self.hp["rbf"], self.hp["sigma"], self.hp["lam"])
+            ok, _ = loo_success(x, self.prefs, self.best_index, g, self.hp["rbf"], self.hp["sigma"], self.hp["lam"])
             scores.append((ok, -abs(math.log(g / self.gamma)), g))
-        if scores:
-            self.gamma = max(scores)[2]
+        self.gamma = max(scores)[2]
+
+    def posterior(self) -> Posterior | None:
+        """The current posterior (None before any answer)."""
+        self._start()
+        self._update()
+        return self._post
+
+    def _retest_candidate(self) -> int | None:
+        """When the answers conflict with the recommendation (the model keeps
+        x* although a strict answer preferred another set to it), the set that
+        beat it with the lowest posterior mean: a re-test of the two, while
+        the model still doubts, the pair was asked fewer than twice and the
+        re-test budget lasts."""
+        post = self._post
+        if post is None or sum(self._seen_before(p.i, h) for h, p in enumerate(self.prefs)) >= self.max_retests:
+            return None
+        b, f = self.best_index, post.f
+        beat_b = {p.i if p.pi == -1 else p.j for p in self.prefs if p.pi != 0 and b in (p.i, p.j)
+                  and (p.i if p.pi == -1 else p.j) != b}
+        if not beat_b:
+            return None
+        r = min(beat_b, key=lambda k: (f[k], k))
+        if sum({p.i, p.j} == {r, b} for p in self.prefs) >= 2:
+            return None
+        d_mean, d_var = post.difference(self._model_samples()[[r]], self.x[b])
+        doubt = float(ndtr(-d_mean[0] / math.sqrt(max(float(d_var[0]), 1e-12))))  # P(f(r) < f(x*))
+        return r if doubt >= RETEST_DOUBT else None
 
     def acquisition_function(self) -> Acquisition:
-        fit = self._fit()
-        return Acquisition(self._samples(), fit.beta, self.best_index, self.max_evals, self.gamma,
-                           self.hp["rbf"], self.hp["delta"], self.hp["min_distance"])
+        self._start()
+        self._update()
+        return Acquisition(self._model_samples(), self._fit.beta, self.best_index, self.max_evals, self.gamma,
+                           self.hp["rbf"], self.hp["delta"], self.hp["min_distance"], self._post,
+                           self.hp["min_accuracy"])
 
     def _propose(self) -> np.ndarray:
-        if len(self.prefs) in self.hp["recalibrate_at"]:
-            self._recalibrate()
         acq = self.acquisition_function()
         dim = len(self.bounds)
         best = self.x[self.best_index]
         seeds = np.vstack([best + 0.05 * self.rng.standard_normal((4, dim))])
-        u, val = pso_minimize(acq, dim, self.rng, swarm=int(self.hp["pso_swarm"]),
-                              iters=int(self.hp["pso_iters"]), seeds=seeds)
+        u, val = pso_minimize(acq, dim, self.rng, swarm=self.hp["pso_swarm"], iters=self.hp["pso_iters"],
+                              seeds=seeds)
         if not math.isfinite(val):  # everything the swarm saw was excluded
             pool = self.rng.random((4096, dim))
             vals = acq(pool)
+            if not np.isfinite(vals).any():  # then only the distance to the samples counts
+                vals = acq(pool, distinguishable=False)
             u = pool[int(np.argmin(vals))]
         return u
 
-    # ----- for plots ---------------------------------------------------------------
+    # ----- for plots and the operator -------------------------------------------------------
     def surrogate(self, points: np.ndarray) -> np.ndarray:
-        """f_hat at points (original units, one per row)."""
-        acq = self.acquisition_function()
-        return acq.surrogate(self.to_unit(np.atleast_2d(points)))
+        """f_hat at points (original units, one per row), eq. 7 with eq. 9's beta."""
+        return self.acquisition_function().surrogate(self.to_unit(np.atleast_2d(points)))
 
     def acquisition(self, points: np.ndarray) -> np.ndarray:
-        """a_N at points (original units), without the exclusion zones."""
-        acq = self.acquisition_function()
-        return acq(self.to_unit(np.atleast_2d(points)), exclude=False)
+        """The acquisition at points (original units), without the exclusion zones."""
+        return self.acquisition_function()(self.to_unit(np.atleast_2d(points)), exclude=False)
 
-    # ----- state -----------------------------------------------------------------
+    def optimum_probability(self, points: np.ndarray) -> np.ndarray:
+        """For each point (original units), the share of posterior draws of f
+        over these points whose minimum it is. Deterministic (its own random
+        stream per answer count) and leaves the proposal stream untouched."""
+        q = self.to_unit(np.atleast_2d(points))
+        post = self.posterior()
+        if post is None:
+            return np.full(len(q), 1.0 / len(q))
+        mean, cov = post.joint(q)
+        cov = 0.5 * (cov + cov.T)
+        try:
+            root = cholesky(cov + 1e-9 * post.amplitude ** 2 * np.eye(len(q)), lower=True)
+        except np.linalg.LinAlgError:
+            w, v = eigh(cov)
+            root = v * np.sqrt(np.maximum(w, 0.0))
+        rng = np.random.default_rng([self.seed, len(self.prefs), 1])
+        draws = mean[None, :] + rng.standard_normal((REGION_DRAWS, len(q))) @ root.T
+        return np.bincount(np.argmin(draws, axis=1), minlength=len(q)) / REGION_DRAWS
+
+    def optimum_region(self) -> list[tuple[float, float]]:
+        """Per variable, the (low, high) range that likely holds the optimum:
+        the tested sets that together are the best in REGION_LEVEL of the
+        posterior draws, widened by half the distance from the recommendation
+        to its nearest tested neighbour (the resolution the answers have)."""
+        h = len(self.prefs)
+        if self._region is None or self._region[0] != h:
+            x = self._model_samples()
+            if len(x) < 2:
+                lo, hi = np.zeros(len(self.bounds)), np.ones(len(self.bounds))
+            else:
+                p = self.optimum_probability(self.from_unit(x))
+                order = np.argsort(-p, kind="stable")
+                keep = order[: int(np.searchsorted(np.cumsum(p[order]), REGION_LEVEL - 1e-12)) + 1]
+                b = x[self.best_index]
+                others = np.delete(x, self.best_index, axis=0)
+                near = others[np.argmin(np.sum((others - b) ** 2, axis=1))]
+                pad = 0.5 * np.abs(near - b)
+                lo = np.clip(np.minimum(x[keep].min(axis=0), b) - pad, 0.0, 1.0)
+                hi = np.clip(np.maximum(x[keep].max(axis=0), b) + pad, 0.0, 1.0)
+            self._region = (h, [(float(u), float(v)) for u, v in zip(self.from_unit(lo), self.from_unit(hi))])
+        return self._region[1]
+
+    # ----- state -------------------------------------------------------------------------------
     def state_dict(self) -> dict:
         return {
             "version": STATE_VERSION,
@@ -233,6 +450,7 @@ class PreferenceOptimizer:
             "best_index": self.best_index,
             "pending": self.pending,
             "gamma": self.gamma,
+            "calibrated": self.calibrated,
             "rng": self.rng.bit_generator.state,
         }
 
@@ -244,38 +462,54 @@ class PreferenceOptimizer:
             opt = cls(state["bounds"], state["max_evals"], state["seed"], **state["hyperparameters"])
             opt.design = np.array(state["design"], dtype=float)
             opt.x = [np.array(u, dtype=float) for u in state["x"]]
-            opt.prefs = [Preference(int(i), int(j), int(pi)) for i, j, pi in state["prefs"]]
-            opt.best_index = state["best_index"]
-            opt.pending = state["pending"]
-            opt.gamma = float(state["gamma"])
+            opt.prefs = [Preference(*(_answer(v) if k == 2 else _index(v) for k, v in enumerate(p)))
+                         for p in state["prefs"]]
+            opt.best_index = _index(state["best_index"])
+            opt.pending = None if state["pending"] is None else _index(state["pending"])
+            opt.gamma = _positive("gamma", state["gamma"])
+            opt.calibrated = None if state["calibrated"] is None else _index(state["calibrated"])
             opt.rng.bit_generator.state = state["rng"]
-        except OptimizerError:
-            raise
+        except OptimizerError as exc:
+            raise OptimizerError(f"corrupt optimizer state: {exc}") from None
         except (KeyError, TypeError, ValueError) as exc:
             raise OptimizerError(f"corrupt optimizer state: {exc!r}") from None
-        n = len(opt.x)
-        ok = (
-            all(u.shape == (len(opt.bounds),) and np.all((u >= 0) & (u <= 1)) for u in opt.x)
-            and (n == 0 or (opt.best_index is not None and 0 <= opt.best_index < n))
-            and (opt.pending is None or 0 < opt.pending < n)
-            and all(0 <= p.i < n and 0 <= p.j < n and p.pi in (-1, 0, 1) for p in opt.prefs)
-            and n <= opt.max_evals
-        )
-        if not ok:
-            raise OptimizerError("corrupt optimizer state: indices or samples out of range")
+        opt._check()
         return opt
+
+    def _check(self) -> None:
+        n, dim = len(self.x), len(self.bounds)
+        in_box = lambda a: np.all(np.isfinite(a)) and np.all((a >= 0) & (a <= 1))  # noqa: E731
+        checks = [  # in order: each may assume the ones before it
+            (lambda: self.design.ndim == 2 and self.design.shape[1] == dim and 1 <= len(self.design) <= self.max_evals
+             and in_box(self.design), f"the design must be k x {dim} points of the unit box, 1 <= k <= max_evals"),
+            (lambda: all(u.shape == (dim,) and in_box(u) for u in self.x), f"every sample must be {dim} numbers in [0, 1]"),
+            (lambda: n == 0 or np.array_equal(self.x[0], self.design[0]), "the first sample must be the design's first point"),
+            (lambda: n == 0 or 0 <= self.best_index < n, "best_index out of range"),
+            (lambda: self.pending is None or (0 <= self.pending < n and self.pending != self.best_index), "pending out of range"),
+            (lambda: all(0 <= p.i < n and 0 <= p.j < n and p.i != p.j for p in self.prefs), "a preference's indices are out of range"),
+            (lambda: len(self.prefs) <= self.max_evals - 1 and n <= self.max_evals, "more comparisons than the budget"),
+            (lambda: len(self.prefs) + (self.pending is not None) < self.max_evals, "a pending candidate past the budget"),
+        ]
+        for ok, why in checks:
+            if not ok():
+                raise OptimizerError(f"corrupt optimizer state: {why}")
+
+
+def _index(v) -> int:
+    if not (_is_int(v) and v >= 0):
+        raise OptimizerError(f"an index must be an integer >= 0, not {v!r}")
+    return int(v)
 
 
 def minimize_by_preference(
     compare: Callable[[np.ndarray, np.ndarray], int],
     bounds: Sequence[Sequence[float]],
-    max_evals: int = 16,
+    max_evals: int = H_MAX + 1,
     seed: int = 0,
     **hyperparameters,
 ) -> Result:
     """Run a whole optimisation; ``compare(a, b)`` returns pi(a, b)."""
     opt = PreferenceOptimizer(bounds, max_evals=max_evals, seed=seed, **hyperparameters)
-    opt.ask()
     while opt.remaining:
         candidate = opt.ask()
         opt.tell(compare(candidate, opt.best))

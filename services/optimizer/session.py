@@ -50,6 +50,7 @@ class Effective:
     pi: int
     a: list[float]
     b: list[float]
+    retest: bool = False
 
 
 @dataclass
@@ -111,16 +112,18 @@ class TuningSession:
             elif kind == "finish":
                 s.finished = True
         s.seen_ids = seen
-        opt = s.optimizer
-        opt.ask()
         for answer_id, pi in stack:
-            b = opt.ask()
-            a = opt.best
-            opt.tell(pi)
-            s.answers.append(Effective(answer_id, pi, a.tolist(), b.tolist()))
-        if opt.remaining:
-            opt.ask()  # the pending candidate
+            s._tell(answer_id, pi)
+        if s.optimizer.remaining:
+            s.optimizer.ask()  # the pending candidate
         return s
+
+    def _tell(self, answer_id: str, pi: int) -> None:
+        opt = self.optimizer
+        b = opt.ask()
+        a, retest = opt.best, opt.retest
+        opt.tell(pi)
+        self.answers.append(Effective(answer_id, pi, a.tolist(), b.tolist(), retest))
 
     # ----- what the robot gets -----------------------------------------------------------
     @property
@@ -167,10 +170,7 @@ class TuningSession:
         _append(self.path, {"type": "answer", "time": time.time(), "answer_id": answer_id,
                             "iteration": iteration, "pi": pi})
         self.seen_ids.add(answer_id)
-        b = self.optimizer.candidate
-        a = self.optimizer.best
-        self.optimizer.tell(pi)
-        self.answers.append(Effective(answer_id, pi, a.tolist(), b.tolist()))
+        self._tell(answer_id, pi)
         if self.optimizer.remaining:
             self.optimizer.ask()
         return True

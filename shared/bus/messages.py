@@ -255,6 +255,7 @@ class AnsweredComparison(Message):
     pi: int
     a: AdmittanceParams
     b: AdmittanceParams
+    retest: bool = Field(False, description="B was a set already tested: the recommendation against its runner-up")
 
 
 class SessionState(Message):
@@ -268,6 +269,9 @@ class SessionState(Message):
     active_since: float | None = None
     a: AdmittanceParams | None = Field(None, description="the best so far")
     b: AdmittanceParams | None = Field(None, description="the candidate")
+    retest: bool = Field(False, description="the open comparison re-tests B, a set already tested, against A")
+    region: list[tuple[float, float]] | None = Field(
+        None, description="per optimised variable, the (low, high) range that likely holds the optimum (the optimizer's optimum_region)")
     answers: list[AnsweredComparison] = Field(default_factory=list)
     finished: bool = False
 
@@ -282,6 +286,8 @@ class SurrogateGrid(Message):
     f: list[list[float]] = Field(description="f[i][j] at (m[j], d[i])")
     samples: list[list[float]]
     best: list[float]
+    region: list[tuple[float, float]] | None = Field(
+        None, description="(M low, M high) and (D low, D high) that likely hold the optimum (the optimizer's optimum_region)")
 
 
 class RecordStart(Message):

@@ -1,0 +1,183 @@
+"""A preference model that expects wrong answers: a probit likelihood on the
+difference of the eq. 7 surrogate, with the noise level estimated from the
+answers.
+
+The paper fits beta by the QP of eq. 9, whose slacks relax the constraints of
+eq. 8 by a hinge: it carries no noise level, so one wrong answer moves the
+surrogate as far as the evidence allows. Here the same RBF is the covariance
+of a Gaussian prior on f (amplitude a^2), and each answer pi(x_i, x_j) of
+eq. 6 is an observation of the felt difference f(x_i) - f(x_j) + e, with
+e ~ N(0, 1) the person's answer noise (probit), answered -1 below -tau, 0
+within tau and +1 above (tau = 0 when no answer was ever "comparable"):
+
+    P(pi = -1) = Phi(-tau - d),  P(pi = 0) = Phi(tau - d) - Phi(-tau - d),
+    P(pi = +1) = Phi(d - tau),   d = f(x_i) - f(x_j).
+
+The unit of f is the noise, so the amplitude a says how far apart, in noise
+units, the sets are: a small a is a noisy person. a and tau (and gamma, at
+the recalibration points) are chosen by the Laplace approximation of the
+evidence p(answers | a, tau, gamma) over a grid, i.e. the noise level is
+estimated from the answers. The posterior mode f* is found by Newton's method
+on u, f = L u (L L^T = a^2 K); its mean at any x is again eq. 7,
+f_hat(x) = c(x)^T C^{-1} f*, and the Laplace posterior gives each prediction
+a variance. The optimizer uses it for what a noisy answer must not decide
+alone: the recommendation, which candidates a person can tell apart, the
+re-tests and the region of the optimum; the proposals still come from the
+GLISp surrogate (eq. 9) and its acquisition (eq. 11).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from itertools import product
+
+import numpy as np
+from scipy.linalg import cho_solve, cholesky, solve_triangular
+from scipy.special import log_ndtr, ndtr
+
+from wander.optimizer.surrogate import Preference, rbf_matrix
+
+JITTER = 1e-8  # relative to a^2, keeps C positive definite for close samples
+NEWTON_TOL = 1e-9
+NEWTON_ITERS = 60
+_LOG_2PI_HALF = 0.5 * math.log(2.0 * math.pi)
+
+
+def _log_pdf(z):
+    return -0.5 * z * z - _LOG_2PI_HALF
+
+
+def _log_lik(d: np.ndarray, pi: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """log P(pi | d) of each answer and its first and second derivatives in d."""
+    # A strict answer: log Phi(s (d - tau)) with s = +1 for pi = +1, -1 for pi = -1.
+    s = np.where(pi > 0, 1.0, -1.0)
+    z = s * d - tau
+    lz = log_ndtr(z)
+    r = np.exp(_log_pdf(z) - lz)  # phi(z) / Phi(z), stable in the tail
+    ll, g, h = lz, s * r, -r * (z + r)
+    ties = pi == 0
+    if np.any(ties):
+        b, a = tau - d[ties], -tau - d[ties]
+        zt = np.maximum(ndtr(b) - ndtr(a), 1e-300)
+        pb, pa = np.exp(_log_pdf(b)), np.exp(_log_pdf(a))
+        g1 = -(pb - pa) / zt
+        g2 = -(b * pb - a * pa) / zt - g1 * g1
+        ll, g, h = ll.copy(), g.copy(), h.copy()
+        ll[ties], g[ties], h[ties] = np.log(zt), g1, g2
+    return ll, g, h
+
+
+@dataclass
+class Posterior:
+    """The Laplace posterior of f given the answers, for one (gamma, a, tau)."""
+
+    x: np.ndarray  # samples (unit box)
+    gamma: float
+    rbf: str
+    amplitude: float
+    tau: float
+    chol: np.ndarray  # L, L L^T = C = a^2 K + jitter
+    u: np.ndarray  # the mode, f* = L u
+    hess_chol: np.ndarray  # cholesky of I + L^T W L
+    log_evidence: float
+
+    @property
+    def f(self) -> np.ndarray:
+        """The posterior mode at the samples (noise units)."""
+        return self.chol @ self.u
+
+    def _v(self, q: np.ndarray) -> np.ndarray:
+        c = self.amplitude ** 2 * rbf_matrix(self.x, q, self.gamma, self.rbf)
+        return solve_triangular(self.chol, c, lower=True, check_finite=False)
+
+    def _at(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(v, w, mean, var) with v = L^-1 c(X, q), w = R^-1 v, R R^T = I + L^T W L."""
+        v = self._v(q)
+        w = solve_triangular(self.hess_chol, v, lower=True, check_finite=False)
+        var = self.amplitude ** 2 - np.einsum("ij,ij->j", v, v) + np.einsum("ij,ij->j", w, w)
+        return v, w, v.T @ self.u, var
+
+    def difference(self, q: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mean and variance of f(q_k) - f(ref) for each row q_k of q."""
+        key = tuple(ref)
+        if getattr(self, "_ref_key", None) != key:  # the reference is the same for a whole swarm
+            self._ref_key, self._ref = key, self._at(ref[None, :])
+        rv, rw, rmean, rvar = self._ref
+        v, w, mean, var = self._at(q)
+        cov = self.amplitude ** 2 * rbf_matrix(q, ref[None, :], self.gamma, self.rbf)[:, 0] - v.T @ rv[:, 0] + w.T @ rw[:, 0]
+        return mean - rmean[0], np.maximum(var + rvar[0] - 2.0 * cov, 0.0)
+
+    def joint(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Posterior mean and covariance of f at the rows of q, jointly."""
+        v = self._v(q)
+        w = solve_triangular(self.hess_chol, v, lower=True, check_finite=False)
+        cov = self.amplitude ** 2 * rbf_matrix(q, q, self.gamma, self.rbf) - v.T @ v + w.T @ w
+        return v.T @ self.u, cov
+
+    def answer_probability(self, k: Preference) -> float:
+        """The posterior predictive probability of the answer given (for conflicts)."""
+        d_mean, d_var = self.difference(self.x[[k.i]], self.x[k.j])
+        d, sd = float(d_mean[0]), math.sqrt(1.0 + float(d_var[0]))
+        if k.pi == 0:
+            return float(ndtr((self.tau - d) / sd) - ndtr((-self.tau - d) / sd))
+        return float(ndtr((d - self.tau) / sd if k.pi > 0 else (-d - self.tau) / sd))
+
+
+def _difference_matrix(prefs: list[Preference], n: int) -> tuple[np.ndarray, np.ndarray]:
+    dm = np.zeros((len(prefs), n))
+    for h, p in enumerate(prefs):
+        dm[h, p.i] += 1.0
+        dm[h, p.j] -= 1.0
+    return dm, np.array([p.pi for p in prefs], dtype=float)
+
+
+def fit_posterior(x: np.ndarray, prefs: list[Preference], gamma: float, rbf: str, amplitude: float,
+                  tau: float) -> Posterior:
+    """The posterior mode by Newton's method with backtracking on
+    psi(u) = -sum_h log P(pi_h | d_h) + |u|^2 / 2, and its Laplace evidence."""
+    n = len(x)
+    a2 = amplitude ** 2
+    c = a2 * rbf_matrix(x, x, gamma, rbf) + JITTER * a2 * np.eye(n)
+    chol = cholesky(c, lower=True, check_finite=False)
+    dm, pi = _difference_matrix(prefs, n)
+    dl = dm @ chol  # d = dl u
+
+    def psi(u):
+        return -float(np.sum(_log_lik(dl @ u, pi, tau)[0])) + 0.5 * float(u @ u)
+
+    u = np.zeros(n)
+    val = psi(u)
+    for _ in range(NEWTON_ITERS):
+        _, g, h = _log_lik(dl @ u, pi, tau)
+        grad = u - dl.T @ g
+        hess = np.eye(n) + dl.T @ (-h[:, None] * dl)
+        step = cho_solve((cholesky(hess, lower=True, check_finite=False), True), grad, check_finite=False)
+        t = 1.0
+        while True:
+            cand = u - t * step
+            cval = psi(cand)
+            if cval <= val - 1e-4 * t * float(grad @ step) or t < 1e-8:
+                break
+            t *= 0.5
+        if cval > val:  # no descent left at machine precision
+            break
+        done = val - cval < NEWTON_TOL * (1.0 + abs(val))
+        u, val = cand, cval
+        if done:
+            break
+    _, _, h = _log_lik(dl @ u, pi, tau)
+    hess_chol = cholesky(np.eye(n) + dl.T @ (-h[:, None] * dl), lower=True, check_finite=False)
+    log_ev = -val - float(np.sum(np.log(np.diag(hess_chol))))
+    return Posterior(x, gamma, rbf, amplitude, tau, chol, u, hess_chol, log_ev)
+
+
+def best_posterior(x: np.ndarray, prefs: list[Preference], gammas, rbf: str, amplitudes, taus) -> Posterior:
+    """The grid point of highest Laplace evidence (the first on ties: the
+    grids are ordered so that the first is the preferred default)."""
+    best = None
+    for g, a, t in product(gammas, amplitudes, taus):
+        post = fit_posterior(x, prefs, g, rbf, a, t)
+        if best is None or post.log_evidence > best.log_evidence + 1e-12:
+            best = post
+    return best
