@@ -181,7 +181,7 @@ def test_tell_accepts_integers_only(bad):
     {"n_initial": 0}, {"n_initial": 1.5}, {"n_initial": True}, {"n_initial": 17},
     {"pso_swarm": 0}, {"pso_iters": -1}, {"pso_iters": 2.5},
     {"thetas": []}, {"thetas": [1.0, -2.0]}, {"thetas": "abc"}, {"amplitudes": []}, {"taus": [0.0]},
-    {"recalibrate_at": [0]}, {"recalibrate_at": 9}, {"min_accuracy": 0.3}, {"retest_share": 2.0},
+    {"recalibrate_at": [0]}, {"recalibrate_at": 9}, {"min_accuracy": 0.3}, {"retest_share": 2.0}, {"disbelief": 0.7},
     {"rbf": "cubic"}, {"sigma": float("inf")}, {"lam": 0},
 ])
 def test_every_setting_is_validated(setting):
@@ -285,9 +285,9 @@ def test_ties_are_their_own_observation():
     assert tied
     post = best_posterior(x, prefs, (3.0,), "gaussian", (4.0,), HYPERPARAMETERS["taus"][0])
     assert post.tau > 0
-    for p in tied:  # a tie is the likeliest answer on its pair, and pulls the two together
-        d = abs(post.f[p.i] - post.f[p.j])
-        assert post.answer_probability(p) > 0.3 and d < 2 * post.tau
+    believed = post.answer_probabilities(tied)
+    for p, prob in zip(tied, believed):  # a tie is a likely answer on its pair: the two are close
+        assert prob > 0.3 and abs(post.f[p.i] - post.f[p.j]) < 2 * post.tau
     strict = fit_posterior(x, [p for p in prefs if p.pi != 0], 3.0, "gaussian", 4.0, 0.0)
     assert np.mean([abs(post.f[p.i] - post.f[p.j]) for p in tied]) < np.mean(
         [abs(strict.f[p.i] - strict.f[p.j]) for p in tied])
@@ -300,7 +300,7 @@ def _liar(f, lie_from: int):
 
     def compare(opt, c, b):
         h = len(opt.prefs)
-        if state["lied"] is None and h >= lie_from and f(c) > f(b) + 0.05:
+        if state["lied"] is None and h >= lie_from and f(c) > f(b) + 0.02:
             state["lied"] = h
             return -1
         return -1 if f(c) < f(b) else 1
@@ -308,24 +308,27 @@ def _liar(f, lie_from: int):
 
 
 def test_one_wrong_answer_does_not_promote_a_point_the_other_answers_contradict():
-    promoted = lied = 0
-    for seed in range(6):
-        opt = PreferenceOptimizer(BOX, max_evals=16, seed=seed)
-        compare, state = _liar(bowl, lie_from=5)
-        while opt.remaining:
-            c = opt.ask()
-            opt.tell(compare(opt, c, opt.best))
-            if state["lied"] == len(opt.prefs) - 1:
-                lied += 1
-                promoted += bool(np.array_equal(opt.best, c))
-        assert bowl(opt.best) < 0.06, seed
-    assert lied >= 2 and promoted == 0
+    x, prefs = _samples_and_prefs(consistent=True)
+    f = ((x - 0.4) ** 2).sum(axis=1)
+    best, bad = int(np.argmin(f)), int(np.argmax(f))
+    for disbelief, promoted in ((0.5, False), (0.0, True)):  # 0: every answer is believed, as in GLISp
+        opt = PreferenceOptimizer([[0.0, 1.0], [0.0, 1.0]], max_evals=40, seed=0, disbelief=disbelief)
+        opt.design[0] = x[0]
+        opt.x = [u.copy() for u in x]
+        opt.prefs = prefs + [Preference(bad, best, -1)]  # the worst set "preferred" to the best, once
+        assert np.array_equal(opt.best, x[bad]) == promoted
+        assert opt.trusting == promoted
+    opt = PreferenceOptimizer([[0.0, 1.0], [0.0, 1.0]], max_evals=40, seed=0, disbelief=0.5)
+    opt.design[0] = x[0]
+    opt.x, opt.prefs = [u.copy() for u in x], prefs + [Preference(bad, best, -1)]
+    pick = next(k for k in range(len(x)) if np.array_equal(opt.best, x[k]))
+    assert f[pick] <= np.sort(f)[2]  # the model's pick is one of the three best sets
 
 
 def test_a_conflict_is_re_tested_and_shown_as_a_re_test():
     seen = 0
     for seed in range(6):
-        opt = PreferenceOptimizer(BOX, max_evals=16, seed=seed)
+        opt = PreferenceOptimizer(BOX, max_evals=16, seed=seed, retest_share=0.15, min_accuracy=0.6, disbelief=0.5)
         compare, _ = _liar(bowl, lie_from=5)
         while opt.remaining:
             n = len(opt.x)
@@ -346,7 +349,8 @@ def test_schedules_scale_with_the_budget():
     small, large = PreferenceOptimizer(BOX, max_evals=16), PreferenceOptimizer(BOX, max_evals=31)
     assert small.n_initial == 6 and small.recalibrate_at == (9, 12)  # the paper's h = 9, and h = 12
     assert large.n_initial > small.n_initial and large.recalibrate_at == (18, 24)
-    assert large.max_retests > small.max_retests
+    assert PreferenceOptimizer(BOX, max_evals=31, retest_share=0.15).max_retests > PreferenceOptimizer(
+        BOX, max_evals=16, retest_share=0.15).max_retests
     assert PreferenceOptimizer(BOX, max_evals=3).n_initial == 3
 
 

@@ -100,3 +100,26 @@ def test_profiles_and_population_prior(tmp_path):
     assert store.prior_point(500, BOX)[0] == 100.0  # clipped to the bounds
     s = TuningSession.create(tmp_path, "new", 80, 1.8, BOX, 6, 0, {}, first_point=[m, d])
     assert np.allclose(s.point("A"), [m, d])
+
+
+def test_re_tests_are_recorded_and_replayed(tmp_path):
+    rng = np.random.default_rng(2)
+    found = False
+    for seed in range(8):
+        s = new(tmp_path / str(seed), max_evals=16, seed=seed, retest_share=0.15, disbelief=0.5)
+        for k in range(15):
+            pi = answer_for(s)
+            if rng.random() < 0.3:  # a person who often answers wrong
+                pi = -pi
+            s.answer(f"id{k}", k + 1, pi)
+        flags = [a.retest for a in s.answers]
+        if any(flags):
+            found = True
+            r = TuningSession.replay(s.path)
+            assert [a.retest for a in r.answers] == flags
+            assert [(a.a, a.b) for a in r.answers] == [(a.a, a.b) for a in s.answers]
+            k = flags.index(True)  # a re-test's B is a set tried before
+            tried = {tuple(p) for a in s.answers[:k] for p in (a.a, a.b)}
+            assert tuple(s.answers[k].b) in tried
+            break
+    assert found

@@ -115,13 +115,19 @@ class Posterior:
         cov = self.amplitude ** 2 * rbf_matrix(q, q, self.gamma, self.rbf) - v.T @ v + w.T @ w
         return v.T @ self.u, cov
 
-    def answer_probability(self, k: Preference) -> float:
-        """The posterior predictive probability of the answer given (for conflicts)."""
-        d_mean, d_var = self.difference(self.x[[k.i]], self.x[k.j])
-        d, sd = float(d_mean[0]), math.sqrt(1.0 + float(d_var[0]))
-        if k.pi == 0:
-            return float(ndtr((self.tau - d) / sd) - ndtr((-self.tau - d) / sd))
-        return float(ndtr((d - self.tau) / sd if k.pi > 0 else (-d - self.tau) / sd))
+    def answer_probabilities(self, prefs: list[Preference]) -> np.ndarray:
+        """The posterior predictive probability of each answer given: below
+        0.5, the model disbelieves it."""
+        if not prefs:
+            return np.ones(0)
+        mean, cov = self.joint(self.x)
+        i, j = np.array([p.i for p in prefs]), np.array([p.j for p in prefs])
+        pi = np.array([p.pi for p in prefs])
+        d = mean[i] - mean[j]
+        sd = np.sqrt(1.0 + np.maximum(cov[i, i] + cov[j, j] - 2.0 * cov[i, j], 0.0))
+        strict = ndtr(np.where(pi > 0, d - self.tau, -d - self.tau) / sd)
+        tie = ndtr((self.tau - d) / sd) - ndtr((-self.tau - d) / sd)
+        return np.where(pi == 0, tie, strict)
 
 
 def _difference_matrix(prefs: list[Preference], n: int) -> tuple[np.ndarray, np.ndarray]:

@@ -49,8 +49,9 @@ HYPERPARAMETERS: dict[str, tuple[object, str, str]] = {
     "thetas": (tuple(np.round(np.logspace(-1, 1, 11), 6)), "library grid", "gamma multipliers tried by the CV"),
     "amplitudes": ((0.5, 1.0, 2.0, 4.0, 8.0, 16.0), "- (eq. 9 has none)", "prior amplitudes of f in units of the answer noise; the evidence picks one at every answer"),
     "taus": ((0.25, 0.5, 1.0), "- (eq. 8: sigma)", "tie widths tried once an answer was 0 (comparable), in noise units"),
-    "min_accuracy": (0.6, "-", "no candidate whose answer the model predicts right with less than this probability"),
-    "retest_share": (0.15, "-", "at most this share of the comparisons re-test the recommendation against its runner-up"),
+    "disbelief": (0.35, "-", "an answer the model predicts with less than this probability is disbelieved: then the model, not the last answer, picks x* (0.5 trusts less; 0.35 matched main on wrong20 of wander bench pbo and beat 0.5 on exact answers)"),
+    "min_accuracy": (0.5, "-", "no candidate whose answer the model predicts right with less than this probability, once an answer is disbelieved (0.5: off; 0.6 raised the median gap of wander bench pbo)"),
+    "retest_share": (0.0, "-", "at most this share of the comparisons re-test x* against a set that beat it, when that answer is disbelieved (0: off; 0.15 raised the p90 of wander bench pbo)"),
     "min_distance": (0.01, "-", "no proposal closer than this to a sample (unit box)"),
     "pso_swarm": (40, "PSO (Kennedy & Eberhart)", "particles in the swarm of eq. 12"),
     "pso_iters": (100, "-", "PSO iterations"),
@@ -154,6 +155,7 @@ def _validate(hp: dict, max_evals: int, dim: int) -> dict:
     out["amplitudes"] = _positives("amplitudes", hp["amplitudes"])
     out["taus"] = _positives("taus", hp["taus"])
     out["min_accuracy"] = _fraction("min_accuracy", hp["min_accuracy"], 0.5, 0.99)
+    out["disbelief"] = _fraction("disbelief", hp["disbelief"], 0.0, 0.5)
     out["retest_share"] = _fraction("retest_share", hp["retest_share"], 0.0, 1.0)
     out["pso_swarm"] = _count("pso_swarm", hp["pso_swarm"])
     out["pso_iters"] = _count("pso_iters", hp["pso_iters"])
@@ -196,6 +198,7 @@ class PreferenceOptimizer:
         self._fit: Fit | None = None
         self._post: Posterior | None = None
         self._fitted_at: int | None = None  # the comparison count they were fitted at
+        self._trust = True
         self._region: tuple[int, list] | None = None
 
     # ----- schedules that scale with the budget -----------------------------------------------
@@ -313,7 +316,7 @@ class PreferenceOptimizer:
         self._fitted_at = h
         hp, x = self.hp, self._model_samples()
         if not self.prefs:
-            self._fit, self._post = fit_surrogate(np.zeros((1, 1)), [], hp["sigma"], hp["lam"]), None
+            self._fit, self._post, self._trust = fit_surrogate(np.zeros((1, 1)), [], hp["sigma"], hp["lam"]), None, True
             return
         if h in self.recalibrate_at and self.calibrated != h:
             self._recalibrate()
@@ -321,9 +324,21 @@ class PreferenceOptimizer:
         self._fit = fit_surrogate(rbf_matrix(x, x, self.gamma, hp["rbf"]), self.prefs, hp["sigma"], hp["lam"])
         taus = hp["taus"] if any(p.pi == 0 for p in self.prefs) else (0.0,)
         self._post = best_posterior(x, self.prefs, (self.gamma,), hp["rbf"], hp["amplitudes"], taus)
-        f = self._post.f
-        tested = sorted({0} | {k for p in self.prefs for k in (p.i, p.j)})
-        self.best_index = min(tested, key=lambda k: (f[k], k))
+        self._trust = bool(np.all(self._post.answer_probabilities(self.prefs) >= hp["disbelief"]))
+        if self._trust:  # GLISp's x*: the last set preferred
+            self.best_index = next((p.i for p in reversed(self.prefs) if p.pi == -1), 0)
+        else:
+            f = self._post.f
+            tested = sorted({0} | {k for p in self.prefs for k in (p.i, p.j)})
+            self.best_index = min(tested, key=lambda k: (f[k], k))
+
+    @property
+    def trusting(self) -> bool:
+        """Whether the model, which expects wrong answers, still believes
+        every answer (predicts each with probability >= ``disbelief``). Then the answers
+        are taken as exact, as in GLISp: x* is the last set preferred, no
+        candidate is refused as indistinguishable and nothing is re-tested."""
+        return self._trust
 
     def _recalibrate(self) -> None:
         """gamma = gamma_0 theta with theta maximising leave-one-out successes;
@@ -349,7 +364,7 @@ class PreferenceOptimizer:
         the model still doubts, the pair was asked fewer than twice and the
         re-test budget lasts."""
         post = self._post
-        if post is None or sum(self._seen_before(p.i, h) for h, p in enumerate(self.prefs)) >= self.max_retests:
+        if self.trusting or sum(self._seen_before(p.i, h) for h, p in enumerate(self.prefs)) >= self.max_retests:
             return None
         b, f = self.best_index, post.f
         beat_b = {p.i if p.pi == -1 else p.j for p in self.prefs if p.pi != 0 and b in (p.i, p.j)
@@ -367,7 +382,8 @@ class PreferenceOptimizer:
         self._start()
         self._update()
         return Acquisition(self._model_samples(), self._fit.beta, self.best_index, self.max_evals, self.gamma,
-                           self.hp["rbf"], self.hp["delta"], self.hp["min_distance"], self._post,
+                           self.hp["rbf"], self.hp["delta"], self.hp["min_distance"],
+                           None if self.trusting else self._post,
                            self.hp["min_accuracy"])
 
     def _propose(self) -> np.ndarray:
