@@ -14,16 +14,17 @@ within tau and +1 above (tau = 0 when no answer was ever "comparable"):
     P(pi = +1) = Phi(d - tau),   d = f(x_i) - f(x_j).
 
 The unit of f is the noise, so the amplitude a says how far apart, in noise
-units, the sets are: a small a is a noisy person. a and tau (and gamma, at
-the recalibration points) are chosen by the Laplace approximation of the
-evidence p(answers | a, tau, gamma) over a grid, i.e. the noise level is
-estimated from the answers. The posterior mode f* is found by Newton's method
+units, the sets are: a small a is a noisy person. a and tau are chosen by
+the Laplace approximation of the evidence p(answers | a, tau, gamma) over a
+grid at every answer, i.e. the noise level is estimated from the answers
+(gamma is the one eq. 9's cross-validation recalibrates). The posterior mode f* is found by Newton's method
 on u, f = L u (L L^T = a^2 K); its mean at any x is again eq. 7,
 f_hat(x) = c(x)^T C^{-1} f*, and the Laplace posterior gives each prediction
 a variance. The optimizer uses it for what a noisy answer must not decide
-alone: the recommendation, which candidates a person can tell apart, the
-re-tests and the region of the optimum; the proposals still come from the
-GLISp surrogate (eq. 9) and its acquisition (eq. 11).
+alone: whether an answer is believed, the recommendation once one is not,
+which candidates a person can tell apart, the re-tests and the region of
+the optimum; the proposals still come from the GLISp surrogate (eq. 9) and
+its acquisition (eq. 11).
 """
 
 from __future__ import annotations

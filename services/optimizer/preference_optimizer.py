@@ -8,12 +8,12 @@ wrong answers, behind an ask/tell API.
         opt.tell(pi)              # pi = pi(candidate, best), eq. 6
 
 ``max_evals`` counts evaluations, so 16 are 15 comparisons (the paper's
-H_max = 15). ``best`` is the model's recommendation, the sample of lowest
-posterior mean (see surrogate.py), not the winner of the last comparison, so a
-single wrong answer cannot promote a point the other answers contradict. When
-the answers about the recommendation or its runner-up conflict, a comparison
-may re-test the two (``retest`` is then true and the candidate is a set
-already tested). Everything is deterministic for a seed, and ``state_dict()``
+H_max = 15). ``best`` is GLISp's x* (the last set preferred) while the
+noisy-answer model (preference_model.py) believes every answer; once it
+disbelieves one, ``best`` is the tested set of lowest posterior mean, so a
+wrong answer that the other answers contradict cannot promote a set. Opt-in
+(``retest_share``), a comparison may then re-test x* against the set that beat
+it (``retest`` is true and the candidate is a set already tested). Everything is deterministic for a seed, and ``state_dict()``
 / ``from_state()`` round-trip exactly (the random generator's state included),
 so a session rebuilt from its log proposes the same points.
 """
