@@ -178,7 +178,7 @@ def test_tell_accepts_integers_only(bad):
 
 @pytest.mark.parametrize("setting", [
     {"gamma": float("inf")}, {"gamma": float("nan")}, {"gamma": -1.0}, {"delta": float("inf")},
-    {"n_initial": 0}, {"n_initial": 1.5}, {"n_initial": True}, {"n_initial": 17},
+    {"n_initial": 0}, {"n_initial": 1.5}, {"n_initial": True},
     {"pso_swarm": 0}, {"pso_iters": -1}, {"pso_iters": 2.5},
     {"thetas": []}, {"thetas": [1.0, -2.0]}, {"thetas": "abc"}, {"amplitudes": []}, {"taus": [0.0]},
     {"recalibrate_at": [0]}, {"recalibrate_at": 9}, {"min_accuracy": 0.3}, {"retest_share": 2.0}, {"disbelief": 0.7},
@@ -345,10 +345,13 @@ def test_a_conflict_is_re_tested_and_shown_as_a_re_test():
     assert seen > 0
 
 
-def test_schedules_scale_with_the_budget():
-    small, large = PreferenceOptimizer(BOX, max_evals=16), PreferenceOptimizer(BOX, max_evals=31)
-    assert small.n_initial == 6 and small.recalibrate_at == (9, 12)  # the paper's h = 9, and h = 12
-    assert large.n_initial > small.n_initial and large.recalibrate_at == (18, 24)
+def test_schedules_scale_with_the_budget_when_asked():
+    auto = {"n_initial": None, "recalibrate_at": None}
+    small, large = PreferenceOptimizer(BOX, max_evals=16, **auto), PreferenceOptimizer(BOX, max_evals=31, **auto)
+    assert small.n_initial == 6 and small.recalibrate_at == (9, 12)  # the defaults' values at 16
+    assert large.n_initial == 12 and large.recalibrate_at == (18, 24)
+    fixed = PreferenceOptimizer(BOX, max_evals=31)
+    assert fixed.n_initial == 6 and fixed.recalibrate_at == (9, 12)  # the defaults (measured better at 31)
     assert PreferenceOptimizer(BOX, max_evals=31, retest_share=0.15).max_retests > PreferenceOptimizer(
         BOX, max_evals=16, retest_share=0.15).max_retests
     assert PreferenceOptimizer(BOX, max_evals=3).n_initial == 3
