@@ -135,13 +135,13 @@ def test_bad_old_or_out_of_order_commands_are_refused_and_change_nothing():
 
 def test_a_second_stream_stamped_ahead_cannot_make_the_real_one_stale():
     wd = BaseWatchdog(CFG)
-    real = VelocityCommand(stamp=WALL0 + 0.965, seq=1, vx=0.3, vy=0.0, wz=0.0)  # 35 ms old: accepted
+    real = VelocityCommand(stamp=WALL0 + 0.922, seq=1, vx=0.3, vy=0.0, wz=0.0)  # 78 ms old: accepted
     wd.accept(real, now=1.0, wall=WALL0 + 1.0)
-    ahead = VelocityCommand(stamp=WALL0 + 1.041, seq=2, vx=0.9, vy=0.0, wz=0.0)  # 40 ms ahead: within the skew
+    ahead = VelocityCommand(stamp=WALL0 + 1.049, seq=2, vx=0.9, vy=0.0, wz=0.0)  # 48 ms ahead: within the skew
     with pytest.raises(InputRejected) as exc:
-        wd.accept(ahead, now=1.001, wall=WALL0 + 1.001)  # but 76 ms ahead of a stream whose clock moved 1 ms
+        wd.accept(ahead, now=1.001, wall=WALL0 + 1.001)  # but 126 ms ahead of a stream whose clock moved 1 ms
     assert exc.value.kind is RejectKind.INVALID and "jumps" in exc.value.reason
-    wd.accept(VelocityCommand(stamp=WALL0 + 0.967, seq=3, vx=0.31, vy=0.0, wz=0.0), now=1.002, wall=WALL0 + 1.002)
+    wd.accept(VelocityCommand(stamp=WALL0 + 0.924, seq=3, vx=0.31, vy=0.0, wz=0.0), now=1.002, wall=WALL0 + 1.002)
     assert wd.commanded == (0.31, 0.0, 0.0)  # the real stream goes on
 
 

@@ -14,6 +14,7 @@ import pytest
 
 from wander.bus.messages import Odometry, SafetyState, VelocityCommand
 from wander.bus.session import request
+from wander.processes import wait_for_port
 
 pytestmark = pytest.mark.integration
 
@@ -34,7 +35,7 @@ def netft_device(tmp_path):
         p = subprocess.Popen([sys.executable, "-m", "wander.consoles.cli", "netft-sim", "--port", str(udp), "--http-port",
                               str(http), *args], stdout=log, stderr=subprocess.STDOUT)
         procs.append((p, log))
-        time.sleep(1.0)
+        wait_for_port(http, timeout_s=20.0)  # it serves HTTP once its UDP socket is bound
         return udp, http
 
     yield start

@@ -93,10 +93,12 @@ class AdmittanceConfig(Section):
                     "rest (0: every timeout does)")
     dt_max_s: float = Field(0.02, gt=0.0, le=0.2, description="bound on a step's dt from stamps")
     max_clock_skew_s: float = Field(0.05, gt=0.0, le=60.0, description="stamps further ahead are invalid")
-    max_input_age_ms: float = Field(40.0, ge=1.0, le=1000.0,
-                                    description="older wrenches are dropped (stale): below the 50 ms timeout")
+    # 80 ms: no input older than 100 ms is acted on (the stated bound), with a
+    # margin; a busy computer's loop latency stays below it.
+    max_input_age_ms: float = Field(80.0, ge=1.0, le=1000.0, description="older wrenches are dropped (stale)")
+    # Above the age bound: one stream on one clock never jumps more than its ages differ.
     max_stamp_jump_ms: float = Field(
-        50.0, ge=1.0, le=10_000.0,
+        120.0, ge=1.0, le=10_000.0,
         description="a stamp may run ahead of the last one by the receiver's elapsed time plus this; more is a "
                     "second stream (invalid)")
     watchdog_hz: float = Field(500.0, ge=50.0, le=5000.0)

@@ -42,10 +42,11 @@ class BaseBridgeConfig(Section):
     # the controller sends (a backlog, a burst, a frozen controller resuming).
     accel_xy_max: float = Field(1.0, gt=0.0, le=10.0, description="m/s^2; no higher than admittance.limits.a_xy_max")
     accel_w_max: float = Field(2.0, gt=0.0, le=20.0, description="rad/s^2; no higher than admittance.limits.alpha_max")
-    max_cmd_age_ms: float = Field(40.0, ge=1.0, le=1000.0, description="older commands are dropped (stale)")
+    max_cmd_age_ms: float = Field(80.0, ge=1.0, le=1000.0, description="older commands are dropped (stale)")
     max_clock_skew_s: float = Field(0.05, gt=0.0, le=60.0, description="commands stamped further ahead are invalid")
     max_stamp_jump_ms: float = Field(
-        50.0, ge=1.0, le=10_000.0,
-        description="a stamp may run ahead of the last one by the receiver's elapsed time plus this")
+        120.0, ge=1.0, le=10_000.0,
+        description="a stamp may run ahead of the last one by the receiver's elapsed time plus this (above the "
+                    "age bound)")
     model: BaseModelConfig = Field(default_factory=BaseModelConfig)
     latency_log: str | None = Field(None, description="write command latencies here at exit (benchmarks)")
