@@ -42,7 +42,9 @@ class SimulatedNetFT:
         self.sent = 0
         self.requests: list[tuple[int, int]] = []
         self._stop = threading.Event()
-        self._started = time.monotonic()
+        # The scenario's clock (push, fault, unplug) starts with the first start
+        # request: a test's timeline is the stream's, however long its stack took to come up.
+        self.streaming_since: float | None = None
         doc = netft.config_xml(self.cal).encode()
 
         class Handler(BaseHTTPRequestHandler):
@@ -66,6 +68,10 @@ class SimulatedNetFT:
         for t in self._threads:
             t.start()
 
+    def elapsed(self) -> float:
+        """Seconds since the first start request (0 before it)."""
+        return 0.0 if self.streaming_since is None else time.monotonic() - self.streaming_since
+
     def wrench(self, t: float) -> np.ndarray:
         """The true wrench at time t: sensor frame, N and N m."""
         w = np.array([0.0, 0.0, -137.0, 0.0, 0.0, 0.0])  # a person's partial weight on z
@@ -83,10 +89,12 @@ class SimulatedNetFT:
                 self.requests.append((cmd, count))
                 if cmd == netft.CMD_START:
                     self.client, self.remaining = addr, count or -1
+                    if self.streaming_since is None:
+                        self.streaming_since = time.monotonic()
                 elif cmd == netft.CMD_STOP:
                     self.client = None
                 elif cmd == netft.CMD_BIAS:
-                    self.bias = self.wrench(time.monotonic() - self._started)
+                    self.bias = self.wrench(self.elapsed())
             except (socket.timeout, ValueError):
                 pass
             now = time.monotonic()
@@ -96,7 +104,7 @@ class SimulatedNetFT:
                 self.ft_seq = (self.ft_seq + 1) % (1 << 32)
                 if self.unplugged or self.rng.random() < self.loss:
                     continue
-                counts = self.cal.to_counts(self.wrench(now - self._started) - self.bias)
+                counts = self.cal.to_counts(self.wrench(self.elapsed()) - self.bias)
                 status = FAULT_STATUS if self.fault else 0
                 self.sock.sendto(netft.encode_record(netft.Record(self.rdt_seq, self.ft_seq, status, counts)),
                                  self.client)
@@ -125,6 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--http-port", type=int, default=8080)
     p.add_argument("--rate", type=float, default=1000.0)
     p.add_argument("--loss", type=float, default=0.0, help="probability a record is not sent")
+    # every time below counts from the first start request (when streaming begins)
     p.add_argument("--push", type=float, default=0.0, help="a forward push [N] after --push-after seconds")
     p.add_argument("--push-after", type=float, default=2.0)
     p.add_argument("--fault-after", type=float, help="set the status error bit after this many seconds")
@@ -136,9 +145,8 @@ def main(argv: list[str] | None = None) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    t0 = time.monotonic()
     while not stop.wait(0.05):
-        t = time.monotonic() - t0
+        t = dev.elapsed()
         if args.fault_after is not None and t >= args.fault_after:
             dev.fault = True
         if args.unplug_after is not None and t >= args.unplug_after:
