@@ -109,8 +109,9 @@ class BaseBridgeNode(Service):
             self.log.info("command stream back")
 
     def values(self) -> BaseBridgeValues:
-        p = self.driver.pose() or Odometry(stamp=time.time(), seq=0, x=0.0, y=0.0, yaw=0.0, vx=0.0, vy=0.0, wz=0.0)
-        return BaseBridgeValues(x=p.x, y=p.y, yaw=p.yaw, speed=math.hypot(p.vx, p.vy),
+        p = self.driver.pose()  # None before the base's first odometry: it stands at its origin
+        x, y, yaw, speed = (0.0, 0.0, 0.0, 0.0) if p is None else (p.x, p.y, p.yaw, math.hypot(p.vx, p.vy))
+        return BaseBridgeValues(x=x, y=y, yaw=yaw, speed=speed,
                                 estop=self.watchdog.estop, cmd_timeout=self.watchdog.timed_out)
 
     def teardown(self) -> None:
