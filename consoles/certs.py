@@ -25,7 +25,13 @@ def make_certs(out: Path, robot_hosts: list[str], workstations: list[str], robot
         raise RuntimeError("openssl is not installed (apt-get install openssl)")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    ca_key, ca = out / "ca.key", out / "ca.pem"
+    # The CA's key signs new identities: it lives apart from everything that
+    # is copied to the robot and the workstations (ca.pem and each host's pair).
+    private = ca_private_dir(out)
+    private.mkdir(mode=0o700, exist_ok=True)
+    ca_key, ca = private / "ca.key", out / "ca.pem"
+    if (out / "ca.key").exists() and not ca_key.exists():  # made by an older wander certs
+        (out / "ca.key").rename(ca_key)
     if not ca.exists():
         _run("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", str(ca_key), "-out", str(ca),
              "-days", str(DAYS), "-subj", "/CN=wander-lab-ca")
@@ -36,10 +42,18 @@ def make_certs(out: Path, robot_hosts: list[str], workstations: list[str], robot
         sans = ["DNS:localhost", "IP:127.0.0.1"] + [f"IP:{h}" if h.replace(".", "").isdigit() else f"DNS:{h}"
                                                     for h in hosts]
         ext.write_text(f"subjectAltName={','.join(dict.fromkeys(sans))}\nextendedKeyUsage=serverAuth,clientAuth\n")
-        _run("x509", "-req", "-in", str(csr), "-CA", str(ca), "-CAkey", str(ca_key), "-CAcreateserial",
+        _run("x509", "-req", "-in", str(csr), "-CA", str(ca), "-CAkey", str(ca_key),
+             "-CAserial", str(private / "ca.srl"), "-CAcreateserial",
              "-out", str(pem), "-days", str(DAYS), "-extfile", str(ext))
         csr.unlink()
         ext.unlink()
         key.chmod(0o600)
         made += [pem, key]
+    ca_key.chmod(0o600)
     return made
+
+
+def ca_private_dir(out: Path) -> Path:
+    """Where the CA's key is kept: beside the handed-out folder, not in it."""
+    out = Path(out).resolve()
+    return out.parent / f"{out.name}-ca-private"

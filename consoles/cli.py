@@ -10,11 +10,9 @@ import sys
 import time
 from pathlib import Path
 
+from wander.config import DEFAULT_ROUTER_PORT as DEFAULT_PORT
 from wander.config import ConfigError, WanderConfig, load_config, without_unknown_env
 from wander.consoles.services import SERVICES
-
-DEFAULT_PORT = 7447
-
 
 def _set_path(data: dict, dotted: str, raw: str) -> None:
     node = data
@@ -96,6 +94,10 @@ def console_config(args) -> WanderConfig:
     cfg = config_from_args(args, default_connect=True, env=env)
     if "mode" not in cfg.zenoh.model_fields_set:
         cfg.zenoh.mode = "client"
+    if cfg.zenoh.mode == "client":
+        # A robot's configuration names its router's listeners; a console
+        # started with it (on the robot) connects, it does not listen.
+        cfg.zenoh.listen = []
     return cfg
 
 
@@ -423,10 +425,14 @@ def cmd_report(args) -> int:
 
 
 def cmd_certs(args) -> int:
-    from wander.consoles.certs import make_certs
+    from wander.consoles.certs import ca_private_dir, make_certs
 
-    for path in make_certs(Path(args.out), args.robot_host, args.workstation):
-        print(path)
+    made = make_certs(Path(args.out), args.robot_host, args.workstation)
+    print(f"made in {args.out}/ (hand out ca.pem to every host, and each host its own .pem and .key):")
+    for path in made:
+        print(f"  {path}")
+    print(f"the CA's key is in {ca_private_dir(Path(args.out))}/ca.key: it signs new identities. Keep it on this "
+          "computer only (or offline); never copy it to the robot or a workstation.")
     return 0
 
 
@@ -443,9 +449,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("up", help="start the whole local stack (mock drivers), each service its own process")
     p.add_argument("--profile", choices=["sim", "robot", "lab"], default="sim",
-                   help="sim: everything with mock drivers; robot: router, bridges, controller (router open to the "
-                        "network); lab: optimizer and recorder against the robot's router (--connect)")
-    p.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"router port (default {DEFAULT_PORT})")
+                   help="sim: everything with mock drivers; robot: the secured router, bridges, controller "
+                        "(needs --config with TLS, users and access control, or --insecure); lab: optimizer and "
+                        "recorder against the robot's router (--connect)")
+    p.add_argument("--port", type=int, default=None,
+                   help=f"router port on loopback (default {DEFAULT_PORT}); a secured robot profile takes its "
+                        "ports from zenoh.listen")
+    p.add_argument("--insecure", action="store_true",
+                   help="robot profile without TLS or access control, its router on loopback only (a bench "
+                        "with no network)")
     p.add_argument("--path", help="the simulated person's path (built-in name or JSON file)")
     p.add_argument("--duration", type=float, help="stop after this many seconds (default: until Ctrl-C)")
     p.add_argument("--quiet", action="store_true", help="no live status line")

@@ -15,7 +15,7 @@ from pydantic import ValidationError
 from wander.bus.keys import Keys
 from wander.bus.messages import AdmittanceValues, BaseBridgeValues, Diagnostics
 from wander.bus.session import open_session, wait_alive
-from wander.config import WanderConfig
+from wander.config import DEFAULT_ROUTER_PORT, WanderConfig
 from wander.processes import PROFILES, LocalStack, PortTaken, robot_tuned
 
 # Services that ``wander up`` restarts after a crash: they are off the control
@@ -45,34 +45,46 @@ def up(cfg: WanderConfig, args) -> int:
     if args.path:
         cfg.sensor_bridge.person.path = args.path
     router_listen = None
+    port = args.port or DEFAULT_ROUTER_PORT
     if args.profile == "robot":
-        router_listen = f"tcp/0.0.0.0:{args.port}"
+        secured = _robot_router(cfg, args)
+        if secured is None:
+            return 2
+        router_listen, port = secured
         cfg = robot_tuned(cfg)
     # Outside the lab profile, --connect names routers ours connects to (on the robot, the ROS side's).
     router_connect = [] if remote else list(cfg.zenoh.connect)
-    stack = LocalStack(cfg, args.port, services, router_listen=router_listen, remote=remote,
+    stack = LocalStack(cfg, port, services, router_listen=router_listen, remote=remote,
                        router_connect=router_connect)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     try:
         stack.start()
-    except PortTaken:
-        print(f"wander up: something already listens on port {args.port}. If it is the ROS side's router "
-              f"(zenoh-bridge-ros2dds and rmw_zenohd listen on 7447 by default), run ours beside it and connect "
-              f"the two: wander up --profile {args.profile} --port {args.port + 1} --connect tcp/127.0.0.1:{args.port} "
-              f"(README, \"Running on the real robot\"); otherwise stop it or choose another --port.", file=sys.stderr)
+    except PortTaken as exc:
+        stack.stop()
+        print(f"wander up: port {exc.port} is taken, by {exc.holder or 'a process this user cannot see'}; "
+              "nothing was started. If it is the ROS side's router (zenoh-bridge-ros2dds and rmw_zenohd listen on "
+              "7447 by default), run ours beside it on other ports and connect the two (README, \"Wiring beside "
+              "the ROS side's router\"); otherwise stop it or choose other ports.", file=sys.stderr)
         return 1
     except TimeoutError as exc:
-        print(f"wander up: the router did not start: {exc} (is port {args.port} taken? use --port)", file=sys.stderr)
+        print(f"wander up: the router did not start: {exc}", file=sys.stderr)
         stack.stop()
         return 1
-    where = f"Zenoh router at {stack.router_listen or stack.endpoint}" if remote is None else f"robot router {remote}"
+    listens = ", ".join(stack.router_listen or [stack.endpoint])
+    where = f"Zenoh router at {listens}" if remote is None else f"robot router {remote}"
     print(f"\nWANDER {args.profile} profile for robot {cfg.robot_id!r}, {where}:")
     for name, p in stack.procs.items():
-        role = "router, listen " + (stack.router_listen or stack.endpoint) if name == "router" else "peer -> " + stack.endpoint
+        role = "router, listen " + listens if name == "router" else "peer -> " + stack.endpoint
         print(f"  {name:<17} pid {p.pid:<8} {role}")
-    print("Consoles on this machine reach it with no flags (wander status, wander estop); Ctrl-C stops everything.\n")
+    if stack.router_listen and args.config:
+        print(f"Consoles on this machine: wander status --config {args.config} --connect {stack.endpoint}; "
+              "Ctrl-C stops everything.\n")
+    elif port == DEFAULT_ROUTER_PORT or remote:
+        print("Consoles on this machine reach it with no flags (wander status, wander estop); Ctrl-C stops everything.\n")
+    else:
+        print(f"Consoles on this machine: wander status --connect {stack.endpoint}; Ctrl-C stops everything.\n")
     monitor = None if (args.quiet or args.tune or args.profile == "lab") else _Monitor(stack)
     tuning = _start_tuning(stack, args, stop) if args.tune else None
     started = time.monotonic()
@@ -107,6 +119,33 @@ def up(cfg: WanderConfig, args) -> int:
         print(f"\nstopped all services in {time.monotonic() - t0:.2f} s")
     failed = bool(reported) or (tuning is not None and getattr(tuning, "failed", False))
     return 1 if failed else 0
+
+
+def _robot_router(cfg: WanderConfig, args) -> tuple[list[str] | None, int] | None:
+    """The robot's router: secured as the configuration says, or (with
+    --insecure) open on loopback only. None, said why, when it may not start."""
+    from wander.bus.security import loopback_endpoint, robot_router_problems
+    from wander.processes import endpoint_port
+
+    if args.insecure:
+        port = args.port or DEFAULT_ROUTER_PORT
+        print(f"wander up: --insecure: the router has no TLS, credentials or access control and listens on "
+              f"tcp/127.0.0.1:{port} only; nothing off this computer can reach it.", file=sys.stderr)
+        return None, port
+    problems = robot_router_problems(cfg.zenoh)
+    if problems:
+        print("wander up --profile robot: refusing to open the robot to the network without its protections. "
+              "Missing:\n" + "\n".join(f"  - {p}" for p in problems)
+              + "\nSee README, \"Security on the robot-lab link\" (wander certs, the users file, robot.toml), then "
+                "wander up --profile robot --config robot.toml. On a bench with no network: --insecure.",
+              file=sys.stderr)
+        return None
+    if args.port is not None:
+        print("wander up --profile robot: a secured router listens where zenoh.listen says; set the ports there, "
+              "not with --port", file=sys.stderr)
+        return None
+    inner = loopback_endpoint(cfg.zenoh.listen)
+    return list(cfg.zenoh.listen), endpoint_port(inner)
 
 
 def _start_tuning(stack: LocalStack, args, stop: threading.Event) -> threading.Thread:

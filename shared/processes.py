@@ -47,6 +47,58 @@ def wait_for_port(port: int, timeout_s: float = 10.0, host: str = "127.0.0.1") -
 class PortTaken(Exception):
     """Something (another Zenoh router, often) already listens on the stack's router port."""
 
+    def __init__(self, port: int, holder: str | None):
+        self.port, self.holder = port, holder
+        super().__init__(f"port {port} is taken" + (f" by {holder}" if holder else ""))
+
+
+def port_holder(port: int) -> str | None:
+    """Which process listens on a TCP port ("pid 123: zenohd ..."), from
+    /proc; None where it cannot be seen (another namespace, no rights)."""
+    inodes = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            with open(table) as f:
+                next(f)
+                for line in f:
+                    fields = line.split()
+                    local, state, inode = fields[1], fields[3], fields[9]
+                    if state == "0A" and int(local.rsplit(":", 1)[1], 16) == port:  # 0A: LISTEN
+                        inodes.add(f"socket:[{inode}]")
+        except OSError:
+            continue
+    if not inodes:
+        return None
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            fds = os.listdir(f"/proc/{pid}/fd")
+            if any(os.readlink(f"/proc/{pid}/fd/{fd}") in inodes for fd in fds):
+                with open(f"/proc/{pid}/cmdline", "rb") as f:
+                    cmd = f.read().replace(b"\0", b" ").decode(errors="replace").strip()
+                return f"pid {pid}: {cmd[:120]}"
+        except OSError:
+            continue
+    return None
+
+
+def endpoint_port(endpoint: str) -> int | None:
+    """The port of a ``proto/host:port`` endpoint."""
+    try:
+        return int(endpoint.split("#")[0].rsplit(":", 1)[1])
+    except (IndexError, ValueError):
+        return None
+
+
+def port_free(port: int) -> bool:
+    """Nothing listens on it, on any address (a bind to all of them succeeds)."""
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(("0.0.0.0", port))
+        except OSError:
+            return False
+    return not listening(port)
+
 
 def _die_with_parent() -> None:
     # A stack whose launcher dies must not keep moving the robot on its own.
@@ -130,7 +182,7 @@ class LocalStack:
     services: tuple[str, ...] = ("base_bridge", "admittance", "sensor_bridge")
     output: IO | None = None
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
-    router_listen: str | None = None  # default: loopback only
+    router_listen: list[str] | None = None  # default: loopback only
     remote: str | None = None
     # Routers ours connects to: the ROS side's (zenoh-bridge-ros2dds, rmw_zenohd).
     router_connect: list[str] = field(default_factory=list)
@@ -151,18 +203,27 @@ class LocalStack:
         if self.remote is None:
             # Checked first: with the port taken, our router would fail while
             # the services joined whatever listens there, unnoticed.
-            if listening(self.port):
-                raise PortTaken(f"port {self.port} is taken")
+            for port in {self.port, *filter(None, map(endpoint_port, self.router_listen or []))}:
+                if not port_free(port):
+                    raise PortTaken(port, port_holder(port))
             self.start_router()
         peer = self.peer_config()
         for name in self.services:
             self.procs[name] = spawn_service(name, peer, self.output)
 
     def start_router(self) -> None:
-        router = with_zenoh(self.cfg, mode="router", listen=[self.router_listen or self.endpoint],
-                            connect=self.router_connect, multicast_scouting=False)
-        self.procs["router"] = spawn_service("router", router, self.output)
+        # The router checks credentials (its users file) and shows none: a
+        # Zenoh node that offers a username cannot link to one without a users
+        # file, such as the ROS side's router it connects to.
+        router = with_zenoh(self.cfg, mode="router", listen=self.router_listen or [self.endpoint],
+                            connect=self.router_connect, multicast_scouting=False, user=None, password=None)
+        proc = self.procs["router"] = spawn_service("router", router, self.output)
         wait_for_port(self.port)
+        time.sleep(0.1)
+        if proc.poll() is not None:
+            # It failed (a port taken between the check and its bind): what
+            # answers on the port is not ours, and no service may join it.
+            raise PortTaken(self.port, port_holder(self.port))
 
     def restart(self, name: str) -> None:
         """Start a service again (after it died), as it was started."""

@@ -18,6 +18,8 @@ import pytest
 import zenoh
 
 from test_deployment import readme_wiring
+from test_integration_access import readme_block
+from wander.consoles.certs import make_certs
 from wander.base_bridge.drivers import ros2_wire as ros2
 from wander.bus.keys import Keys
 from wander.bus.messages import Diagnostics, Odometry
@@ -25,7 +27,7 @@ from wander.processes import CLI_MODULE, free_port, listening, wait_for_port
 
 pytestmark = pytest.mark.integration
 
-ROS_PORT, OUR_PORT = 7447, 7448  # as README names them
+ROS_PORT, OUR_PORT, SERVICES_PORT = 7447, 7448, 7449  # as README names them
 
 
 def _port(default: int) -> int:
@@ -84,11 +86,14 @@ def _ros_side(procs: Procs, port: int) -> None:
     wait_for_port(port)
 
 
-def _watch(endpoint: str):
+def _watch(endpoint: str, credentials: tuple[str, str] | None = None):
     """A client session recording odometry and the fake base's diagnostics."""
     conf = zenoh.Config()
     conf.insert_json5("mode", '"client"')
     conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    if credentials:
+        conf.insert_json5("transport/auth/usrpwd/user", json.dumps(credentials[0]))
+        conf.insert_json5("transport/auth/usrpwd/password", json.dumps(credentials[1]))
     session = zenoh.open(conf)
     keys = Keys("wander1")
     return session, session.declare_subscriber(keys.odom), session.declare_subscriber(
@@ -97,24 +102,32 @@ def _watch(endpoint: str):
 
 @pytest.mark.parametrize("wiring", ["beside", "clients"])
 def test_readme_wiring_beside_the_ros_sides_router(wiring, procs):
-    ros_port, our_port = _port(ROS_PORT), _port(OUR_PORT)
+    ros_port, our_port, services_port = _port(ROS_PORT), _port(OUR_PORT), _port(SERVICES_PORT)
 
     def as_here(text: str) -> str:
-        return text.replace(str(ROS_PORT), str(ros_port)).replace(str(OUR_PORT), str(our_port))
+        return (text.replace(str(ROS_PORT), str(ros_port)).replace(str(OUR_PORT), str(our_port))
+                .replace(str(SERVICES_PORT), str(services_port)))
 
     toml, commands = readme_wiring()[wiring]
+    if wiring == "beside":  # the certificates and users of README's security section, made as it says
+        make_certs(procs.tmp_path / "certs", [], ["lab1", "viewer"])
+        (procs.tmp_path / "users.txt").write_text(readme_block("users.txt"))
     config_name = toml.splitlines()[0].lstrip("# ").strip()
     (procs.tmp_path / config_name).write_text(as_here(toml))
     _ros_side(procs, ros_port)
     # The robot's ROS 2 base: an rmw_zenoh node, a peer of its router.
     procs.wander(["run", "fake_ros2_base", "--config", config_name, "--mode", "peer",
-                  "--connect", f"tcp/127.0.0.1:{ros_port}"])
+                  "--connect", f"tcp/127.0.0.1:{ros_port}", "--listen", "tcp/127.0.0.1:0",
+                  # a ROS node has none of our credentials
+                  "--set", "zenoh.user=null", "--set", "zenoh.security.users_file=null"])
     for command in commands:
         procs.wander(shlex.split(as_here(command))[1:])
     # The lab reaches our router where there is one, else the robot's only router.
-    lab_port = our_port if wiring == "beside" else ros_port
+    # (beside: through our router's loopback listener, as a console on the robot)
+    lab_port = services_port if wiring == "beside" else ros_port
     wait_for_port(lab_port, 20.0)
-    session, odom_sub, diag_sub = _watch(f"tcp/127.0.0.1:{lab_port}")
+    session, odom_sub, diag_sub = _watch(f"tcp/127.0.0.1:{lab_port}",
+                                         ("robot", "change-me-robot") if wiring == "beside" else None)
     try:
         deadline, x, diag = time.monotonic() + 40.0, 0.0, None
         while time.monotonic() < deadline and not (x > 0.5 and diag and diag.values["twists"] > 200):
@@ -136,9 +149,9 @@ def test_readme_wiring_beside_the_ros_sides_router(wiring, procs):
 def test_wander_up_on_the_ros_sides_port_says_what_to_do(procs):
     ros_port = _port(ROS_PORT)
     _ros_side(procs, ros_port)
-    p = procs.wander(["up", "--profile", "robot", "--port", str(ros_port)])
+    p = procs.wander(["up", "--profile", "robot", "--insecure", "--port", str(ros_port)])
     assert p.wait(30) == 1, procs.logs()
     out = procs.log_of(p)
-    assert f"something already listens on port {ros_port}" in out
-    assert f"--port {ros_port + 1} --connect tcp/127.0.0.1:{ros_port}" in out
+    assert f"port {ros_port} is taken, by pid " in out and "run router" in out  # names the ROS side's router
+    assert "Wiring beside the ROS side's router" in out and "nothing was started" in out
     assert "up: robot" not in out  # no service of ours joined the ROS side's router

@@ -84,8 +84,9 @@ def test_only_the_authorized_workstation_controls_the_robot(secured_robot):
                                     (keys.estop_release, EStopRelease(source="intruder"), SafetyState)]:
             with pytest.raises((Unreachable, RequestRejected)):
                 request(intruder, key, payload, model, timeout_s=1.0)
-        # telemetry is allowed to it
-        assert request(intruder, keys.safety_get, None, SafetyState, timeout_s=2.0).estop_latched
+        # A certificate and a username naming different identities: not even telemetry.
+        with pytest.raises(Unreachable):
+            request(intruder, keys.safety_get, None, SafetyState, timeout_s=2.0)
     finally:
         intruder.close()
     assert state(inside, keys) == before  # nothing changed

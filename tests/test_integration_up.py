@@ -110,7 +110,7 @@ def test_up_reports_a_crash_and_ctrl_c_stops_everything_within_2_s(up_process, c
 
 
 def test_robot_and_lab_profiles_meet_through_the_robot_router(up_process, console):
-    robot, robot_out, port = up_process("--profile", "robot", "--quiet")
+    robot, robot_out, port = up_process("--profile", "robot", "--insecure", "--quiet")
     lab = subprocess.Popen([sys.executable, "-m", "wander.consoles.cli", "up", "--profile", "lab", "--connect",
                             f"tcp/127.0.0.1:{port}"], stdout=open(robot_out.name + ".lab", "w"), stderr=subprocess.STDOUT,
                            start_new_session=True, cwd=os.path.dirname(robot_out.name))
@@ -124,7 +124,8 @@ def test_robot_and_lab_profiles_meet_through_the_robot_router(up_process, consol
             time.sleep(0.3)
             alive = _alive(session)
         assert want <= alive, open(robot_out.name + ".lab").read()
-        assert "0.0.0.0" in open(robot_out.name).read()  # the robot's router is its network entry point
+        # unprotected, the robot's router stays on loopback: nothing off this computer reaches it
+        assert f"listen tcp/127.0.0.1:{port}" in open(robot_out.name).read()
     finally:
         lab.send_signal(signal.SIGINT)
         lab.wait(5)

@@ -19,6 +19,7 @@ class ErrorCode(str, enum.Enum):
     INVALID_REQUEST = "invalid_request"  # the payload does not parse or is out of range
     REFUSED = "refused"  # valid, but not now or not here (e-stop engaged, no session, ...)
     NOT_FOUND = "not_found"  # it names something that does not exist (a profile)
+    FORBIDDEN = "forbidden"  # not asked the way this service answers (a wildcard query)
     UPSTREAM_UNREACHABLE = "upstream_unreachable"  # a service this one needed did not answer: retry
     INTERNAL = "internal"  # a bug in the service
 

@@ -108,6 +108,9 @@ class Keys:
 
 # A foreign key's payload (a ROS 2 Odometry is under 1 KiB).
 FOREIGN_MAX_BYTES = 65536
+# rmw_zenoh's liveliness tokens (ROS 2 discovery) live under this verbatim
+# chunk, which Zenoh's "**" does not match (rmw_zenoh, liveliness_utils.cpp).
+ROS2_LIVELINESS_PREFIX = "@ros2_lv"
 
 KEY_TABLE: tuple[KeySpec, ...] = tuple(v for v in vars(Keys).values() if isinstance(v, KeySpec))
 

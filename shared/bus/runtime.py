@@ -332,6 +332,11 @@ class Service:
                     return
                 self.counters.add("received", label)
                 try:
+                    if str(query.key_expr) != key:
+                        # The second check behind the router's exact-key
+                        # allow-list: "estop/*" must not reach estop/release.
+                        raise RequestRejected(f"answers only a query on exactly {key}, not on {query.key_expr}",
+                                              code=ErrorCode.FORBIDDEN)
                     if query.payload is not None and len(query.payload) > max_bytes:
                         raise RequestRejected(f"payload of {len(query.payload)} bytes > {max_bytes}",
                                               code=ErrorCode.INVALID_REQUEST)

@@ -1,59 +1,285 @@
-"""The robot router's access control (Zenoh ACL), default deny.
+"""Who may do what on the robot's bus: the written policy and the robot
+router's access control (Zenoh ACL) generated from it, default deny.
 
-Three kinds of peers:
-- the robot's own services, on a trusted interface (loopback): everything;
-- ``telemetry`` identities: subscribe to and query telemetry, engage the e-stop;
-- ``control`` identities (an authorized workstation): also set admittance
-  parameters, tare, release the e-stop, and run tuning sessions, profiles and
-  recordings.
-Identities are certificate common names (mutual TLS) and usernames.
+Three roles:
+- ``robot``: the robot's own services, on the router's loopback listener
+  (a trusted interface; where none is configured, a robot username): everything. They
+  are the only writers of wrench, cmd_vel, odom, parameters, the safety state
+  and the e-stop release announcement.
+- ``operator``: the lab workstation that runs the session. It may set
+  parameters through the validated queryable, tare, engage and release the
+  e-stop, run tuning sessions, profiles and the recorder, and host the
+  optimizer and the recorder (``wander up --profile lab``).
+- ``viewer``: reads telemetry and may engage the e-stop, nothing else.
+
+The table (``POLICY``) is the one definition: README's access table and the
+router's allow-lists are both generated from it. Every allow rule names
+exact keys (a family only by its concrete members), so a wildcard query such
+as ``estop/*`` is included in no rule and is refused by the router (Zenoh
+allows a message only when an allow rule's key expression includes the
+message's); the queryable handlers refuse wildcards a second time
+(``Service.serve``).
 """
 
 from __future__ import annotations
 
-from wander.config import SecurityConfig
-from wander.bus.keys import Keys
+from dataclasses import dataclass
 
-# Queryables that change the robot or the study: the control identities only.
-CONTROL_QUERIES = ("params_set", "tare", "estop_release", "session_start", "session_apply", "session_answer",
-                   "session_undo", "session_finish", "profiles_apply", "record_start", "record_stop", "record_mark")
-READ_MESSAGES = ["declare_subscriber", "put", "query", "reply", "liveliness_token", "declare_liveliness_subscriber",
-                 "liveliness_query"]
-ALL_MESSAGES = READ_MESSAGES + ["delete", "declare_queryable"]
+from wander.bus.keys import KEY_TABLE, ROS2_LIVELINESS_PREFIX, KeySpec, Keys
+from wander.config import SecurityConfig, ZenohConfig
+
+ROLES = ("robot", "operator", "viewer")
+LAB_ROLES = ("operator", "viewer")
+# Services the operator's workstation may host (the lab profile).
+LAB_SERVICES = ("optimizer", "recorder")
+
+# What a role may do with a key:
+#   publish   put samples on it
+#   read      receive its samples (pub keys) or ask it (query keys)
+#   serve     answer queries on it (declare the queryable)
+#   token     declare its liveliness token
+PUBLISH, READ, SERVE, TOKEN = "publish", "read", "serve", "token"
+
+# Queryables that only read state: any lab role may ask them.
+READ_QUERIES = ("params_get", "safety_get", "base_state_get", "session_status", "session_surrogate",
+                "record_status")
 
 
-def _subjects(sid: str, names: list[str]) -> list[dict]:
-    # A subject matches a link only if every attribute it lists matches, so
-    # certificate names and usernames are separate subjects.
-    return [{"id": f"{sid}_cert", "cert_common_names": names}, {"id": f"{sid}_user", "usernames": names}]
+@dataclass(frozen=True)
+class Grant:
+    """One key (or one member of a family) and what each lab role may do."""
+
+    spec: KeySpec
+    member: str | None  # a family's service, e.g. "optimizer" for diag/optimizer
+    operator: frozenset[str]
+    viewer: frozenset[str]
+
+    @property
+    def suffix(self) -> str:
+        return self.spec.suffix.format(service=self.member) if self.member else self.spec.suffix
+
+    def of(self, role: str) -> frozenset[str]:
+        return getattr(self, role)
 
 
-def access_control(sec: SecurityConfig, keys: Keys) -> dict:
-    everything = f"{keys.prefix}/**"
-    control_keys = [getattr(keys, q) for q in CONTROL_QUERIES]
-    rules = [
-        {"id": "robot_all", "messages": ALL_MESSAGES, "flows": ["ingress", "egress"], "permission": "allow",
-         "key_exprs": [everything, "@/**"]},
-        # everything but the control queries: replies and samples both ways; queries in
-        {"id": "telemetry", "messages": READ_MESSAGES, "flows": ["ingress", "egress"], "permission": "allow",
-         "key_exprs": [everything]},
-        {"id": "no_control", "messages": ["query"], "flows": ["ingress"], "permission": "deny",
-         "key_exprs": control_keys},
-        {"id": "control", "messages": ["query", "reply"], "flows": ["ingress", "egress"], "permission": "allow",
-         "key_exprs": control_keys},
-    ]
+def _grants_for(spec: KeySpec) -> list[Grant]:
+    f = frozenset
+    if spec.name == "estop":
+        return [Grant(spec, None, f({PUBLISH, READ}), f({PUBLISH, READ}))]
+    if spec.kind == "pub":
+        if spec.name == "session_state":  # published by the optimizer, which the operator may host
+            return [Grant(spec, None, f({PUBLISH, READ}), f({READ}))]
+        if "{service}" in spec.suffix:  # diagnostics: the lab-hosted services publish their own
+            return ([Grant(spec, s, f({PUBLISH, READ}), f({READ})) for s in LAB_SERVICES]
+                    + [Grant(spec, "*", f({READ}), f({READ}))])
+        return [Grant(spec, None, f({READ}), f({READ}))]
+    if spec.kind == "query":
+        hosted = spec.owner in LAB_SERVICES
+        operator = {READ} | ({SERVE} if hosted else set())
+        if spec.name == "profiles_list":  # subjects' names and data: the operator's
+            return [Grant(spec, None, f(operator), f())]
+        return [Grant(spec, None, f(operator), f({READ}) if spec.name in READ_QUERIES else f())]
+    if spec.kind == "liveliness":
+        return ([Grant(spec, s, f({TOKEN, READ}), f({READ})) for s in LAB_SERVICES]
+                + [Grant(spec, "*", f({READ}), f({READ}))])
+    raise ValueError(f"no policy for key kind {spec.kind!r}")
+
+
+POLICY: tuple[Grant, ...] = tuple(g for spec in KEY_TABLE for g in _grants_for(spec))
+
+
+def markdown_table() -> str:
+    """README's access table: every key against every role."""
+    def cell(g: Grant, role: str) -> str:
+        if role == "robot":
+            return "all"
+        acts = g.of(role)
+        # a query is read by asking it, a liveliness token by watching it
+        label = {READ: {"query": "ask", "liveliness": "watch"}.get(g.spec.kind, READ)}
+        return ", ".join(label.get(a, a) for a in (PUBLISH, READ, SERVE, TOKEN) if a in acts) or "-"
+
+    rows = ["| key (under `wander/<robot_id>/`) | kind | robot | operator | viewer |", "|---|---|---|---|---|"]
+    for g in POLICY:
+        rows.append(f"| `{g.suffix}` | {g.spec.kind} | {cell(g, 'robot')} | {cell(g, 'operator')} "
+                    f"| {cell(g, 'viewer')} |")
+    return "\n".join(rows)
+
+
+# ---- the router's ACL --------------------------------------------------------------------------------------
+
+# Per action, the Zenoh message kinds and flows (as the router sees them) it needs.
+_ACL_MESSAGES: dict[tuple[str, str], dict[str, list[str]]] = {
+    # (key kind, action): {flow: [messages]}
+    ("pub", PUBLISH): {"ingress": ["put"]},
+    ("pub", READ): {"egress": ["put"]},
+    ("query", READ): {"ingress": ["query"], "egress": ["reply"]},
+    ("query", SERVE): {"ingress": ["declare_queryable", "reply"], "egress": ["query"]},
+    ("liveliness", TOKEN): {"ingress": ["liveliness_token"]},
+    ("liveliness", READ): {"ingress": ["declare_liveliness_subscriber", "liveliness_query"],
+                           "egress": ["liveliness_token", "reply"]},
+}
+
+# Lab links' rate limits, per link and key, applied by the router before
+# anything reaches a robot service: a flood from any identity is cut to this
+# (Zenoh downsampling keeps the first message of each period).
+ESTOP_MAX_HZ = 50.0
+QUERY_MAX_HZ = 50.0
+PUBLISH_MAX_HZ = 50.0  # session state and the lab services' diagnostics
+LAB_LINK_PROTOCOLS = ["tls", "quic"]
+
+
+def _role_rules(role: str, keys: Keys) -> list[dict]:
+    by_flow_msg: dict[tuple[str, str], list[str]] = {}
+    for g in POLICY:
+        for action in g.of(role):
+            for flow, messages in _ACL_MESSAGES[(g.spec.kind, action)].items():
+                for m in messages:
+                    by_flow_msg.setdefault((flow, m), []).append(f"{keys.prefix}/{g.suffix}")
+    # Declarations of subscribers may name any of the robot's keys: which
+    # samples reach the link is decided per sample by the egress "put" rules,
+    # so a recorder's "**" subscription gets exactly what the role may read.
+    # Declarations the router forwards (who subscribes, who answers) name keys
+    # that README lists anyway, and the link's own publishers and queriers need them.
+    by_flow_msg[("ingress", "declare_subscriber")] = [keys.everything]
+    by_flow_msg[("egress", "declare_subscriber")] = [keys.everything]
+    by_flow_msg[("egress", "declare_queryable")] = [keys.everything]
+    rules = []
+    for (flow, message), exprs in sorted(by_flow_msg.items()):
+        rules.append({"id": f"{role}_{flow}_{message}", "messages": [message], "flows": [flow],
+                      "permission": "allow", "key_exprs": sorted(set(exprs))})
+    return rules
+
+
+ALL_MESSAGES = ["put", "delete", "declare_subscriber", "query", "reply", "declare_queryable", "liveliness_token",
+                "declare_liveliness_subscriber", "liveliness_query"]
+
+
+def _identity_subjects(role: str, names: list[str], sec: SecurityConfig, tls: bool) -> list[dict]:
+    """One subject per identity. With both TLS and a users file, a link is
+    that identity only when its certificate's common name and its username
+    both name it: a viewer's certificate with an operator's password matches
+    no subject and may do nothing (Zenoh ANDs a subject's attributes)."""
+    out = []
+    for i, name in enumerate(names):
+        s: dict = {"id": f"{role}_{i}"}
+        if tls:
+            s["cert_common_names"] = [name]
+        if sec.users_file:
+            s["usernames"] = [name]
+        if len(s) == 1:
+            raise ValueError(f"identity {name!r}: the router has neither TLS nor a users file to check it by")
+        out.append(s)
+    return out
+
+
+def access_control(sec: SecurityConfig, keys: Keys, tls: bool = True) -> dict:
+    """The router's ``access_control`` section, default deny."""
+    # "**" matches no verbatim chunk ("@..."): Zenoh's admin space and the ROS
+    # 2 graph's tokens are named.
+    rules = [{"id": "robot_all", "messages": ALL_MESSAGES, "flows": ["ingress", "egress"], "permission": "allow",
+              "key_exprs": ["**", "@/**", f"{ROS2_LIVELINESS_PREFIX}/**"]}]
     subjects, policies = [], []
-
-    def add(sid: str, found: list[dict], rule_ids: list[str]) -> None:
+    # The robot's own services: whatever arrives on a trusted interface
+    # (loopback: nothing off the robot reaches it; the ROS side's router, on
+    # the robot too, links in there). Without one, the robot's usernames.
+    if sec.trusted_interfaces:
+        robot = [{"id": "robot_if", "interfaces": list(sec.trusted_interfaces)}]
+    elif sec.robot and sec.users_file:
+        robot = [{"id": "robot_user", "usernames": list(sec.robot)}]
+    else:
+        raise ValueError("zenoh.security: the robot's services need a trusted interface or a robot username")
+    subjects.extend(robot)
+    policies.append({"id": "robot", "rules": ["robot_all"], "subjects": [r["id"] for r in robot]})
+    for role, names in (("operator", sec.control), ("viewer", sec.telemetry)):
+        if not names:
+            continue
+        role_rules = _role_rules(role, keys)
+        rules.extend(role_rules)
+        found = _identity_subjects(role, names, sec, tls)
         subjects.extend(found)
-        policies.append({"rules": rule_ids, "subjects": [f["id"] for f in found]})
+        policies.append({"id": role, "rules": [r["id"] for r in role_rules], "subjects": [s["id"] for s in found]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
+            "policies": policies}
 
-    robot = ([{"id": "robot_if", "interfaces": sec.trusted_interfaces}] if sec.trusted_interfaces else [])
-    robot += _subjects("robot", sec.robot) if sec.robot else []
-    if robot:
-        add("robot", robot, ["robot_all"])
-    if sec.telemetry:
-        add("telemetry", _subjects("telemetry", sec.telemetry), ["telemetry", "no_control"])
-    if sec.control:
-        add("control", _subjects("control", sec.control), ["telemetry", "control"])
-    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}
+
+def rate_limits(keys: Keys) -> list[dict]:
+    """The router's ``downsampling`` section for lab links."""
+    estop = [{"key_expr": keys.estop, "freq": ESTOP_MAX_HZ}]
+    queries = [{"key_expr": f"{keys.prefix}/{g.suffix}", "freq": QUERY_MAX_HZ}
+               for g in POLICY if g.spec.kind == "query"]
+    published = [{"key_expr": f"{keys.prefix}/{g.suffix}", "freq": PUBLISH_MAX_HZ}
+                 for g in POLICY if g.spec.kind == "pub" and g.spec.name != "estop"
+                 and PUBLISH in g.operator | g.viewer]
+    return [
+        {"id": "lab_puts", "link_protocols": LAB_LINK_PROTOCOLS, "flows": ["ingress"], "messages": ["put", "delete"],
+         "rules": estop + published},
+        {"id": "lab_queries", "link_protocols": LAB_LINK_PROTOCOLS, "flows": ["ingress"], "messages": ["query"],
+         "rules": queries},
+    ]
+
+
+def size_limits(keys: Keys) -> list[dict]:
+    """The router's ``low_pass_filter`` section: each key's payload bound
+    (``KeySpec.max_bytes``), for every link, so an oversized message is
+    dropped at the router before any service reads it."""
+    by_bound: dict[int, list[str]] = {}
+    for g in POLICY:
+        by_bound.setdefault(g.spec.max_bytes, []).append(f"{keys.prefix}/{g.suffix}")
+    return [{"id": f"max_{n}", "link_protocols": LAB_LINK_PROTOCOLS, "flows": ["ingress"],
+             "messages": ["put", "delete", "query", "reply"], "key_exprs": sorted(set(exprs)), "size_limit": n}
+            for n, exprs in sorted(by_bound.items())]
+
+
+# ---- the robot's router, secure by default ------------------------------------------------------------------
+
+LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "[::1]")
+SECURE_PROTOCOLS = ("tls", "quic")
+
+
+def loopback_endpoint(listen: list[str]) -> str | None:
+    """The router's listener for the robot's own services (tcp on loopback)."""
+    for e in listen:
+        proto, _, rest = e.partition("/")
+        if proto == "tcp" and rest.rsplit(":", 1)[0] in LOOPBACK_HOSTS:
+            return e
+    return None
+
+
+def robot_router_problems(z: ZenohConfig) -> list[str]:
+    """What is missing for the robot's router to be safe on a lab network
+    (empty: nothing). ``wander up --profile robot`` refuses to start with any."""
+    import os
+
+    problems = []
+
+    def need_file(what: str, path: str | None) -> None:
+        if not path:
+            problems.append(f"{what} is not set")
+        elif not os.path.isfile(path):
+            problems.append(f"{what} = {path!r}: no such file")
+
+    if z.tls is None:
+        problems.append("zenoh.tls is not set (root_ca, cert, key: the lab reaches the robot over mutual TLS)")
+    else:
+        need_file("zenoh.tls.root_ca", z.tls.root_ca)
+        need_file("zenoh.tls.cert", z.tls.cert)
+        need_file("zenoh.tls.key", z.tls.key)
+        if not z.tls.mtls:
+            problems.append("zenoh.tls.mtls is false (each workstation must show its certificate)")
+    sec = z.security
+    if not sec.enabled:
+        problems.append("zenoh.security.enabled is false (no access control)")
+    need_file("zenoh.security.users_file", sec.users_file)
+    if not sec.robot:
+        problems.append("zenoh.security.robot is empty (the robot services' username)")
+    elif z.user not in sec.robot or not z.password:
+        problems.append("zenoh.user / zenoh.password: the robot services' own credentials (a user in "
+                        "zenoh.security.robot) are not set")
+    if not (sec.control or sec.telemetry):
+        problems.append("zenoh.security.control and .telemetry are both empty (no workstation could connect)")
+    if loopback_endpoint(z.listen) is None:
+        problems.append("zenoh.listen has no tcp/127.0.0.1:PORT endpoint for the robot's own services")
+    for e in z.listen:
+        if e != loopback_endpoint([e]) and e.partition("/")[0] not in SECURE_PROTOCOLS:
+            problems.append(f"zenoh.listen {e!r} is reachable from the network without TLS (use tls/...)")
+    return problems

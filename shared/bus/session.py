@@ -9,7 +9,7 @@ from typing import TypeVar
 
 import zenoh
 
-from wander.config import ZenohConfig
+from wander.config import DEFAULT_ROUTER_PORT, ZenohConfig
 from wander.bus.errors import RequestRejected
 from wander.bus.messages import Message, Rejection
 
@@ -49,15 +49,22 @@ def zenoh_config(cfg: ZenohConfig, keys=None) -> zenoh.Config:
         conf.insert_json5("transport/auth/usrpwd/password", json.dumps(cfg.password or ""))
     if cfg.security.users_file:
         conf.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(cfg.security.users_file))
-    if cfg.security.enabled and keys is not None:
-        from wander.bus.security import access_control
+    if cfg.security.enabled and keys is not None and cfg.mode == "router":
+        from wander.bus.security import access_control, rate_limits, size_limits
 
-        conf.insert_json5("access_control", json.dumps(access_control(cfg.security, keys)))
+        mtls = cfg.tls is not None and cfg.tls.mtls
+        conf.insert_json5("access_control", json.dumps(access_control(cfg.security, keys, tls=mtls)))
+        conf.insert_json5("downsampling", json.dumps(rate_limits(keys)))
+        conf.insert_json5("low_pass_filter", json.dumps(size_limits(keys)))
     conf.insert_json5("mode", json.dumps(cfg.mode))
     if cfg.connect:
         conf.insert_json5("connect/endpoints", json.dumps(cfg.connect))
-    if cfg.listen:
-        conf.insert_json5("listen/endpoints", json.dumps(cfg.listen))
+    # Nothing listens beyond this computer unless asked: Zenoh's own default
+    # is every interface, with no authentication (tcp/[::]:0 for a peer).
+    listen = cfg.listen or {"peer": ["tcp/127.0.0.1:0"], "router": [f"tcp/127.0.0.1:{DEFAULT_ROUTER_PORT}"]}.get(
+        cfg.mode, [])
+    if listen:
+        conf.insert_json5("listen/endpoints", json.dumps(listen))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
     return conf
 
@@ -88,7 +95,13 @@ def request(
         except ValueError:
             raise RequestRejected(reply.err.payload.to_bytes().decode(errors="replace")) from None
         raise RequestRejected(rej.reason, rej.field, rej.code)
-    raise Unreachable(f"no reply on {key} after {time.monotonic() - start:.2f} s (waiting up to {timeout_s:g} s; "
+    waited = time.monotonic() - start
+    if waited < timeout_s / 2:
+        # The query was finished before its deadline with no answer: no
+        # queryable matched on this bus, or the router's access control refused it.
+        raise Unreachable(f"no reply on {key}: the query ended after {waited:.2f} s with nothing answering "
+                          "(no such service reachable, or this identity may not ask it)")
+    raise Unreachable(f"no reply on {key} after {waited:.2f} s (waiting up to {timeout_s:g} s; "
                       "is the service running and reachable?)")
 
 

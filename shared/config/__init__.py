@@ -66,6 +66,10 @@ class SecurityConfig(Section):
                                           description="the robot's own services connect here; they are trusted")
 
 
+# Zenoh's port for a router (ours listens on loopback unless configured).
+DEFAULT_ROUTER_PORT = 7447
+
+
 class ZenohConfig(Section):
     mode: Literal["peer", "client", "router"] = "peer"
     connect: list[str] = Field(default_factory=list, description="endpoints to connect to, e.g. tcp/10.0.0.2:7447")

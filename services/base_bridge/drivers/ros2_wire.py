@@ -43,6 +43,7 @@ from functools import cache
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
+from wander.bus.keys import ROS2_LIVELINESS_PREFIX
 from wander.config.base_bridge import Ros2Config
 
 TWIST = "geometry_msgs/msg/Twist"
@@ -170,7 +171,7 @@ def decode_attachment(data: bytes) -> tuple[int, int, bytes]:
 
 
 # ----- liveliness tokens (ROS 2 discovery) ---------------------------------------------------
-ADMIN_SPACE = "@ros2_lv"
+ADMIN_SPACE = ROS2_LIVELINESS_PREFIX
 NODE, PUBLISHER, SUBSCRIPTION = "NN", "MP", "MS"
 _ENTITY_KINDS = (NODE, PUBLISHER, SUBSCRIPTION, "SS", "SC")
 # rmw_zenoh's default depth (qos.cpp, RMW_ZENOH_DEFAULT_HISTORY_DEPTH): a QoS
