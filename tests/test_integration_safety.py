@@ -19,10 +19,14 @@ import pytest
 
 from wander.bus.errors import RequestRejected
 from wander.bus.messages import (
+    AdmittanceParams,
     BaseState,
     Diagnostics,
     EStop,
+    EStopRelease,
     Odometry,
+    ParamsRequest,
+    Rejection,
     RecordStatus,
     SafetyState,
     TareReply,
@@ -368,3 +372,20 @@ def test_waiting_after_a_transient_timeout_says_for_what(make_stack, make_bus):
         assert "waiting for the force to return inside the dead band: |F| = 23 N" in out.stdout
     finally:
         stream.close()
+
+
+# ----- (access control) the second line: queryables refuse wildcards ------------------------------
+def test_a_wildcard_query_reaches_no_handler_even_without_the_routers_acl(make_stack, make_bus):
+    stack = make_stack(services=("base_bridge", "admittance"), admittance={"tare_on_start": False})
+    bus = make_bus(stack)
+    assert wander(stack, "estop").returncode == 0
+    before = request(bus.session, bus.keys.params_get, None, AdmittanceParams)
+    answers = []
+    for expr, payload in [("estop/*", EStopRelease(source="wildcard")), ("admittance/params/*",
+                                                                        ParamsRequest(M=99, D=199)),
+                          ("**", ParamsRequest(M=99, D=199))]:
+        for r in bus.session.get(f"{bus.keys.prefix}/{expr}", payload=payload.to_bytes(), timeout=2.0):
+            answers.append((expr, r.ok is not None, r.err and Rejection.from_bytes(r.err.payload.to_bytes())))
+    assert answers and all(not ok and rej.code == "forbidden" for _, ok, rej in answers), answers
+    assert latches(bus) == (True, True)
+    assert request(bus.session, bus.keys.params_get, None, AdmittanceParams) == before

@@ -371,3 +371,17 @@ def test_the_optimum_region_narrows_with_answers_and_holds_the_recommendation():
     # asking for the region does not touch the proposals' random stream
     twin = PreferenceOptimizer.from_state(json.loads(json.dumps(opt.state_dict())))
     assert twin.rng.bit_generator.state == opt.rng.bit_generator.state
+
+
+def test_hyperparameters_a_request_can_set_are_bounded_and_so_is_the_work_of_one_ask():
+    from wander.optimizer.preference_optimizer import MAX_PSO_EVALUATIONS, OptimizerError, PreferenceOptimizer
+
+    box = [(20.0, 150.0), (20.0, 200.0)]
+    for hp, said in [({"pso_swarm": 200_000}, "pso_swarm must lie in"),
+                     ({"pso_swarm": 400, "pso_iters": 1000}, f"at most {MAX_PSO_EVALUATIONS}"),
+                     ({"thetas": [1.0] * 1000}, "at most 32 values"),
+                     ({"gamma": 1e9}, "gamma must lie in"),
+                     ({"recalibrate_at": [10 ** 9]}, "recalibrate_at must lie in")]:
+        with pytest.raises(OptimizerError, match=said):
+            PreferenceOptimizer(box, **hp)
+    PreferenceOptimizer(box, pso_swarm=400, pso_iters=100)  # 40,000: allowed

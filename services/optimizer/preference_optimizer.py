@@ -57,6 +57,17 @@ HYPERPARAMETERS: dict[str, tuple[object, str, str]] = {
     "pso_iters": (100, "-", "PSO iterations"),
 }
 
+# Upper (and lower) bounds on what a request may set. A session's ask runs
+# while the optimizer holds its lock and is replayed on every restart, so its
+# work is bounded too: pso_swarm = 200000 once made one ask take 66 s.
+LIMITS: dict[str, tuple[float, float]] = {
+    "gamma": (1e-3, 1e3), "delta": (0.0, 100.0), "sigma": (1e-6, 1e9), "lam": (1e-12, 1.0),
+    "n_initial": (1, 100), "recalibrate_at": (1, 100), "thetas": (1e-3, 1e3), "amplitudes": (1e-3, 1e3),
+    "taus": (1e-3, 1e3), "min_distance": (1e-6, 0.5), "pso_swarm": (2, 400), "pso_iters": (1, 1000),
+}
+MAX_SEQUENCE = 32  # entries of a list-valued hyperparameter (each one a fit per answer)
+MAX_PSO_EVALUATIONS = 40_000  # pso_swarm x pso_iters per ask: 10 times the default 40 x 100
+
 RETEST_DOUBT = 0.2  # re-test only while P(runner-up better than the recommendation) is at least this
 REGION_LEVEL = 0.8  # the optimum region holds this much of the posterior's argmin mass
 REGION_DRAWS = 256
@@ -156,6 +167,16 @@ def _validate(hp: dict, max_evals: int, dim: int) -> dict:
     out["retest_share"] = _fraction("retest_share", hp["retest_share"], 0.0, 1.0)
     out["pso_swarm"] = _count("pso_swarm", hp["pso_swarm"])
     out["pso_iters"] = _count("pso_iters", hp["pso_iters"])
+    for name, (lo, hi) in LIMITS.items():
+        v = out[name]
+        values = v if isinstance(v, tuple) else () if v is None else (v,)
+        if len(values) > MAX_SEQUENCE:
+            raise OptimizerError(f"{name}: at most {MAX_SEQUENCE} values, not {len(values)}")
+        if any(not lo <= x <= hi for x in values):
+            raise OptimizerError(f"{name} must lie in [{lo:g}, {hi:g}], not {v!r}")
+    if out["pso_swarm"] * out["pso_iters"] > MAX_PSO_EVALUATIONS:
+        raise OptimizerError(f"pso_swarm x pso_iters = {out['pso_swarm'] * out['pso_iters']} evaluations per "
+                             f"proposal: at most {MAX_PSO_EVALUATIONS}")
     return out
 
 
@@ -531,8 +552,12 @@ def minimize_by_preference(
 
 def hyperparameter_table() -> str:
     """The README's hyperparameter table (a test keeps the two equal)."""
-    rows = ["| hyperparameter | default | paper (Table I) | meaning |", "|---|---|---|---|"]
+    rows = ["| hyperparameter | default | allowed | paper (Table I) | meaning |", "|---|---|---|---|---|"]
     for name, (default, paper, meaning) in HYPERPARAMETERS.items():
         shown = ", ".join(f"{v:g}" for v in default) if isinstance(default, tuple) else default
-        rows.append(f"| `{name}` | {shown} | {paper} | {meaning} |")
+        lo, hi = LIMITS.get(name, (None, None))
+        allowed = (f"{lo:g} to {hi:g}" + (f", at most {MAX_SEQUENCE} values" if isinstance(default, tuple) else "")
+                   if lo is not None else "see meaning")
+        rows.append(f"| `{name}` | {shown} | {allowed} | {paper} | {meaning} |")
+    rows.append(f"\nAt most {MAX_PSO_EVALUATIONS:,} PSO evaluations per proposal (`pso_swarm` x `pso_iters`).")
     return "\n".join(rows)
