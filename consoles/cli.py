@@ -238,31 +238,60 @@ def cmd_bench_pbo(args) -> int:
 def cmd_tune(args, session, keys) -> int:
     from pathlib import Path
 
-    from wander.consoles.tuning import TuningConsole, parse_answers
+    from wander.consoles.tuning import TuningConsole, comparisons_table, kept_message, parse_answers, result_message
 
     cfg = args.console_cfg
-    console = TuningConsole(session, keys, cfg)
+    console = args.console = TuningConsole(session, keys, cfg)
+    if args.abandon:
+        return _abandon(console, args.yes)
+    if not args.subject:
+        print("wander tune: name the subject (--subject), or --abandon the open session", file=sys.stderr)
+        return 2
     mass = args.mass if args.mass is not None else cfg.sensor_bridge.person.mass_kg
     height = args.height if args.height is not None else cfg.sensor_bridge.person.height_m
     st = console.start(args.subject, mass, height, args.max_evals, args.seed, not args.no_prior)
-    if args.answers:
-        st = console.run_scripted(st, iter(parse_answers(Path(args.answers).read_text())))
-    elif args.simulated:
-        st = console.run_scripted(st, None)
-    else:
-        if not sys.stdin.isatty():
-            print("wander tune: interactive mode needs a terminal; use --answers FILE or --simulated", file=sys.stderr)
-            return 2
-        st = console.run_interactive(st)
-    if st.iteration >= st.max_comparisons and not st.finished:
+    try:
+        if args.answers:
+            st = console.run_scripted(st, iter(parse_answers(Path(args.answers).read_text())))
+        elif args.simulated:
+            st = console.run_scripted(st, None)
+        else:
+            if not sys.stdin.isatty():
+                print("wander tune: interactive mode needs a terminal; use --answers FILE or --simulated", file=sys.stderr)
+                return 2
+            st = console.run_interactive(st)
+    except KeyboardInterrupt:
+        print("\n" + kept_message(console.last or st, args.subject))
+        return 130
+    if (args.answers or args.simulated) and st.iteration >= st.max_comparisons and not st.finished:
         st = console.finish()
+    if st.answers and (args.answers or args.simulated or st.finished):
+        print("\n" + comparisons_table(st) + "\n")
     if not st.finished:
-        print(f"session {st.session_id} kept open at comparison {st.iteration + 1}; run wander tune again to resume")
+        print(kept_message(st, args.subject))
         return 0
     png = console.picture(Path(args.png or f"{cfg.optimizer.data_dir}/surrogate-{st.session_id}.png"))
-    print(f"personalised parameters for {args.subject}: M = {st.a.M:.2f} kg, D = {st.a.D:.2f} N s/m "
-          f"(Jz = {st.a.Jz:.2f}, Dz = {st.a.Dz:.2f}, eta = {st.a.eta:g}); saved to the subject's profile")
+    for line in result_message(st, args.subject):
+        print(line)
     print(f"surrogate picture: {png.resolve()}")
+    return 0
+
+
+def _abandon(console, yes: bool) -> int:
+    st = console.status()
+    if not st.session_id or st.finished or st.abandoned:
+        print("no open tuning session to abandon")
+        return 0
+    what = f"session {st.session_id} for {st.subject} ({st.iteration} of {st.max_comparisons} answered)"
+    if not yes:
+        if not sys.stdin.isatty():
+            print(f"wander tune --abandon: confirm with --yes to close {what} without a result", file=sys.stderr)
+            return 2
+        if input(f"abandon {what}? Nothing goes to the profile. Type the subject id to confirm: ").strip() != st.subject:
+            print("not abandoned")
+            return 1
+    st = console.abandon()
+    print(f"abandoned {what}: no result, the subject's profile is unchanged; the log is kept")
     return 0
 
 
@@ -278,8 +307,9 @@ def cmd_profiles(args, session, keys) -> int:
     if not plist.profiles:
         print("no stored profiles")
     for p in plist.profiles:
-        print(f"{p.subject:<16} {p.body_mass_kg:5.1f} kg {p.height_m:4.2f} m  M = {p.params.M:6.2f}  "
-              f"D = {p.params.D:6.2f}  {p.date}  session {p.session_id}")
+        print(f"{p.subject:<16} {p.body_mass_kg:5.1f} kg {p.height_m:4.2f} m  M = {p.params.M:6.2f} kg  "
+              f"D = {p.params.D:6.2f} N s/m  {p.date}  session {p.session_id}"
+              + (f"  ({len(p.history)} results in its history)" if len(p.history) > 1 else ""))
     return 0
 
 
@@ -483,7 +513,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(fn=cmd_status)
 
     p = sub.add_parser("tune", help="the tuning console: a preference-based session for one subject")
-    p.add_argument("--subject", required=True, help="subject id (letters, digits, _ . -)")
+    p.add_argument("--subject", help="subject id (letters, digits, _ . -)")
     p.add_argument("--mass", type=float, help="body mass in kg (default: the simulated person's)")
     p.add_argument("--height", type=float, help="height in m")
     p.add_argument("--max-evals", type=int, default=16, help="sets compared (16 = 15 comparisons, the paper's H_max)")
@@ -493,6 +523,8 @@ def build_parser() -> argparse.ArgumentParser:
     mode.add_argument("--answers", metavar="FILE", help="scripted: one answer per line (A, same, B)")
     mode.add_argument("--simulated", action="store_true", help="scripted: the simulated subject on the bus answers")
     p.add_argument("--png", help="where to write the surrogate picture")
+    p.add_argument("--abandon", action="store_true", help="close the open session without a result (asks to confirm)")
+    p.add_argument("--yes", action="store_true", help="with --abandon: do not ask")
     add_common(p)
     p.set_defaults(fn=cmd_tune)
 

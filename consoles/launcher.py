@@ -105,6 +105,8 @@ def up(cfg: WanderConfig, args) -> int:
         t0 = time.monotonic()
         stack.stop()
         print(f"\nstopped all services in {time.monotonic() - t0:.2f} s")
+        if tuning is not None and tuning.is_alive():
+            _say_kept(tuning, args.tune)
     failed = bool(reported) or (tuning is not None and getattr(tuning, "failed", False))
     return 1 if failed else 0
 
@@ -125,6 +127,7 @@ def _start_tuning(stack: LocalStack, args, stop: threading.Event) -> threading.T
             ["tune", "--subject", args.tune, "--simulated", "--connect", stack.endpoint,
              "--robot-id", stack.cfg.robot_id] + (["--config", args.config] if args.config else []))
         tune_args.set = args.set
+        thread.tune_args = tune_args
         try:
             code = cmd_tune(tune_args)
         except Exception as exc:  # reported, and the stack is stopped
@@ -136,6 +139,16 @@ def _start_tuning(stack: LocalStack, args, stop: threading.Event) -> threading.T
     thread.failed = False
     thread.start()
     return thread
+
+
+def _say_kept(tuning: threading.Thread, subject: str) -> None:
+    """Stopped mid-session: the session log is kept; say how to go on."""
+    from wander.consoles.tuning import kept_message
+
+    console = getattr(getattr(tuning, "tune_args", None), "console", None)
+    st = None if console is None else console.last
+    if st is not None and st.session_id and not st.finished:
+        print(kept_message(st, subject).replace("wander tune --subject", "wander up --tune"), flush=True)
 
 
 class _Monitor:

@@ -6,8 +6,13 @@ after a lost reply is never counted twice.
 
 Interactive keys: a / b put set A (the best) / B (the candidate) on the
 robot; 1 A better, 2 the same, 3 B better; u undo; p pause (e-stop, robot to
-rest) and r resume (release); f finish (after the last comparison); q quit
-(the session is kept and resumes next time).
+rest) and r resume (release); f finish (asks to confirm before the last
+comparison); q quit (the session is kept and resumes next time).
+
+What the console shows as "on robot" is what the optimizer recorded from the
+controller's confirmation, never what was last asked for; an answer is
+taken only once both sets of the comparison ran ``optimizer.min_trial_s``
+(the optimizer says which set still needs how long).
 """
 
 from __future__ import annotations
@@ -33,6 +38,10 @@ from wander.bus.session import Unreachable, request
 from wander.consoles.robot import Outcome, engage_estop, release_estop
 
 KEYS_HELP = "[a/b] set A/B  [1] A better  [2] same  [3] B better  [u] undo  [p] pause  [r] resume  [f] finish  [q] quit"
+ANSWER_WORD = {1: "A better", 0: "same", -1: "B better"}
+# The scripted console holds a set this much past its measured window, so the
+# window's last samples are in (bus latency) before the next switch.
+HOLD_MARGIN_S = 0.2
 # pi(B, A) for each answer key
 ANSWER_KEYS = {"1": 1, "2": 0, "3": -1}
 ANSWER_WORDS = {"a": 1, "+1": 1, "1": 1, "same": 0, "0": 0, "b": -1, "-1": -1}
@@ -52,12 +61,42 @@ def parse_answers(text: str) -> list[int]:
 
 
 def fmt(p) -> str:
-    return "-" if p is None else f"M={p.M:6.2f} kg  D={p.D:6.2f} Ns/m"
+    return "-" if p is None else f"M={p.M:6.2f} kg  D={p.D:6.2f} N s/m"
+
+
+def fmt_full(p) -> str:
+    """A whole parameter set, every value with its unit."""
+    return (f"M = {p.M:.2f} kg, D = {p.D:.2f} N s/m, Jz = {p.Jz:.2f} kg m^2, Dz = {p.Dz:.2f} N m s/rad, "
+            f"eta = {p.eta:g}")
+
+
+def comparisons_table(st: SessionState) -> str:
+    """Every answered comparison: the two sets, how long each ran, the answer
+    and, when the answerer measured them, the effort and jerk of each window."""
+    rows = ["  k | A: M [kg] D [N s/m] | ran [s] | B: M [kg] D [N s/m] | ran [s] | answer   | "
+            "A effort [N] jerk [m/s^3] | B effort [N] jerk [m/s^3] | answered after B [s]",
+            "----|---------------------|---------|---------------------|---------|----------|"
+            "---------------------------|---------------------------|---------------------"]
+    for e in st.answers:
+        cells = [f"{e.iteration:3d}"]
+        for w, p in (("A", e.a), ("B", e.b)):
+            t = e.trials.get(w)
+            ran = "-" if t is None or t.ended_at is None else f"{t.ran_s(t.ended_at):7.1f}"
+            cells += [f"{p.M:8.2f} {p.D:10.2f}", f"{ran:>7}"]
+        cells.append(f"{ANSWER_WORD[e.pi]:<8}")
+        for w in ("A", "B"):
+            m = e.measured.get(w)
+            cells.append("-".center(25) if m is None else f"{m.effort_n:12.1f} {m.jerk:12.3f}")
+        tb = e.trials.get("B")
+        cells.append("-" if tb is None or e.time is None else f"{e.time - tb.applied_at:.1f}")
+        rows.append(" | ".join(cells))
+    return "\n".join(rows)
 
 
 class TuningConsole:
     def __init__(self, session, keys, cfg, out: Callable[[str], None] = print):
         self.z, self.keys, self.cfg, self.out = session, keys, cfg, out
+        self.last: SessionState | None = None  # the latest state heard, for what Ctrl-C leaves behind
 
     def _q(self, key, payload, model, timeout=None):
         """A request, retried with the same payload while the service is
@@ -66,7 +105,10 @@ class TuningConsole:
         deadline = time.monotonic() + self.cfg.optimizer.console_retry_s
         while True:
             try:
-                return request(self.z, key, payload, model, timeout_s=timeout or self.cfg.optimizer.apply_timeout_s + 2.0)
+                reply = request(self.z, key, payload, model, timeout_s=timeout or self.cfg.optimizer.apply_timeout_s + 2.0)
+                if isinstance(reply, SessionState):
+                    self.last = reply
+                return reply
             except (Unreachable, RequestRejected) as exc:
                 # the optimizer itself unreachable, or it could not reach the robot
                 transient = isinstance(exc, Unreachable) or exc.retryable
@@ -82,8 +124,11 @@ class TuningConsole:
         st = self.status()
         if st.session_id and not st.finished:
             if st.subject != subject:
-                raise RequestRejected(f"session {st.session_id} for {st.subject} is open; finish it first")
-            self.out(f"resuming session {st.session_id} for {subject}: {st.iteration} of {st.max_comparisons} answered")
+                raise RequestRejected(f"session {st.session_id} for {st.subject} is open ({st.iteration} of "
+                                      f"{st.max_comparisons} answered): resume it with wander tune --subject "
+                                      f"{st.subject}, or close it without a result with wander tune --abandon")
+            self.out(f"resuming session {st.session_id} for {subject}: {st.iteration} of {st.max_comparisons} answered"
+                     "; the open comparison's sets are walked again")
             return st
         req = SessionStart(subject=subject, body_mass_kg=mass, height_m=height, max_evals=max_evals, seed=seed,
                            use_prior=use_prior)
@@ -104,6 +149,9 @@ class TuningConsole:
     def finish(self) -> SessionState:
         return self._q(self.keys.session_finish, None, SessionState)
 
+    def abandon(self) -> SessionState:
+        return self._q(self.keys.session_abandon, None, SessionState)
+
     def pause(self) -> Outcome:
         """The e-stop, confirmed by both latches (or the outcome says who failed)."""
         return engage_estop(self.z, self.keys, "tuning console", "pause")
@@ -118,21 +166,63 @@ class TuningConsole:
         return surrogate_png(grid, path)
 
     # ----- scripted -----------------------------------------------------------------------
-    def _trial(self, which: str) -> SessionState:
+    def _hold_s(self) -> float:
+        """How long the scripted console keeps a set on: the measured window
+        (settle_s + trial_s) and at least the minimum trial time."""
+        oc = self.cfg.optimizer
+        return max(oc.settle_s + oc.trial_s, oc.min_trial_s) + HOLD_MARGIN_S
+
+    def _needs(self, st: SessionState) -> list[str]:
+        """The sets of the open comparison without a trial of the minimum
+        time, counting the one running as complete once it has run its hold."""
+        out = []
+        for which in ("A", "B"):
+            mine = [t for t in st.trials if t.which == which]
+            if not mine or (mine[-1].ended_at is not None and mine[-1].ran_s(0.0) < st.min_trial_s):
+                out.append(which)
+        return out
+
+    def _run_set(self, which: str) -> SessionState:
+        """Put ``which`` on the robot and keep it there for the hold, or until
+        the trial ends otherwise (a restart, an e-stop): the state says."""
         st = self.apply(which)
-        time.sleep(self.cfg.optimizer.settle_s + self.cfg.optimizer.trial_s + 0.1)
+        mine = st.trials[-1].trial_id if st.trials else None
+        deadline = time.monotonic() + self._hold_s()
+        while time.monotonic() < deadline:
+            time.sleep(min(0.5, max(0.0, deadline - time.monotonic())))
+            st = self.status()
+            if not any(t.trial_id == mine for t in st.trials):
+                self.out(f"  the trial of set {which} was discarded: {st.note or 'the session changed'}; running again")
+                return st
+            if st.trials and st.trials[-1].trial_id == mine and st.trials[-1].ended_at is not None:
+                t = st.trials[-1]
+                self.out(f"  the trial of set {which} ended after {t.ran_s(0.0):.1f} s: {t.end_reason}")
+                return st
         return st
 
     def run_scripted(self, st: SessionState, answers: Iterator[int] | None) -> SessionState:
-        """Answers from ``answers``, or (None) from the simulated subject on the bus."""
+        """Answers from ``answers``, or (None) from the simulated subject on the bus.
+        Each comparison runs A then B for their hold; the answer comes after
+        both; a comparison whose trials were lost (a restart) is run again."""
         total = st.max_comparisons
         started = time.monotonic()
+        if st.note:
+            self.out(f"  {st.note}")
         while st.iteration < total:
             k = st.iteration + 1
-            self._trial("A")
-            st = self._trial("B")
+            need = self._needs(st)
+            if need:
+                st = self._run_set(need[0])
+                continue
             if answers is None:
                 st = self._wait_answer(k)
+                if st.iteration < k:
+                    if not self._needs(st):  # no answer: the subject lost a window; walk both again
+                        self.out(f"  no answer to comparison {k} within {self.cfg.optimizer.answer_timeout_s:g} s; "
+                                 "running both sets again")
+                        self._run_set("A")
+                        st = self._run_set("B")
+                    continue
             else:
                 try:
                     pi = next(answers)
@@ -141,32 +231,37 @@ class TuningConsole:
                     return st
                 st = self.answer(st, pi)
             last = st.answers[-1]
-            word = {1: "A better", 0: "same", -1: "B better"}[last.pi]
             bar = "#" * int(30 * st.iteration / total)
             self.out(f"[{bar:<30}] {st.iteration:2d}/{total}  A {fmt(last.a)} | B {fmt(last.b)}"
-                     f"{' (re-test)' if last.retest else ''} -> {word:8s} "
+                     f"{' (re-test)' if last.retest else ''} -> {ANSWER_WORD[last.pi]:8s} "
                      f"best {fmt(st.a)}  ({time.monotonic() - started:5.1f} s)")
         return st
 
     def _wait_answer(self, k: int) -> SessionState:
+        """The state once comparison k is answered, or after answer_timeout_s (unanswered)."""
         deadline = time.monotonic() + self.cfg.optimizer.answer_timeout_s
-        while time.monotonic() < deadline:
+        while True:
             st = self.status()
-            if st.iteration >= k:
+            if st.iteration >= k or time.monotonic() >= deadline or self._needs(st):
                 return st
             time.sleep(0.2)
-        raise RequestRejected(f"no answer to comparison {k} within {self.cfg.optimizer.answer_timeout_s:g} s "
-                              "(is the simulated subject running?)")
 
     # ----- interactive ------------------------------------------------------------------------
     def run_interactive(self, st: SessionState) -> SessionState:
         self.out(KEYS_HELP)
+        if st.note:
+            print(f"  {st.note}")
         fd = sys.stdin.fileno()
         old = termios.tcgetattr(fd)
         tty.setcbreak(fd)
         last_line = ""
+        prompted = False
         try:
             while True:
+                if st.iteration >= st.max_comparisons and not st.finished and not prompted:
+                    print(f"\n  all {st.max_comparisons} comparisons answered: press f to finish "
+                          "(the result goes to the subject's profile)")
+                    prompted = True
                 line = self._status_line(st)
                 if line != last_line:
                     print("\r" + line + " " * 4, end="", flush=True)
@@ -186,12 +281,15 @@ class TuningConsole:
         finally:
             termios.tcsetattr(fd, termios.TCSADRAIN, old)
 
+    def _confirm(self, question: str) -> bool:
+        print(f"\n  {question} [y/N] ", end="", flush=True)
+        return sys.stdin.read(1).lower() == "y"
+
     def _key(self, key: str, st: SessionState) -> SessionState:
         if key in ("a", "b"):
             return self.apply(key.upper())
         if key in ANSWER_KEYS:
-            if st.active is None:
-                raise RequestRejected("try both sets first (keys a and b)")
+            # the optimizer decides (it knows the trials); its refusal says what is missing
             st = self.answer(st, ANSWER_KEYS[key])
             print(f"\n  answered comparison {st.iteration}; next candidate B: {fmt(st.b)}"
                   f"{' (a re-test of a set already tried)' if st.retest else ''}")
@@ -209,15 +307,47 @@ class TuningConsole:
             print(f"\n  resumed: {outcome.describe()}")
             return st
         if key == "f":
-            if st.iteration < st.max_comparisons:
-                raise RequestRejected(f"{st.max_comparisons - st.iteration} comparisons are still open")
+            if st.iteration < st.max_comparisons and not self._confirm(
+                    f"{st.max_comparisons - st.iteration} comparisons are still open: finish now with the best of "
+                    f"{st.iteration}?"):
+                print("  not finished")
+                return st
             return self.finish()
+        if key in ("q", "\n", "\r", " "):
+            return st
+        print(f"\n  {key!r} is not a key of this console: {KEYS_HELP}")
         return st
 
     def _status_line(self, st: SessionState) -> str:
-        on = "" if st.active_since is None else f" for {time.time() - st.active_since:4.0f} s"
-        active = st.active or "-"
-        shown = st.a if st.active == "A" else st.b if st.active == "B" else None
+        """The comparison, and what the controller confirmed it runs: the trial's set and
+        how long it has run, or the parameters when no trial of this comparison runs."""
         retest = " (re-test)" if st.retest else ""
-        return (f"comparison {min(st.iteration + 1, st.max_comparisons)}/{st.max_comparisons}{retest}  "
-                f"on robot: {active} {fmt(shown)}{on}  | answered {st.iteration}")
+        head = f"comparison {min(st.iteration + 1, st.max_comparisons)}/{st.max_comparisons}{retest}  "
+        running = st.trials[-1] if st.trials and st.trials[-1].ended_at is None else None
+        if running is not None:
+            on = f"on robot: {running.which} {fmt(running.params)} for {time.time() - running.applied_at:4.0f} s"
+        elif st.on_robot is not None:
+            on = f"on robot: no trial ({fmt(st.on_robot)})"
+        else:
+            on = "on robot: unknown (no confirmation from the controller)"
+        ran = {w: max((t.ran_s(time.time()) for t in st.trials if t.which == w), default=0.0) for w in ("A", "B")}
+        return f"{head}{on}  | ran A {ran['A']:.0f} s, B {ran['B']:.0f} s of {st.min_trial_s:g} s | answered {st.iteration}"
+
+
+def kept_message(st: SessionState, subject: str) -> str:
+    """What Ctrl-C or q leaves behind, and the two ways on."""
+    return (f"session {st.session_id} for {subject} is kept open at comparison {st.iteration + 1} of "
+            f"{st.max_comparisons} ({st.iteration} answered). Resume: wander tune --subject {subject}; "
+            "abandon it (no result): wander tune --abandon")
+
+
+def result_message(st: SessionState, subject: str) -> list[str]:
+    """Where the result went, and whether it is on the robot."""
+    out = [f"personalised parameters for {subject}: {fmt_full(st.a)}", f"  {st.note or 'saved to the subject profile'}"]
+    p, r = st.a, st.on_robot
+    if r is not None and abs(r.M - p.M) < 1e-6 and abs(r.D - p.D) < 1e-6:
+        out.append("  the final set is on the robot now")
+    else:
+        now = "unknown" if r is None else f"M = {r.M:.2f} kg, D = {r.D:.2f} N s/m"
+        out.append(f"  the final set is NOT on the robot (it runs {now}); apply it with: wander profiles --apply {subject}")
+    return out

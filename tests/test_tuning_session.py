@@ -1,5 +1,6 @@
-"""Tuning sessions: the event log, replay, idempotent answers, undo, profiles."""
+"""Tuning sessions: the event log, trials, replay, idempotent answers, undo, abandon, profiles."""
 
+import time
 
 import numpy as np
 import pytest
@@ -21,6 +22,27 @@ def answer_for(s: TuningSession) -> int:
     return -1 if cost(b) < cost(a) else 1
 
 
+MIN_TRIAL_S = 5.0
+
+
+def params(x) -> AdmittanceParams:
+    return AdmittanceParams(M=x[0], D=x[1], Jz=0.33 * x[0], Dz=0.33 * x[1], eta=0.7)
+
+
+def walk(s: TuningSession, now: float) -> None:
+    """Both sets of the open comparison on the robot for the minimum time, ending at ``now``."""
+    s.record_apply("A", params(s.point("A")), now - 2 * MIN_TRIAL_S)
+    s.record_apply("B", params(s.point("B")), now - MIN_TRIAL_S)
+
+
+def answer(s: TuningSession, answer_id: str, iteration: int, pi: int) -> bool:
+    """An answer after both sets were walked (as a console does)."""
+    now = time.time()
+    if iteration == s.iteration + 1 and answer_id not in s.seen_ids and s.optimizer.candidate is not None:
+        walk(s, now)
+    return s.answer(answer_id, iteration, pi, now, MIN_TRIAL_S)
+
+
 def new(tmp_path, **kw):
     return TuningSession.create(tmp_path, "s01", 70.0, 1.75, BOX, kw.pop("max_evals", 8), kw.pop("seed", 0), kw)
 
@@ -28,7 +50,7 @@ def new(tmp_path, **kw):
 def test_replay_rebuilds_the_same_session(tmp_path):
     s = new(tmp_path)
     for k in range(4):
-        s.answer(f"id{k}", k + 1, answer_for(s))
+        answer(s, f"id{k}", k + 1, answer_for(s))
     r = TuningSession.replay(s.path)
     assert r.iteration == 4
     assert r.point("A") == s.point("A") and r.point("B") == s.point("B")
@@ -38,45 +60,45 @@ def test_replay_rebuilds_the_same_session(tmp_path):
 def test_an_answer_id_is_applied_once(tmp_path):
     s = new(tmp_path)
     pi = answer_for(s)
-    assert s.answer("x1", 1, pi)
-    assert not s.answer("x1", 1, pi)  # retried after a lost reply
+    assert answer(s, "x1", 1, pi)
+    assert not answer(s, "x1", 1, pi)  # retried after a lost reply
     assert s.iteration == 1
     assert sum(e["type"] == "answer" for e in read_events(s.path)) == 1
     with pytest.raises(RequestRejected, match="comparison 2 is open"):
-        s.answer("x2", 5, 1)
+        answer(s, "x2", 5, 1)
 
 
 def test_undo_restores_the_previous_comparison(tmp_path):
     s = new(tmp_path)
-    s.answer("a1", 1, answer_for(s))
+    answer(s, "a1", 1, answer_for(s))
     b2 = s.point("B")
-    s.answer("a2", 2, -1)
+    answer(s, "a2", 2, -1)
     s.undo()
     assert s.iteration == 1 and s.point("B") == b2
-    s.answer("a3", 2, 1)
+    answer(s, "a3", 2, 1)
     r = TuningSession.replay(s.path)
     assert [a.answer_id for a in r.answers] == ["a1", "a3"]
     # an undone id stays spent: a late retry of it is not applied again
-    assert not r.answer("a2", 3, -1)
+    assert not answer(r, "a2", 3, -1)
 
 
 def test_finish_and_resume_rules(tmp_path):
     s = new(tmp_path, max_evals=3)
     assert latest_open_session(tmp_path) == s.path
-    s.answer("1", 1, answer_for(s))
-    s.answer("2", 2, answer_for(s))
+    answer(s, "1", 1, answer_for(s))
+    answer(s, "2", 2, answer_for(s))
     with pytest.raises(RequestRejected, match="every comparison"):
         s.point("B")
     best = s.finish()
     assert best == s.point("A")
     assert latest_open_session(tmp_path) is None
     with pytest.raises(RequestRejected, match="finished"):
-        s.answer("3", 3, 1)
+        answer(s, "3", 3, 1)
 
 
 def test_a_torn_last_line_is_ignored(tmp_path):
     s = new(tmp_path)
-    s.answer("1", 1, answer_for(s))
+    answer(s, "1", 1, answer_for(s))
     with open(s.path, "a") as fh:
         fh.write('{"type": "answer", "answer_id": "2", "it')
     assert TuningSession.replay(s.path).iteration == 1
@@ -111,7 +133,7 @@ def test_re_tests_are_recorded_and_replayed(tmp_path):
             pi = answer_for(s)
             if rng.random() < 0.3:  # a person who often answers wrong
                 pi = -pi
-            s.answer(f"id{k}", k + 1, pi)
+            answer(s, f"id{k}", k + 1, pi)
         flags = [a.retest for a in s.answers]
         if any(flags):
             found = True
@@ -123,3 +145,55 @@ def test_re_tests_are_recorded_and_replayed(tmp_path):
             assert tuple(s.answers[k].b) in tried
             break
     assert found
+
+
+def test_an_answer_needs_both_sets_for_the_minimum_time(tmp_path):
+    s = new(tmp_path)
+    t = time.time()
+    with pytest.raises(RequestRejected, match="set A has not run.*set B has not run"):
+        s.answer("x", 1, 1, t, MIN_TRIAL_S)
+    s.record_apply("A", params(s.point("A")), t)
+    s.record_apply("B", params(s.point("B")), t + 6.0)
+    with pytest.raises(RequestRejected, match=r"set B still needs 3.8 s \(it ran 1.2 s of 5 s\)"):
+        s.answer("x", 1, 1, t + 7.2, MIN_TRIAL_S)
+    assert s.answer("x", 1, 1, t + 11.0, MIN_TRIAL_S)
+    judged = s.answers[0].trials
+    assert (judged["A"].applied_at, judged["A"].ended_at) == (t, t + 6.0)
+    assert (judged["B"].applied_at, judged["B"].ended_at) == (t + 6.0, t + 11.0)  # the answer ended it
+    assert s.running is None and s.open_trials() == []  # the next comparison starts from nothing
+    r = TuningSession.replay(s.path)
+    assert r.answers[0].trials == judged
+
+
+def test_a_restart_discards_the_open_comparisons_trials(tmp_path):
+    s = new(tmp_path)
+    t = time.time()
+    s.record_apply("A", params(s.point("A")), t)
+    s.record_apply("B", params(s.point("B")), t + 6.0)  # B interrupted by the "restart"
+    r = TuningSession.replay(s.path)
+    gone = r.discard_open("the optimizer restarted")
+    assert [g.which for g in gone] == ["A", "B"] and gone[-1].ended_at is None
+    with pytest.raises(RequestRejected, match="set A has not run"):
+        r.answer("x", 1, 1, t + 20.0, MIN_TRIAL_S)
+    assert TuningSession.replay(s.path).open_trials() == []
+
+
+def test_abandon_closes_without_a_result(tmp_path):
+    s = new(tmp_path)
+    answer(s, "1", 1, answer_for(s))
+    s.abandon()
+    assert latest_open_session(tmp_path) is None
+    assert TuningSession.replay(s.path).abandoned
+    with pytest.raises(RequestRejected, match="abandoned"):
+        answer(s, "2", 2, 1)
+
+
+def test_a_profile_keeps_its_history(tmp_path):
+    store = ProfileStore(tmp_path / "profiles")
+    first = Profile(subject="s1", body_mass_kg=70, height_m=1.7, date="2026-01-01", params=params([50, 80]),
+                    session_id="one")
+    assert store.save(first) is None
+    previous = store.save(first.model_copy(update={"date": "2026-02-01", "params": params([60, 90]), "session_id": "two"}))
+    assert previous.session_id == "one"
+    p = store.get("s1")
+    assert p.params.M == 60 and [(h.session_id, h.params.M) for h in p.history] == [("one", 50), ("two", 60)]

@@ -1,10 +1,16 @@
-"""A simulated subject on the bus: whenever set A or B is put on the robot,
-it measures the trial on the live streams (the simulated person of the
-sensor bridge keeps walking), and once both sets of a comparison are
-measured it answers by its hidden comfort model (``comfort.py``).
+"""A simulated subject on the bus: it measures each trial of the open
+comparison, exactly as the optimizer recorded it (the set the controller
+confirmed, from its ``applied_at``), on the live streams (the simulated
+person of the sensor bridge keeps walking), and once the latest trial of
+both sets is measured it answers by its hidden comfort model
+(``comfort.py``), sending the windows it measured with the answer.
 
-The body is the sensor bridge's simulated person (same mass and seed). Trial
-windows are [switch + settle_s, switch + settle_s + trial_s] on message stamps.
+The body is the sensor bridge's simulated person (same mass and seed). A
+trial's window is [applied_at + settle_s, applied_at + settle_s + trial_s]
+on message stamps, cut at the trial's end; a trial that ran less than
+``min_trial_s`` is not judged (the optimizer would refuse the answer), and a
+window that began before this subject was listening (it restarted) is not
+measured: the console runs the comparison again.
 """
 
 from __future__ import annotations
@@ -16,12 +22,14 @@ from collections import deque
 import numpy as np
 
 from wander.bus.errors import RequestRejected
-from wander.bus.messages import Answer, Odometry, SessionState, Wrench
+from wander.bus.messages import Answer, Odometry, SessionState, Trial, WindowMeasurement, Wrench
 from wander.evaluation.subject.comfort import ComfortModel, trial_measurements
 from wander.bus.runtime import Service
 from wander.bus.session import Unreachable, request
 
 BUFFER_S = 120.0
+# Data of a window's last instant is here this long after it (bus latency).
+LATENCY_S = 0.1
 
 
 class SimulatedSubjectNode(Service):
@@ -37,9 +45,8 @@ class SimulatedSubjectNode(Service):
         self.bias: np.ndarray | None = None
         self.robot_still = False
         self.state: SessionState | None = None
-        # every time a set went on the robot: (session, iteration, which, since, params)
-        self.episodes: dict[tuple, object] = {}
-        self.costs: dict[tuple[str, int], dict[str, float]] = {}
+        # per trial id: (measurement, cost), or None when it cannot be measured
+        self.measured: dict[str, tuple[WindowMeasurement, float] | None] = {}
         self.answered: set[tuple[str, int]] = set()
         self.subscribe(self.keys.wrench, "wrench", Wrench, self.on_wrench)
         self.subscribe(self.keys.odom, "odom", Odometry, self.on_odom)
@@ -68,42 +75,64 @@ class SimulatedSubjectNode(Service):
         with self.lock:
             if self.state is None or st.seq > self.state.seq or st.session_id != self.state.session_id:
                 self.state = st
-            if st.session_id and st.active and st.active_since and not st.finished:
-                params = st.a if st.active == "A" else st.b
-                if params is not None:
-                    self.episodes.setdefault((st.session_id, st.iteration, st.active, st.active_since), params)
 
     def _window(self, samples, t0: float, t1: float) -> np.ndarray:
         rows = [s for s in samples if t0 <= s[0] <= t1]
         return np.array(rows).reshape(-1, 3)
 
-    def tick(self) -> None:
+    def window_of(self, t: Trial) -> tuple[float, float]:
+        """The window of a trial this subject judges by (see the docstring)."""
         cfg = self.cfg.optimizer
+        t0 = t.applied_at + cfg.settle_s
+        t1 = t0 + cfg.trial_s
+        return t0, t1 if t.ended_at is None else min(t1, t.ended_at)
+
+    def _measure(self, t: Trial, now: float) -> None:
+        """Measure a trial once its window has passed (lock held)."""
+        cfg = self.cfg.optimizer
+        if t.trial_id in self.measured:
+            return
+        t0, t1 = self.window_of(t)
+        if t.ended_at is None and now < t1 + LATENCY_S:
+            return
+        if t.ran_s(now) < cfg.min_trial_s or t1 <= t0:
+            self.measured[t.trial_id] = None  # too short to be judged
+            return
+        if not self.forces or not self.accs or self.forces[0][0] > t0 or self.accs[0][0] > t0:
+            self.measured[t.trial_id] = None
+            self.log.warning("comparison %d, set %s: its window began before I was listening; not measured",
+                             t.iteration + 1, t.which)
+            return
+        f = self._window(self.forces, t0, t1)
+        a = self._window(self.accs, t0, t1)
+        effort, jerk = trial_measurements(f[:, 1:], a[:, 0], a[:, 1:])
+        p = t.params
+        cost = self.model.cost(effort, jerk, p.M, p.D)
+        self.measured[t.trial_id] = (WindowMeasurement(t0=t0, t1=t1, effort_n=effort, jerk=jerk, samples=len(f)), cost)
+        self.log.info("comparison %d, set %s (M = %.1f kg, D = %.1f N s/m): effort %.1f N, jerk %.2f m/s^3, "
+                      "cost %.3f", t.iteration + 1, t.which, p.M, p.D, effort, jerk, cost)
+
+    def tick(self) -> None:
         now = time.time()
         with self.lock:
-            # measure every trial whose window has passed, current or not
-            for (sid, k, which, since), params in list(self.episodes.items()):
-                t0 = since + cfg.settle_s
-                t1 = t0 + cfg.trial_s
-                if now < t1 + 0.1:
-                    continue
-                del self.episodes[(sid, k, which, since)]
-                f = self._window(self.forces, t0, t1)
-                a = self._window(self.accs, t0, t1)
-                effort, jerk = trial_measurements(f[:, 1:], a[:, 0], a[:, 1:])
-                cost = self.model.cost(effort, jerk, params.M, params.D)
-                self.costs.setdefault((sid, k), {})[which] = cost
-                self.log.info("comparison %d, set %s (M=%.1f, D=%.1f): effort %.1f N, jerk %.2f m/s^3, cost %.3f",
-                              k + 1, which, params.M, params.D, effort, jerk, cost)
             st = self.state
-            if st is None or st.session_id is None or st.finished:
+            if st is None or st.session_id is None or st.finished or st.abandoned:
                 return
+            for t in st.trials:
+                self._measure(t, now)
             key = (st.session_id, st.iteration)
-            done = self.costs.get(key, {})
-            if not ("A" in done and "B" in done) or key in self.answered:
+            if key in self.answered:
                 return
-            pi = self.model.compare(done["B"], done["A"])
-        answer = Answer(answer_id=f"{st.session_id}-{st.iteration + 1}-sim", iteration=st.iteration + 1, pi=pi)
+            judged = {}
+            for which in ("A", "B"):
+                mine = [t for t in st.trials if t.which == which]
+                m = self.measured.get(mine[-1].trial_id) if mine else None
+                if m is None:
+                    return  # the latest trial of this set is not measured (yet)
+                judged[which] = m
+            pi = self.model.compare(judged["B"][1], judged["A"][1])
+        answer = Answer(answer_id=f"{st.session_id}-{st.iteration + 1}-sim", iteration=st.iteration + 1, pi=pi,
+                        measured={w: m for w, (m, _) in judged.items()})
         try:
             request(self.session, self.keys.session_answer, answer, SessionState, timeout_s=5.0)
             with self.lock:

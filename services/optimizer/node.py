@@ -2,7 +2,10 @@
 
 Parameters reach the robot only through the controller's own parameter
 queryable, and a set counts as applied only once the controller's reply
-confirms it. Sessions and profiles live under ``optimizer.data_dir`` on the
+confirms it: that reply's time starts the trial. The controller's parameter
+publication (and a check once a second) says when that stops being true (the
+parameters changed by someone else, a restarted controller on its defaults):
+the trial ends there. An e-stop ends it too. Sessions and profiles live under ``optimizer.data_dir`` on the
 host that runs this service; an unfinished session is resumed at start.
 """
 
@@ -20,6 +23,7 @@ from wander.bus.errors import ErrorCode, RequestRejected
 from wander.bus.messages import (
     AdmittanceParams,
     AnsweredComparison,
+    EStop,
     Answer,
     ApplySet,
     ParamsRequest,
@@ -35,6 +39,17 @@ from wander.optimizer.session import TuningSession, latest_open_session
 from wander.bus.runtime import Service
 from wander.bus.session import STATE, Unreachable, request
 
+# Parameters equal within this are the same set (the controller echoes ours).
+SAME_PARAMS_REL = 1e-9
+# The 1 Hz check: this many missed replies in a row end the running trial
+# (one miss is a busy machine; two seconds without the controller is not a trial).
+MISSED_CHECKS_END_TRIAL = 2
+
+
+def same_params(a: AdmittanceParams, b: AdmittanceParams) -> bool:
+    return all(abs(getattr(a, f) - getattr(b, f)) <= SAME_PARAMS_REL * max(1.0, abs(getattr(b, f)))
+               for f in ("M", "D", "Jz", "Dz", "eta"))
+
 
 class OptimizerNode(Service):
     name = "optimizer"
@@ -47,11 +62,20 @@ class OptimizerNode(Service):
         self.lock = threading.Lock()
         self.seq = 0
         self.tuning: TuningSession | None = None
+        self.on_robot: AdmittanceParams | None = None
+        self.note = ""
+        self.missed_checks = 0
         resume = latest_open_session(self.sessions_dir)
         if resume is not None:
             self.tuning = TuningSession.replay(resume)
-            self.log.info("resumed session %s (%s): %d of %d comparisons answered", self.tuning.session_id,
-                          self.tuning.start["subject"], self.tuning.iteration, self.tuning.max_comparisons)
+            # Nothing of the open comparison counts after a restart: the trial
+            # that ran was interrupted, and the person walks both sets again.
+            gone = self.tuning.discard_open("the optimizer restarted")
+            self.note = (f"resumed: comparison {self.tuning.iteration + 1} runs both sets again"
+                         + (f" ({len(gone)} trial(s) discarded, "
+                            f"{sum(t.ended_at is None for t in gone)} of them interrupted)" if gone else ""))
+            self.log.info("resumed session %s (%s): %d of %d comparisons answered; %s", self.tuning.session_id,
+                          self.tuning.start["subject"], self.tuning.iteration, self.tuning.max_comparisons, self.note)
         k = self.keys
         self.state_pub = self.publisher(k.session_state, "session_state", STATE)
         self.serve(k.session_start, "session_start", self.on_start, SessionStart)
@@ -60,10 +84,63 @@ class OptimizerNode(Service):
         self.serve(k.session_answer, "session_answer", self.on_answer, Answer)
         self.serve(k.session_undo, "session_undo", self.on_undo)
         self.serve(k.session_finish, "session_finish", self.on_finish)
+        self.serve(k.session_abandon, "session_abandon", self.on_abandon)
         self.serve(k.session_surrogate, "session_surrogate", self.on_surrogate)
         self.serve(k.profiles_list, "profiles_list", lambda: ProfileList(profiles=self.store.all()))
         self.serve(k.profiles_apply, "profiles_apply", self.on_profile_apply, ProfileRequest)
+        self.subscribe(k.params, "params", AdmittanceParams, self.on_params)
+        self.subscribe(k.estop, "estop", EStop, self.on_estop)
+        self.every(1.0, self.check_robot, "check_robot")
         self.state_pub.put(self._state())
+
+    # ----- what the controller says ---------------------------------------------------------
+    def _controller_has(self, params: AdmittanceParams, at: float, why: str) -> None:
+        """The controller runs ``params`` (lock held): a running trial of
+        other parameters ended at ``at``."""
+        self.on_robot = params
+        s = self.tuning
+        t = s.running if s is not None and not s.closed else None
+        if t is not None and not same_params(params, t.params):
+            s.end_trial(at, f"{why}: M = {params.M:.2f} kg, D = {params.D:.2f} N s/m")
+            self.note = f"set {t.which} ended: {why}"
+            self.log.warning("trial of set %s ended: %s (M = %.2f kg, D = %.2f N s/m)", t.which, why,
+                             params.M, params.D)
+            self._changed()
+
+    def on_params(self, p: AdmittanceParams) -> None:
+        with self.lock:
+            self._controller_has(p, time.time(), "the controller's parameters changed")
+
+    def on_estop(self, e: EStop) -> None:
+        if not e.engaged:
+            return
+        with self.lock:
+            s = self.tuning
+            t = s.running if s is not None and not s.closed else None
+            if t is not None:
+                s.end_trial(time.time(), f"e-stop ({e.source}: {e.reason})")
+                self.note = f"set {t.which} ended by the e-stop"
+                self._changed()
+
+    def check_robot(self) -> None:
+        """Once a second, while a trial runs: does the controller still run it?"""
+        with self.lock:
+            s = self.tuning
+            if s is None or s.closed or s.running is None:
+                return
+            try:
+                p = request(self.session, self.keys.params_get, None, AdmittanceParams, timeout_s=0.8)
+            except (Unreachable, RequestRejected):
+                self.missed_checks += 1
+                if self.missed_checks >= MISSED_CHECKS_END_TRIAL:
+                    t = s.running
+                    s.end_trial(time.time(), "the controller did not answer")
+                    self.note = f"set {t.which} ended: the controller did not answer"
+                    self.on_robot = None
+                    self._changed()
+                return
+            self.missed_checks = 0
+            self._controller_has(p, time.time(), "the controller runs other parameters")
 
     # ----- helpers ----------------------------------------------------------------------
     def _tuned(self, point) -> dict[str, float]:
@@ -82,14 +159,19 @@ class OptimizerNode(Service):
         if s is None:
             return SessionState(stamp=time.time(), seq=self.seq)
         b = self.tuning.optimizer.candidate
+        running = s.running
+        active = running if running is not None and running.iteration == s.iteration else None
         return SessionState(
             stamp=time.time(), seq=self.seq, session_id=s.session_id, subject=s.start["subject"],
-            iteration=s.iteration, max_comparisons=s.max_comparisons, active=s.active, active_since=s.active_since,
+            iteration=s.iteration, max_comparisons=s.max_comparisons,
+            active=None if active is None else active.which, active_since=None if active is None else active.applied_at,
             a=self._params(s.optimizer.best), b=None if b is None else self._params(b),
             retest=s.optimizer.retest, region=s.optimizer.optimum_region(),
             answers=[AnsweredComparison(answer_id=e.answer_id, iteration=i + 1, pi=e.pi, a=self._params(e.a),
-                                        b=self._params(e.b), retest=e.retest) for i, e in enumerate(s.answers)],
-            finished=s.finished,
+                                        b=self._params(e.b), retest=e.retest, time=e.time, trials=e.trials,
+                                        measured=e.measured) for i, e in enumerate(s.answers)],
+            finished=s.finished, abandoned=s.abandoned, min_trial_s=self.cfg.optimizer.min_trial_s,
+            trials=s.open_trials(), on_robot=self.on_robot, note=self.note,
         )
 
     def _open(self) -> TuningSession:
@@ -118,9 +200,11 @@ class OptimizerNode(Service):
     def on_start(self, req: SessionStart) -> SessionState:
         oc = self.cfg.optimizer
         with self.lock:
-            if self.tuning is not None and not self.tuning.finished:
+            if self.tuning is not None and not self.tuning.closed:
                 raise RequestRejected(f"session {self.tuning.session_id} for {self.tuning.start['subject']} "
-                                      "is still open: finish it first")
+                                      f"is still open ({self.tuning.iteration} of {self.tuning.max_comparisons} "
+                                      "answered): resume it with wander tune --subject "
+                                      f"{self.tuning.start['subject']}, or close it with wander tune --abandon")
             # the prior is a fit of (M, D) only
             use_prior = req.use_prior and oc.variables == ["M", "D"]
             first = self.store.prior_point(req.body_mass_kg, oc.bounds, exclude=req.subject) if use_prior else None
@@ -130,6 +214,7 @@ class OptimizerNode(Service):
                                                     first_point=first)
             except Exception as exc:
                 raise RequestRejected(f"cannot start the session: {exc}") from None
+            self.note = ""
             self.log.info("session %s started for %s (%.0f kg)%s", self.tuning.session_id, req.subject,
                           req.body_mass_kg, f", prior {first}" if first else "")
             return self._changed()
@@ -137,17 +222,23 @@ class OptimizerNode(Service):
     def on_apply(self, req: ApplySet) -> SessionState:
         with self.lock:
             s = self._open()
-            if s.finished:
-                raise RequestRejected(f"session {s.session_id} is finished")
+            s._require_open()
             applied = self._set_on_robot(self._tuned(s.point(req.which)))
-            s.record_apply(req.which, applied.model_dump())
+            # the trial starts when the controller's confirmation is here
+            self.on_robot = applied
+            t = s.record_apply(req.which, applied, time.time())
+            self.note = f"set {req.which} on the robot (trial {t.trial_id})"
             return self._changed()
 
     def on_answer(self, req: Answer) -> SessionState:
         with self.lock:
             s = self._open()
-            if s.answer(req.answer_id, req.iteration, req.pi):
-                self.log.info("comparison %d answered %+d (%s)", req.iteration, req.pi, req.answer_id)
+            measured = {w: m.model_dump() for w, m in req.measured.items()}
+            if s.answer(req.answer_id, req.iteration, req.pi, time.time(), self.cfg.optimizer.min_trial_s, measured):
+                e = s.answers[-1]
+                self.note = f"comparison {req.iteration} answered"
+                self.log.info("comparison %d answered %+d (%s); judged A %.1f s, B %.1f s", req.iteration, req.pi,
+                              req.answer_id, *(e.trials[w].ran_s(e.time) for w in ("A", "B")))
             return self._changed()
 
     def on_undo(self) -> SessionState:
@@ -155,16 +246,34 @@ class OptimizerNode(Service):
             self._open().undo()
             return self._changed()
 
+    def on_abandon(self) -> SessionState:
+        with self.lock:
+            s = self._open()
+            s.abandon()
+            self.note = f"session {s.session_id} abandoned after {s.iteration} answers; no profile written"
+            self.log.warning("%s", self.note)
+            return self._changed()
+
     def on_finish(self) -> SessionState:
         with self.lock:
             s = self._open()
             best = s.finish()
             st = s.start
-            self.store.save(Profile(subject=st["subject"], body_mass_kg=st["body_mass_kg"], height_m=st["height_m"],
-                                    date=time.strftime("%Y-%m-%d"), params=self._params(best), session_id=s.session_id))
+            previous = self.store.save(Profile(subject=st["subject"], body_mass_kg=st["body_mass_kg"],
+                                               height_m=st["height_m"], date=time.strftime("%Y-%m-%d %H:%M:%S"),
+                                               params=self._params(best), session_id=s.session_id))
+            self.note = (f"profile {st['subject']} written" if previous is None else
+                         f"profile {st['subject']} updated; the previous result (M = {previous.params.M:.2f} kg, "
+                         f"D = {previous.params.D:.2f} N s/m, session {previous.session_id}, {previous.date}) "
+                         "is kept in its history")
             self.log.info("session %s finished: %s -> %s", s.session_id, st["subject"],
                           ", ".join(f"{n} = {x:.2f}" for n, x in zip(self.cfg.optimizer.variables, best)))
             return self._changed()
+
+    def teardown(self) -> None:
+        with self.lock:
+            if self.tuning is not None and not self.tuning.closed:
+                self.tuning.end_trial(time.time(), "the optimizer stopped")
 
     def on_surrogate(self) -> SurrogateGrid:
         with self.lock:

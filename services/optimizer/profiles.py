@@ -1,8 +1,10 @@
 """Subject profiles: the personalised parameters each session ends with, and
 a population prior fitted to them.
 
-One JSON file per subject (the latest session's result), so a lab can read,
-copy and back them up by hand.
+One JSON file per subject (the latest session's result, and the history of
+every finished session's result with its date and session id), so a lab can
+read, copy and back them up by hand. A new result never replaces an old one
+silently: the old one moves into the history, and ``save`` returns it.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wander.bus.messages import Profile
+from wander.bus.messages import Profile, ProfileResult
 
 # Fewer stored optima than this make no prior: a line through two points
 # would be a guess, not a fit.
@@ -42,11 +44,21 @@ class ProfileStore:
     def _path(self, subject: str) -> Path:
         return self.folder / f"{subject}.json"
 
-    def save(self, profile: Profile) -> None:
+    def save(self, profile: Profile) -> Profile | None:
+        """Store ``profile`` as the subject's current result, with the stored
+        history and this result appended to it; returns the profile it
+        replaced (None for a new subject)."""
         self.folder.mkdir(parents=True, exist_ok=True)
+        previous = self.get(profile.subject)
+        history = list(previous.history) if previous is not None else []
+        if previous is not None and not any(h.session_id == previous.session_id for h in history):
+            history.append(ProfileResult(date=previous.date, session_id=previous.session_id, params=previous.params))
+        history.append(ProfileResult(date=profile.date, session_id=profile.session_id, params=profile.params))
+        profile = profile.model_copy(update={"history": history})
         tmp = self._path(profile.subject).with_suffix(".tmp")
         tmp.write_text(json.dumps(profile.model_dump(), indent=2))
         os.replace(tmp, self._path(profile.subject))  # atomic: never a half-written profile
+        return previous
 
     def get(self, subject: str) -> Profile | None:
         path = self._path(subject)

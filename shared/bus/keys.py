@@ -68,6 +68,7 @@ class Keys:
     session_answer = KeySpec("optimizer/session/answer", "query", "Answer -> SessionState", "optimizer", "answer the current comparison (idempotent by answer_id)", max_bytes=1 << 20)
     session_undo = KeySpec("optimizer/session/undo", "query", "-> SessionState", "optimizer", "take back the last answer", max_bytes=1 << 20)
     session_finish = KeySpec("optimizer/session/finish", "query", "-> SessionState", "optimizer", "end the session; the best goes to the subject's profile", max_bytes=1 << 20)
+    session_abandon = KeySpec("optimizer/session/abandon", "query", "-> SessionState", "optimizer", "close the open session without a result", max_bytes=1 << 20)
     session_surrogate = KeySpec("optimizer/session/surrogate", "query", "-> SurrogateGrid", "optimizer", "the learnt surrogate on a grid, for the picture", max_bytes=1 << 20)
     session_state = KeySpec("optimizer/session/state", "pub", "SessionState", "optimizer", "the session's state, on change", max_bytes=1 << 20)
     profiles_list = KeySpec("optimizer/profiles/list", "query", "-> ProfileList", "optimizer", "stored subject profiles", max_bytes=1 << 20)

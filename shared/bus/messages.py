@@ -250,12 +250,44 @@ class SessionStart(Message):
     hyperparameters: dict[str, float | int | str | list[float] | list[int]] = Field(default_factory=dict)
 
 
+class WindowMeasurement(Message):
+    """What an answerer measured of one trial (the simulated subject): the
+    window [t0, t1] it measured and the effort and jerk in it."""
+
+    t0: float = Stamp
+    t1: float = Stamp
+    effort_n: float = Field(ge=0.0, description="mean planar force [N]")
+    jerk: float = Field(ge=0.0, description="mean jerk magnitude of the base [m/s^3]")
+    samples: int = Field(0, ge=0, description="force samples in the window")
+
+
 class Answer(Message):
     """pi(B, A): -1 B (the candidate) is better, 0 the same, +1 A (the best) is better."""
 
     answer_id: str = Field(min_length=1, max_length=64)
     iteration: int = Field(ge=1, description="the comparison this answers, 1-based")
     pi: Literal[-1, 0, 1]
+    measured: dict[Literal["A", "B"], WindowMeasurement] = Field(
+        default_factory=dict, description="optional: the windows the answerer measured (the simulated subject)")
+
+
+class Trial(Message):
+    """One set on the robot, as the controller confirmed it: from its
+    confirmation (applied_at) to the next change, an answer, an e-stop or a
+    restart (ended_at; None while it runs)."""
+
+    trial_id: str
+    iteration: int = Field(ge=0, description="comparisons answered when it started: it belongs to comparison iteration + 1")
+    which: Literal["A", "B"]
+    params: AdmittanceParams
+    applied_at: float = Stamp
+    ended_at: float | None = None
+    end_reason: str | None = None
+    discarded: str | None = Field(None, description="why it does not count (an interrupted trial), or None")
+
+    def ran_s(self, now: float) -> float:
+        """How long it has run [s]."""
+        return (self.ended_at if self.ended_at is not None else now) - self.applied_at
 
 
 class ApplySet(Message):
@@ -273,6 +305,9 @@ class AnsweredComparison(Message):
     a: AdmittanceParams
     b: AdmittanceParams
     retest: bool = Field(False, description="B was a set already tested: the recommendation against its runner-up")
+    time: float | None = Field(None, description="when the optimizer accepted it")
+    trials: dict[Literal["A", "B"], Trial] = Field(default_factory=dict, description="the two trials it judged")
+    measured: dict[Literal["A", "B"], WindowMeasurement] = Field(default_factory=dict)
 
 
 class SessionState(Message):
@@ -291,6 +326,11 @@ class SessionState(Message):
         None, description="per optimised variable, the (low, high) range that likely holds the optimum (the optimizer's optimum_region)")
     answers: list[AnsweredComparison] = Field(default_factory=list)
     finished: bool = False
+    abandoned: bool = Field(False, description="closed without a result (wander tune --abandon)")
+    min_trial_s: float = Field(0.0, description="each set of a comparison runs at least this long before an answer")
+    trials: list[Trial] = Field(default_factory=list, description="the open comparison's trials, oldest first")
+    on_robot: AdmittanceParams | None = Field(None, description="what the controller last confirmed it runs")
+    note: str = Field("", description="what the last change did, in words (a discarded trial, the profile written)")
 
 
 class SurrogateGrid(Message):
@@ -329,6 +369,14 @@ class RecordStatus(Message):
     dropped: int = 0
 
 
+class ProfileResult(Message):
+    """One finished session's result, kept in the profile's history."""
+
+    date: str
+    session_id: str
+    params: AdmittanceParams
+
+
 class Profile(Message):
     subject: str
     body_mass_kg: float
@@ -336,6 +384,7 @@ class Profile(Message):
     date: str
     params: AdmittanceParams
     session_id: str
+    history: list[ProfileResult] = Field(default_factory=list, description="every finished session's result, oldest first")
 
 
 class ProfileList(Message):
@@ -358,7 +407,9 @@ ALL_MESSAGES: tuple[type[Message], ...] = (
     Rejection,
     Diagnostics,
     SessionStart,
+    WindowMeasurement,
     Answer,
+    Trial,
     ApplySet,
     ProfileRequest,
     SessionState,

@@ -19,6 +19,8 @@ class OptimizerConfig(Section):
                                               description="one (low, high) per variable; Table I for M and D")
     trial_s: float = Field(6.0, gt=0.5, le=600.0, description="a simulated or scripted trial on each set")
     settle_s: float = Field(0.5, ge=0.0, le=60.0, description="after a switch, not measured")
+    min_trial_s: float = Field(5.0, ge=0.0, le=600.0,
+                               description="an answer is taken only once both sets of the comparison ran this long")
     answer_timeout_s: float = Field(20.0, gt=0.0, le=3600.0, description="scripted console: wait this long for an answer")
     console_retry_s: float = Field(60.0, ge=0.0, le=3600.0, description="consoles retry an unreachable service this long")
     apply_timeout_s: float = Field(3.0, gt=0.0, le=30.0, description="how long the controller may take to confirm")
