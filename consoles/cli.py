@@ -432,8 +432,11 @@ def cmd_protocol(args, session, keys) -> int:
         print(f"  NASA-TLX after {cond}:")
         return ask_tlx(input, print)
 
-    run_protocol(session, keys, args.subject, args.mass, args.height, pbo,
-                 Path(cfg.optimizer.data_dir) / "protocol", args.order_index, trial, tlx)
+    try:
+        run_protocol(session, keys, args.subject, args.mass, args.height, pbo,
+                     Path(cfg.optimizer.data_dir) / "protocol", args.order_index, trial, tlx)
+    except KeyboardInterrupt:
+        return 130  # run_protocol said what was kept
     return 0
 
 

@@ -122,7 +122,7 @@ class TuningConsole:
 
     def start(self, subject: str, mass: float, height: float, max_evals: int, seed: int, use_prior: bool) -> SessionState:
         st = self.status()
-        if st.session_id and not st.finished:
+        if st.session_id and not st.finished and not st.abandoned:
             if st.subject != subject:
                 raise RequestRejected(f"session {st.session_id} for {st.subject} is open ({st.iteration} of "
                                       f"{st.max_comparisons} answered): resume it with wander tune --subject "
@@ -166,11 +166,11 @@ class TuningConsole:
         return surrogate_png(grid, path)
 
     # ----- scripted -----------------------------------------------------------------------
-    def _hold_s(self) -> float:
+    def _hold_s(self, st: SessionState) -> float:
         """How long the scripted console keeps a set on: the measured window
-        (settle_s + trial_s) and at least the minimum trial time."""
+        (settle_s + trial_s) and at least the optimizer's minimum trial time."""
         oc = self.cfg.optimizer
-        return max(oc.settle_s + oc.trial_s, oc.min_trial_s) + HOLD_MARGIN_S
+        return max(oc.settle_s + oc.trial_s, st.min_trial_s) + HOLD_MARGIN_S
 
     def _needs(self, st: SessionState) -> list[str]:
         """The sets of the open comparison without a trial of the minimum
@@ -187,7 +187,7 @@ class TuningConsole:
         the trial ends otherwise (a restart, an e-stop): the state says."""
         st = self.apply(which)
         mine = st.trials[-1].trial_id if st.trials else None
-        deadline = time.monotonic() + self._hold_s()
+        deadline = time.monotonic() + self._hold_s(st)
         while time.monotonic() < deadline:
             time.sleep(min(0.5, max(0.0, deadline - time.monotonic())))
             st = self.status()

@@ -24,7 +24,18 @@ SERVICES = ("base_bridge", "admittance", "sensor_bridge", "optimizer")
 def tuning_stack(make_stack, tmp_path, path_file):
     stand = path_file([{"pause": 600.0}])
     return make_stack(SERVICES, sensor_bridge={"person": {"path": stand}},
-                      optimizer={"data_dir": str(tmp_path / "data"), "trial_s": 0.6, "settle_s": 0.0})
+                      optimizer={"data_dir": str(tmp_path / "data"), "trial_s": 0.6, "settle_s": 0.0,
+                                 "min_trial_s": MIN_TRIAL_S})
+
+
+MIN_TRIAL_S = 0.3
+
+
+def walk(console, which):
+    """A set on the robot for the minimum trial time."""
+    st = console.apply(which)
+    time.sleep(MIN_TRIAL_S + 0.05)
+    return st
 
 
 def cost(p):
@@ -38,8 +49,8 @@ def test_optimizer_killed_mid_session_resumes_with_every_answer(make_stack, make
     st = console.start("s07", 64.0, 1.72, 10, 0, False)
     sent = []
     for _ in range(5):
-        console.apply("A")
-        st = console.apply("B")
+        walk(console, "A")
+        st = walk(console, "B")
         pi = -1 if cost(st.b) < cost(st.a) else 1
         ans = Answer(answer_id=f"ans-{st.iteration + 1}", iteration=st.iteration + 1, pi=pi)
         st = request(bus.session, bus.keys.session_answer, ans, SessionState)
@@ -58,7 +69,8 @@ def test_optimizer_killed_mid_session_resumes_with_every_answer(make_stack, make
     assert again.iteration == 5
     print(f"\noptimizer killed and restarted: {after.iteration} of {len(sent)} answers kept, none applied twice")
     while st.iteration < st.max_comparisons:
-        st = console.answer(console.apply("B"), 1)
+        walk(console, "A")
+        st = console.answer(walk(console, "B"), 1)
     st = console.finish()
     assert st.finished
     profiles = request(bus.session, bus.keys.profiles_list, None, ProfileList)
@@ -86,7 +98,8 @@ def test_scripted_console_runs_a_whole_session(make_stack, make_bus, tmp_path, p
     answers = tmp_path / "answers.txt"
     answers.write_text("# one per comparison\nB\nA\nsame\nB\nA\n")
     png = tmp_path / "surrogate.png"
-    env = dict(os.environ, WANDER_OPTIMIZER__TRIAL_S="0.6", WANDER_OPTIMIZER__SETTLE_S="0")
+    env = dict(os.environ, WANDER_OPTIMIZER__TRIAL_S="0.6", WANDER_OPTIMIZER__SETTLE_S="0",
+               WANDER_OPTIMIZER__MIN_TRIAL_S=str(MIN_TRIAL_S))
     r = subprocess.run([sys.executable, "-m", "wander.consoles.cli", "tune", "--subject", "s09", "--mass", "58",
                         "--max-evals", "6", "--answers", str(answers), "--png", str(png), "--connect", stack.endpoint],
                        capture_output=True, text=True, timeout=120, env=env)
