@@ -186,11 +186,14 @@ class TuningConsole:
         """Put ``which`` on the robot and keep it there for the hold, or until
         the trial ends otherwise (a restart, an e-stop): the state says."""
         st = self.apply(which)
+        k = st.iteration
         mine = st.trials[-1].trial_id if st.trials else None
         deadline = time.monotonic() + self._hold_s(st)
         while time.monotonic() < deadline:
             time.sleep(min(0.5, max(0.0, deadline - time.monotonic())))
             st = self.status()
+            if st.iteration != k:  # answered (or undone) while it ran
+                return st
             if not any(t.trial_id == mine for t in st.trials):
                 self.out(f"  the trial of set {which} was discarded: {st.note or 'the session changed'}; running again")
                 return st
@@ -206,9 +209,18 @@ class TuningConsole:
         both; a comparison whose trials were lost (a restart) is run again."""
         total = st.max_comparisons
         started = time.monotonic()
+        shown = st.iteration
         if st.note:
             self.out(f"  {st.note}")
-        while st.iteration < total:
+        while True:
+            for last in st.answers[shown:]:  # a line for every answer, however it arrived
+                bar = "#" * int(30 * last.iteration / total)
+                self.out(f"[{bar:<30}] {last.iteration:2d}/{total}  A {fmt(last.a)} | B {fmt(last.b)}"
+                         f"{' (re-test)' if last.retest else ''} -> {ANSWER_WORD[last.pi]:8s} "
+                         f"best {fmt(st.a)}  ({time.monotonic() - started:5.1f} s)")
+            shown = st.iteration
+            if st.iteration >= total:
+                return st
             k = st.iteration + 1
             need = self._needs(st)
             if need:
@@ -230,12 +242,6 @@ class TuningConsole:
                     self.out("the answers file ran out; the session is kept open")
                     return st
                 st = self.answer(st, pi)
-            last = st.answers[-1]
-            bar = "#" * int(30 * st.iteration / total)
-            self.out(f"[{bar:<30}] {st.iteration:2d}/{total}  A {fmt(last.a)} | B {fmt(last.b)}"
-                     f"{' (re-test)' if last.retest else ''} -> {ANSWER_WORD[last.pi]:8s} "
-                     f"best {fmt(st.a)}  ({time.monotonic() - started:5.1f} s)")
-        return st
 
     def _wait_answer(self, k: int) -> SessionState:
         """The state once comparison k is answered, or after answer_timeout_s (unanswered)."""

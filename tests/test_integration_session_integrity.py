@@ -14,12 +14,14 @@ import sys
 import threading
 import time
 
+import numpy as np
 import pytest
 
 from wander.bus.errors import RequestRejected
 from wander.bus.messages import AdmittanceParams, ProfileList, RecordStatus, SessionState
 from wander.bus.session import request
 from wander.consoles.tuning import TuningConsole
+from wander.evaluation.subject.comfort import ComfortModel
 from wander.optimizer.session import read_events
 from wander.params import LT2
 
@@ -68,7 +70,7 @@ def test_every_simulated_answer_judges_the_trials_of_its_comparison(make_stack, 
     st = console.run_scripted(st, None)
     assert st.iteration == 4
     assert_judged_on_their_own_trials(st)
-    assert [k for k in range(1, 5) if any(f" {k}/4 " in line for line in lines)] == [1, 2, 3, 4]  # every progress line
+    assert [k for k in range(1, 5) if any(f" {k}/4 " in line for line in lines)] == [1, 2, 3, 4], lines  # every progress line
     first_b = st.answers[0].trials["B"]
     print(f"\n4 answers, each {min(a.time - a.trials['B'].applied_at for a in st.answers):.2f} s or more after its B "
           f"(first B ran {first_b.ran_s(first_b.ended_at):.2f} s)")
@@ -143,12 +145,26 @@ def test_a_session_killed_mid_trial_and_mid_answer_finishes_on_complete_windows(
     discards = [e for e in events if e["type"] == "trial_discard"]
     assert discards and all(e["reason"] == "the optimizer restarted" for e in discards)
     assert any("discarded" in line or "resumed" in line for line in lines), lines
-    # The same seed and subject: the same result, within the subject's noise
-    # (a tenth of each range; the sets compared are far apart).
-    (m_lo, m_hi), (d_lo, d_hi) = stack.cfg.optimizer.bounds
-    print(f"\nclean M = {clean.a.M:.2f} kg, D = {clean.a.D:.2f} N s/m; interrupted twice: M = {st.a.M:.2f} kg, "
-          f"D = {st.a.D:.2f} N s/m; {len(discards)} trials discarded")
-    assert abs(st.a.M - clean.a.M) <= 0.1 * (m_hi - m_lo) and abs(st.a.D - clean.a.D) <= 0.1 * (d_hi - d_lo)
+    # The same seed and subject: the same result within the subject's noise.
+    # Both sessions compare the same sets (6 evaluations are the seeded design),
+    # and the subject's cost of a set varies from trial to trial with the
+    # stretch of path walked: the two results' mean costs (over every window
+    # measured of them in both sessions) differ by no more than three times
+    # that trial-to-trial spread.
+    person = stack.cfg.sensor_bridge.person
+    model = ComfortModel(person.mass_kg, person.seed)
+    costs: dict[tuple, list[float]] = {}
+    for a in clean.answers + st.answers:
+        for w, p in (("A", a.a), ("B", a.b)):
+            m = a.measured[w]
+            costs.setdefault((round(p.M, 6), round(p.D, 6)), []).append(model.cost(m.effort_n, m.jerk, p.M, p.D))
+    spread = float(np.sqrt(np.mean([(c - np.mean(cs)) ** 2 for cs in costs.values() if len(cs) > 1 for c in cs])))
+    mean_clean = np.mean(costs[(round(clean.a.M, 6), round(clean.a.D, 6))])
+    mean_int = np.mean(costs[(round(st.a.M, 6), round(st.a.D, 6))])
+    print(f"\nclean M = {clean.a.M:.2f} kg, D = {clean.a.D:.2f} N s/m (cost {mean_clean:.3f}); interrupted twice: "
+          f"M = {st.a.M:.2f} kg, D = {st.a.D:.2f} N s/m (cost {mean_int:.3f}); trial-to-trial spread {spread:.3f}; "
+          f"{len(discards)} trials discarded")
+    assert abs(mean_int - mean_clean) <= 3 * spread
 
 
 def test_the_console_shows_what_the_controller_confirmed(make_stack, make_bus, tmp_path, path_file):

@@ -10,13 +10,18 @@ trial's window is [applied_at + settle_s, applied_at + settle_s + trial_s]
 on message stamps, cut at the trial's end; a trial that ran less than
 ``min_trial_s`` is not judged (the optimizer would refuse the answer), and a
 window that began before this subject was listening (it restarted) is not
-measured: the console runs the comparison again.
+measured: the console runs the comparison again. The sensor's bias, estimated
+once with the robot standing still at the start, is kept on disk
+(``<optimizer.data_dir>/simulated_subject-<robot>.json``), so a restarted
+subject measures at once, without waiting for the walking person to stop.
 """
 
 from __future__ import annotations
 
+import json
 import threading
 import time
+from pathlib import Path
 from collections import deque
 
 import numpy as np
@@ -42,7 +47,8 @@ class SimulatedSubjectNode(Service):
         self.forces: deque = deque(maxlen=int(BUFFER_S * self.cfg.sensor_bridge.rate_hz))
         self.accs: deque = deque(maxlen=int(BUFFER_S * self.cfg.base_bridge.rate_hz))
         self.bias_buf: list[tuple[float, float]] = []
-        self.bias: np.ndarray | None = None
+        self.bias_file = Path(self.cfg.optimizer.data_dir).expanduser() / f"simulated_subject-{self.cfg.robot_id}.json"
+        self.bias: np.ndarray | None = self._load_bias()
         self.robot_still = False
         self.state: SessionState | None = None
         # per trial id: (measurement, cost), or None when it cannot be measured
@@ -63,8 +69,22 @@ class SimulatedSubjectNode(Service):
                     self.bias_buf.append((w.force.x, w.force.y))
                     if len(self.bias_buf) >= self.cfg.admittance.tare_samples:
                         self.bias = np.mean(self.bias_buf, axis=0)
+                        self._save_bias()
                 return
             self.forces.append((w.stamp, w.force.x - self.bias[0], w.force.y - self.bias[1]))
+
+    def _load_bias(self) -> np.ndarray | None:
+        try:
+            doc = json.loads(self.bias_file.read_text())
+            return np.array([float(doc["fx"]), float(doc["fy"])])
+        except (OSError, ValueError, KeyError, TypeError):
+            return None  # none yet (or damaged): estimated again at rest
+
+    def _save_bias(self) -> None:
+        self.bias_file.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.bias_file.with_suffix(".tmp")
+        tmp.write_text(json.dumps({"fx": float(self.bias[0]), "fy": float(self.bias[1])}))
+        tmp.replace(self.bias_file)
 
     def on_odom(self, o: Odometry) -> None:
         with self.lock:
