@@ -148,14 +148,18 @@ def study_from_protocols(folder: Path) -> dict:
     """The lab's protocol files in the shape ``study_report`` reads; every
     metric is recomputed from the recordings the files name."""
     from wander.evaluation.recordings import file_metrics
+    from wander.evaluation.report import trial_problem
 
-    subjects = []
+    subjects, files, dates = [], [], []
     for k, path in enumerate(sorted(Path(folder).glob("*.json")), 1):
         rec = json.loads(path.read_text())
+        files.append(str(path))
+        dates.append(rec.get("started", "-")[:10])
         metrics = {}
         for cond, c in rec["conditions"].items():
             rows = {r["condition"]: r for f in c["recordings"] for r in file_metrics(f, by_condition=True)}
-            metrics[cond] = rows.get(cond) or next(iter(rows.values()))
+            row = rows.get(cond) or next(iter(rows.values()))
+            metrics[cond] = {**row, "excluded": trial_problem(row)}
         first = rec["conditions"][rec["order"][0]]["recordings"][0]
         subjects.append({
             "subject": k, "name": rec["subject"], "height_cm": round(100 * rec["height_m"]),
@@ -164,4 +168,4 @@ def study_from_protocols(folder: Path) -> dict:
             "evaluation": {"order": rec["order"], "tlx": {c: v["tlx"] for c, v in rec["conditions"].items()},
                            "recording": first, "metrics": metrics},
         })
-    return {"config": {"seed": "-", "comparisons": "-"}, "subjects": subjects, "wall_s": 0.0}
+    return {"config": {"kind": "lab", "files": files, "dates": sorted(set(dates))}, "subjects": subjects}

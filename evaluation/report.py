@@ -18,6 +18,26 @@ ALPHA = 0.05
 PAPER_CHANGE = {"E_L": (-17.61, -13.93), "E_A": (-13.26, 3.57), "J_mean": (-1.12, -5.95)}
 PAPER_R, PAPER_P = 0.59, 0.0416
 TLX_NAMES = ("mental", "physical", "temporal", "performance", "effort", "frustration")
+# A trial that moved less than this, or recorded fewer wrench samples, is no
+# trial of the protocol (the robot never moved, the recording was cut): it is
+# listed and left out of the statistics.
+MIN_TRIAL_DISTANCE_M = 0.2
+MIN_TRIAL_SAMPLES = 100
+
+
+def trial_problem(row: dict) -> str | None:
+    """Why a trial's metrics cannot stand in the statistics, or None."""
+    if row.get("samples", 0) < MIN_TRIAL_SAMPLES:
+        return f"too few samples ({row.get('samples', 0)} < {MIN_TRIAL_SAMPLES})"
+    if row.get("E_L") is None or row.get("distance_m", 0.0) < MIN_TRIAL_DISTANCE_M:
+        return f"no motion ({row.get('distance_m', 0.0):.2f} m < {MIN_TRIAL_DISTANCE_M} m)"
+    return None
+
+
+def _mean(v) -> float:
+    v = np.asarray(v, dtype=float)
+    v = v[np.isfinite(v)]
+    return float(np.mean(v)) if len(v) else float("nan")
 
 
 def wilcoxon_pairs(values: dict[str, list[float]]) -> list[dict]:
@@ -35,8 +55,15 @@ def wilcoxon_pairs(values: dict[str, list[float]]) -> list[dict]:
 
 
 def percent_change(values: dict[str, list[float]]) -> tuple[float, float]:
-    pbo = np.nanmean(values["PBO"])
-    return tuple(float(100.0 * (pbo - np.nanmean(values[c])) / np.nanmean(values[c])) for c in ("LT1", "LT2"))
+    """100 (PBO - base) / base against LT1 and LT2; NaN where a mean is
+    missing or the baseline is (near) zero: no change is made up."""
+    pbo = _mean(values["PBO"])
+    out = []
+    for c in ("LT1", "LT2"):
+        base = _mean(values[c])
+        ok = np.isfinite(pbo) and np.isfinite(base) and abs(base) > 1e-9
+        out.append(float(100.0 * (pbo - base) / base) if ok else float("nan"))
+    return tuple(out)
 
 
 def analyse(study: dict) -> dict:
@@ -47,7 +74,8 @@ def analyse(study: dict) -> dict:
         ev = s["evaluation"]
         for c in CONDS:
             for m in METRICS:
-                v = ev["metrics"][c][m]
+                row = ev["metrics"][c]
+                v = None if row.get("excluded") else row[m]
                 metric_values[m][c].append(np.nan if v is None else v)
             for t in TLX_NAMES:
                 tlx_values[t][c].append(ev["tlx"][c][t])
@@ -65,6 +93,10 @@ def analyse(study: dict) -> dict:
     }
 
 
+def _simulated(study: dict) -> bool:
+    return study["config"].get("kind") != "lab"
+
+
 def _figures(study: dict, result: dict, out: Path) -> dict[str, str]:
     import matplotlib
 
@@ -78,7 +110,8 @@ def _figures(study: dict, result: dict, out: Path) -> dict[str, str]:
         vals = [np.asarray(result["metrics"][m]["values"][c], dtype=float) for c in CONDS]
         ax.boxplot([v[np.isfinite(v)] for v in vals], tick_labels=CONDS)
         ax.set_title(f"{m} [{units[m]}]")
-    fig.suptitle("Metrics per condition (simulated subjects)")
+    fig.suptitle("Metrics per condition (simulated subjects)" if _simulated(study) else
+                 f"Metrics per condition ({len(study['subjects'])} participants)")
     fig.tight_layout()
     figs["metrics"] = "fig_metrics.png"
     fig.savefig(out / figs["metrics"])
@@ -153,15 +186,27 @@ def write_report(study: dict, out: Path) -> Path:
     out = Path(out)
     result = analyse(study)
     figs = _figures(study, result, out)
-    simulated = study["config"].get("seed") != "-"
+    simulated = _simulated(study)
+    if simulated:
+        about = [f"{len(study['subjects'])} simulated subjects, seed {study['config']['seed']}, "
+                 f"{study['config']['comparisons']} comparisons each; wall time {study['wall_s']:.1f} s."]
+    else:
+        cfg = study["config"]
+        about = [f"{len(study['subjects'])} participants, run {', '.join(cfg['dates'])}; protocol files:", ""]
+        about += [f"- `{f}`" for f in cfg["files"]]
+    excluded = [(s, c, s["evaluation"]["metrics"][c]["excluded"]) for s in study["subjects"] for c in CONDS
+                if s["evaluation"]["metrics"][c].get("excluded")]
+    if excluded:
+        about += ["", "Left out of the statistics (listed, not used):", ""]
+        about += [f"- {_name(s)} {c}: {why} (`{_rel(s['evaluation']['metrics'][c].get('file', '-'), out)}`)"
+                  for s, c, why in excluded]
     lines = ["# Simulated study report" if simulated else "# Study report", "",
              ("> A simulation validates the pipeline (controller, tuning, recording, metrics, statistics), "
               "not the paper's findings about people: the subjects here are models." if simulated else
               "> Computed from the lab's protocol files and the recordings they name."), "",
-             f"{len(study['subjects'])} simulated subjects, seed {study['config']['seed']}, "
-             f"{study['config']['comparisons']} comparisons each; wall time {study['wall_s']:.1f} s.", "",
+             *about, "",
              "## Personalised parameters (cf. Table II)", "",
-             "| subject | height [cm] | weight [kg] | PBO M [kg] | PBO D [Ns/m] | paper M | paper D | order | recording |",
+             "| subject | height [cm] | weight [kg] | PBO M [kg] | PBO D [N s/m] | paper M | paper D | order | recording |",
              "|---|---|---|---|---|---|---|---|---|"]
     for s in study["subjects"]:
         m, d = s["tuning"]["best"]
@@ -174,25 +219,30 @@ def write_report(study: dict, out: Path) -> Path:
               f"(n = {pr['n']}); paper: r = {PAPER_R}, p = {PAPER_P}.", "",
               "## Metrics per subject and condition", "",
               "Each row's numbers come from the named recording, `wander metrics FILE --by-condition`.", "",
-              "| subject | condition | E_L [N] | E_A [N m] | J_mean [m/s^3] | recording |", "|---|---|---|---|---|---|"]
+              "| subject | condition | E_L [N] | E_A [N m] | J_mean [m/s^3] | recording | note |",
+              "|---|---|---|---|---|---|---|"]
     for s in study["subjects"]:
         for c in CONDS:
             r = s["evaluation"]["metrics"][c]
             rec = _rel(r.get("file", s["evaluation"]["recording"]), out)
-            lines.append(f"| {_name(s)} | {c} | {_p(r['E_L'])} | {_p(r['E_A'])} | {_p(r['J_mean'])} | `{rec}` |")
+            note = f"left out: {r['excluded']}" if r.get("excluded") else ""
+            lines.append(f"| {_name(s)} | {c} | {_p(r['E_L'])} | {_p(r['E_A'])} | {_p(r['J_mean'])} | `{rec}` | {note} |")
     lines += ["", "## Statistics (Wilcoxon signed-rank, alpha = 0.05)", "",
               "| metric | pair | W | p | significant |", "|---|---|---|---|---|"]
     for m in METRICS:
         for w in result["metrics"][m]["wilcoxon"]:
             lines.append(f"| {m} | {w['pair']} | {_p(w['statistic'])} | {_p(w['p'])} | {'*' if w['significant'] else ''} |")
     lines += ["", "## PBO against the literature sets, compared with the paper", "",
-              "| metric | PBO vs LT1 (sim) | PBO vs LT1 (paper) | PBO vs LT2 (sim) | PBO vs LT2 (paper) |",
+              f"| metric | PBO vs LT1 ({'sim' if simulated else 'here'}) | PBO vs LT1 (paper) | "
+              f"PBO vs LT2 ({'sim' if simulated else 'here'}) | PBO vs LT2 (paper) |",
               "|---|---|---|---|---|"]
     for m in METRICS:
         s1, s2 = result["metrics"][m]["change_vs_LT1_LT2"]
         p1, p2 = PAPER_CHANGE[m]
-        agree = lambda a, b: "same direction" if np.sign(a) == np.sign(b) else "opposite"  # noqa: E731
-        lines.append(f"| {m} | {s1:+.2f} % | {p1:+.2f} % ({agree(s1, p1)}) | {s2:+.2f} % | {p2:+.2f} % ({agree(s2, p2)}) |")
+        agree = lambda a, b: ("-" if not np.isfinite(a) else  # noqa: E731
+                              "same direction" if np.sign(a) == np.sign(b) else "opposite")
+        pct = lambda v: f"{v:+.2f} %" if np.isfinite(v) else "-"  # noqa: E731
+        lines.append(f"| {m} | {pct(s1)} | {p1:+.2f} % ({agree(s1, p1)}) | {pct(s2)} | {p2:+.2f} % ({agree(s2, p2)}) |")
     lines += ["", "## NASA-TLX (Wilcoxon signed-rank)", "", "| subscale | pair | p | significant |", "|---|---|---|---|"]
     for t in TLX_NAMES:
         for w in result["tlx"][t]["wilcoxon"]:

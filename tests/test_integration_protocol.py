@@ -42,4 +42,8 @@ def test_protocol_for_two_subjects_then_the_report(make_stack, make_bus, tmp_pat
     assert r.returncode == 0, r.stdout + r.stderr
     report = (out / "report.md").read_text()
     assert "# Study report" in report and "| p01 | LT1 |" in report and "Wilcoxon" in report
+    # a lab report says what it is: participants, dates, files; no simulation wording
+    assert "2 participants, run " in report and all(str(f) in report for f in files), report[:800]
+    assert "simulated" not in report.lower() and "wall time" not in report
+    assert "RuntimeWarning" not in r.stderr, r.stderr
     assert (out / "fig_tlx.png").exists()
