@@ -77,12 +77,48 @@ def trim_free_memory() -> None:
         libc.malloc_trim(0)
 
 
+# A warning repeated within this window is counted, not printed; the count
+# is said with the next one after it (a flood of wrench_timeout lines hid a
+# session's progress).
+REPEAT_WINDOW_S = 1.0
+
+
+class RepeatSummary(logging.Filter):
+    """Print a warning once per REPEAT_WINDOW_S per (logger, message
+    template); the next one printed says how many were held back."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._last: dict[tuple[str, str], float] = {}
+        self._held: dict[tuple[str, str], int] = defaultdict(int)
+        self._lock = threading.Lock()
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.levelno < logging.WARNING or record.levelno >= logging.CRITICAL:
+            return True
+        key = (record.name, str(record.msg))
+        now = record.created
+        with self._lock:
+            last = self._last.get(key)
+            if last is not None and now - last < REPEAT_WINDOW_S:
+                self._held[key] += 1
+                return False
+            self._last[key] = now
+            held = self._held.pop(key, 0)
+        if held:
+            record.msg = f"{record.msg} (and {held} more like it in the last {now - last:.0f} s)"
+        return True
+
+
 def setup_logging(level: str) -> None:
     logging.basicConfig(
         level=getattr(logging, level.upper()),
         format="%(asctime)s.%(msecs)03d %(levelname)-7s %(name)s: %(message)s",
         datefmt="%H:%M:%S",
     )
+    for handler in logging.getLogger().handlers:
+        if not any(isinstance(f, RepeatSummary) for f in handler.filters):
+            handler.addFilter(RepeatSummary())
 
 
 def _first_error(exc: ValidationError) -> tuple[str | None, str]:
