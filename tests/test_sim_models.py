@@ -96,3 +96,26 @@ def test_robot_follows_every_built_in_path(path):
     assert pos_err.max() < 0.05
     lag = [np.hypot(*(loop.path.pose(t)[:2] - p[:2])) for t, p in zip(tr["t"], tr["pose"])]
     assert max(lag) < 0.5
+
+
+def test_a_person_held_still_by_the_robot_gives_way_stands_and_walks_on():
+    # make run stalled: after a safety stop the simulated person pushed 335 N on
+    # for ever, and the supervisor waited for the force to return to rest.
+    from wander.config.sensor_bridge import PersonConfig
+    from wander.sensor_bridge.person import SimulatedPerson
+
+    cfg = PersonConfig()
+    path = WalkingPath(load_path_spec("push_forward"))
+    person = SimulatedPerson(cfg, path)
+    still, dt = np.zeros(3), 1e-3
+    forces = []
+    for i in range(int(12.0 / dt)):  # the robot never moves
+        forces.append(np.hypot(*person.step(i * dt, dt, still, np.zeros(3))[:2]))
+    forces = np.array(forces)
+    t = np.arange(forces.size) * dt
+    pushed = t[forces > 30.0]
+    assert pushed.size, "the person pushed"
+    gave_way = pushed[0] + cfg.gives_way_after_s
+    standing = (t > gave_way + 2.0) & (t < gave_way + cfg.stands_s)
+    assert forces[standing].max() < 1.0, "inside the controller's 1 N dead band while standing"
+    assert forces[t > gave_way + cfg.stands_s + 0.5].max() > 30.0, "and then walks on (pushes again)"

@@ -9,7 +9,11 @@ the robot is what the FT sensor measures:
     F_muscle = clip(m (a_d + Kd (v_d - v_h) + Kp (p_d - p_h)), F_max)
     force on the robot = -F_c
 
-and the same in yaw with the torsional coupling. Integration is
+and the same in yaw with the torsional coupling. A person who pushes on a
+robot that holds still (a safety stop, the e-stop) gives way after
+``gives_way_after_s``: the intent becomes standing where the support is,
+so the force returns to zero (what the supervisor waits for after a fault),
+and the walk resumes where it was after ``stands_s``. Integration is
 semi-implicit Euler at the sensor rate (1 kHz), well inside its stability
 region for the coupling's natural frequency (about 1 Hz).
 """
@@ -29,6 +33,9 @@ KD = 2.0 * math.sqrt(KP)
 # Yaw inertia of a standing person about the vertical axis, per kg of body
 # mass (about 1.2 kg m^2 for 70 kg).
 YAW_INERTIA_PER_KG = 0.017
+# A push the person notices, against a robot that does not move.
+HELD_PUSH_N = 30.0
+HELD_SPEED = 0.02  # m/s
 
 
 def wrap(angle: float) -> float:
@@ -43,17 +50,40 @@ class SimulatedPerson:
         self.inertia = YAW_INERTIA_PER_KG * cfg.mass_kg
         self.pose = path.pose(0.0).astype(float)
         self.vel = np.zeros(3)
+        self.paused_s = 0.0  # path time spent standing: the walk resumes where it gave way
+        self.held_s = 0.0  # how long the robot has held still against a push
+        self.standing_s: float | None = None  # while given way: for how long
+
+    def _gives_way(self, dt: float, push: float, robot_speed: float) -> bool:
+        c = self.cfg
+        if self.standing_s is not None:
+            self.standing_s += dt
+            if self.standing_s < c.stands_s:
+                return True
+            self.standing_s, self.held_s = None, 0.0
+            return False
+        held = push > HELD_PUSH_N and robot_speed < HELD_SPEED
+        self.held_s = self.held_s + dt if held else 0.0
+        if c.gives_way_after_s > 0 and self.held_s >= c.gives_way_after_s:
+            self.standing_s = 0.0
+            return True
+        return False
 
     def step(self, t: float, dt: float, robot_pose: np.ndarray, robot_vel_world: np.ndarray) -> np.ndarray:
         """Advance to time t (path time) by dt; returns the wrench the person
         exerts on the robot, (Fx, Fy, tau_z), in the world frame."""
         c = self.cfg
-        p_d, v_d, a_d = self.path.intent(t)
-        err = p_d - self.pose
-        err[2] = wrap(err[2])
         spring = robot_pose - self.pose
         spring[2] = wrap(spring[2])
         dv = robot_vel_world - self.vel
+        push = math.hypot(c.coupling_stiffness_n_per_m * spring[0], c.coupling_stiffness_n_per_m * spring[1])
+        if self._gives_way(dt, push, math.hypot(robot_vel_world[0], robot_vel_world[1])):
+            self.paused_s += dt
+            p_d, v_d, a_d = robot_pose.astype(float), np.zeros(3), np.zeros(3)  # stand at the support
+        else:
+            p_d, v_d, a_d = self.path.intent(t - self.paused_s)
+        err = p_d - self.pose
+        err[2] = wrap(err[2])
         f_c = np.array([
             c.coupling_stiffness_n_per_m * spring[0] + c.coupling_damping_ns_per_m * dv[0],
             c.coupling_stiffness_n_per_m * spring[1] + c.coupling_damping_ns_per_m * dv[1],

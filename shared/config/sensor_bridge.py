@@ -25,6 +25,12 @@ class PersonConfig(Section):
     max_force_n: float = Field(250.0, gt=0.0, le=1000.0)
     max_torque_nm: float = Field(40.0, gt=0.0, le=200.0)
     body_weight_support: float = Field(0.2, ge=0.0, le=0.8, description="fraction of weight carried by the robot")
+    # A person pushing on a robot that holds still (a safety stop) does not
+    # push on for ever: they give way and stand until it may move again.
+    gives_way_after_s: float = Field(1.0, ge=0.0, le=60.0,
+                                     description="pushing on a robot that does not move for this long, the person "
+                                                 "gives way and stands (0: pushes on for ever)")
+    stands_s: float = Field(3.0, ge=0.0, le=60.0, description="then stands this long before walking on")
     seed: int = 0
 
 
