@@ -9,7 +9,7 @@ $(VENV)/.installed: pyproject.toml
 	$(PY) -m pip install -q -e '.[test]'
 	touch $@
 
-.PHONY: run test test-loaded bench bench-pbo bench-faults
+.PHONY: run test test-loaded bench bench-pbo bench-faults image compose-test
 run: $(VENV)/.installed
 	$(VENV)/bin/wander up --tune demo
 
@@ -33,3 +33,22 @@ bench-pbo: $(VENV)/.installed
 # The fault table on the simulated stack (about 4.5 minutes).
 bench-faults: $(VENV)/.installed
 	$(VENV)/bin/wander bench faults
+
+# The image every compose service runs: the project's wheels and its
+# dependencies' built on this host (the one step that needs a package index),
+# then `docker build` with no network from that wheelhouse. Any Debian-based
+# BASE_IMAGE with python3.11 and venv: `make image BASE_IMAGE=wander-base:bookworm`.
+BASE_IMAGE ?= python:3.11-slim
+DOCKER ?= docker
+image: $(VENV)/.installed
+	rm -rf wheels
+	$(PY) -m pip wheel -q . -w wheels/deps
+	mv wheels/deps/wander-*.whl wheels/
+	DOCKER_BUILDKIT=0 $(DOCKER) build --network none --build-arg BASE_IMAGE=$(BASE_IMAGE) -t wander:latest .
+
+# The compose deployment on a real engine (deploy/compose_check.py; README
+# "Deploying with docker-compose"): installs docker.io, docker-compose and
+# debootstrap when missing, starts dockerd when none runs, builds the images
+# offline, runs the sim profile and the robot profile's router, tears down.
+compose-test: $(VENV)/.installed
+	$(PY) deploy/compose_check.py

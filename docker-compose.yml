@@ -1,84 +1,163 @@
-# The stack, one container per service, from one image, configured through
-# the environment (WANDER_* variables; see README "Configuration").
+# The stack, one container per service, from one image (`make image`: wander:latest,
+# built offline from a wheelhouse; see README "Deploying with docker-compose").
+#
 # Profiles (mirrored by `wander up --profile`):
-#   sim    everything on one host with the mock drivers
-#   robot  the robot PC: the router (the only entry point from outside), bridges, controller
-#   lab    the lab workstation: optimizer and recorder, reaching the robot through its router
-#          (WANDER_ZENOH__CONNECT='["tcp/<robot>:7447"]'); the consoles run with `wander tune`, `wander record`...
-# The variables read from the host are settings themselves (WANDER_<SECTION>__<FIELD>), so the
-# same export configures `wander run` and `wander up` alike: real or mock drivers with
-# WANDER_SENSOR_BRIDGE__DRIVER (mock | netft) and WANDER_BASE_BRIDGE__DRIVER (mock | ros2),
-# the sensor's address WANDER_SENSOR_BRIDGE__NETFT__HOST, the walking path
-# WANDER_SENSOR_BRIDGE__PERSON__PATH.
-# On the robot, the loop's real-time tuning (README "Real-time tuning on the robot", which
-# `wander up --profile robot` applies by itself): WANDER_REALTIME_PRIORITY=10 and
-# WANDER_CPU_WAKEUP_LATENCY_US=0 on the three loop services; each is granted SYS_NICE and the
-# PM QoS device below (unused unless those are set).
-# Checked statically by tests/test_deployment.py (no Docker engine in CI).
+#   sim    everything on one host with the mock drivers; the router published on the
+#          host's ROUTER_PORT (default 7447); consoles on the host:
+#          wander status --mode client --connect tcp/127.0.0.1:7447
+#   robot  the robot PC: the secured router (TLS for the lab, loopback for the robot's own
+#          services, users and access control), the bridges and the controller, on the
+#          host's network; the router's configuration and certificates are mounted from
+#          ROBOT_CONFIG_DIR (default ./deploy/robot, what goes there: deploy/robot/README.md)
+#   lab    the lab workstation: optimizer and recorder, clients of the robot's router over
+#          TLS, configured from LAB_CONFIG_DIR (default ./deploy/lab: deploy/lab/README.md);
+#          consoles: `docker-compose --profile lab run --rm console wander status`
+#
+# Compose's own variables (none is WANDER_*: those are the stack's settings, README
+# "Configuration"): ROUTER_PORT, ROBOT_CONFIG_DIR, LAB_CONFIG_DIR. The WANDER_* variables
+# read from the host are settings themselves, so one export configures `docker-compose`
+# and `wander` alike: the drivers WANDER_SENSOR_BRIDGE__DRIVER (mock | netft) and
+# WANDER_BASE_BRIDGE__DRIVER (mock | ros2), the sensor's address
+# WANDER_SENSOR_BRIDGE__NETFT__HOST, the walking path WANDER_SENSOR_BRIDGE__PERSON__PATH.
+# In the robot and lab profiles a setting not exported comes from the mounted TOML file.
+#
+# The router is the project's own (`wander run router`); eclipse/zenoh instead, for the sim
+# profile: docker-compose -f docker-compose.yml -f deploy/zenohd.yml --profile sim up.
+# Checked statically by tests/test_deployment.py and run for real by `make compose-test`.
 x-wander: &wander
   image: wander:latest
-  build: .
   restart: "no"
-  environment: &wander-env
-    WANDER_ROBOT_ID: ${WANDER_ROBOT_ID:-wander1}
-    WANDER_ZENOH__MODE: peer
-    WANDER_ZENOH__CONNECT: '["tcp/router:7447"]'
-    WANDER_LOG_LEVEL: ${WANDER_LOG_LEVEL:-info}
 
-x-lab-env: &lab-env
-  <<: *wander-env
-  WANDER_ZENOH__MODE: client          # through the robot's router only
-  WANDER_ZENOH__CONNECT: '${WANDER_ZENOH__CONNECT:-["tcp/router:7447"]}'
+# ----- sim ---------------------------------------------------------------------------
+x-sim-env: &sim-env
+  WANDER_ROBOT_ID: ${WANDER_ROBOT_ID:-wander1}
+  WANDER_ZENOH__MODE: peer
+  WANDER_ZENOH__CONNECT: '["tcp/router:7447"]'
+  WANDER_LOG_LEVEL: ${WANDER_LOG_LEVEL:-info}
+
+x-sim: &sim
+  <<: *wander
+  profiles: [sim]
+  depends_on: [router]
+  environment: *sim-env
+
+# ----- robot -------------------------------------------------------------------------
+# On the host's network: the Net F/T's UDP stream and the ROS side's router on the
+# robot's loopback are reached directly, and no bridge or NAT sits in the loop.
+x-robot: &robot
+  <<: *wander
+  profiles: [robot]
+  network_mode: host
+  depends_on: [robot_router]
+  volumes: ["${ROBOT_CONFIG_DIR:-./deploy/robot}:/etc/wander:ro"]
+
+# The loop's real-time tuning, as `wander up --profile robot` applies it (README
+# "Real-time tuning on the robot"), with its grants: SYS_NICE for SCHED_FIFO, the PM QoS
+# device for the wake-up latency.
+x-robot-loop: &robot-loop
+  <<: *robot
+  cap_add: [SYS_NICE]
+  devices: ["/dev/cpu_dma_latency:/dev/cpu_dma_latency"]
+
+x-robot-env: &robot-env
+  WANDER_CONFIG: /etc/wander/services.toml   # the link to the router's loopback listener
+  WANDER_REALTIME_PRIORITY: ${WANDER_REALTIME_PRIORITY:-10}
+  WANDER_CPU_WAKEUP_LATENCY_US: ${WANDER_CPU_WAKEUP_LATENCY_US:-0}
+  # passed on when exported, otherwise from services.toml
+  WANDER_ROBOT_ID:
+  WANDER_LOG_LEVEL:
+  WANDER_SENSOR_BRIDGE__DRIVER:
+  WANDER_SENSOR_BRIDGE__NETFT__HOST:
+  WANDER_BASE_BRIDGE__DRIVER:
+
+# ----- lab ---------------------------------------------------------------------------
+x-lab: &lab
+  <<: *wander
+  profiles: [lab]
+  environment: &lab-env
+    WANDER_CONFIG: /etc/wander/lab.toml      # tls/ROBOT:7447, this workstation's certificate and user
+    WANDER_ZENOH__CONNECT:                   # passed on when exported, otherwise from lab.toml
+    WANDER_ROBOT_ID:
+    WANDER_LOG_LEVEL:
 
 services:
   router:
-    image: eclipse/zenoh:1.0.0
-    command: ["--no-multicast-scouting", "--listen", "tcp/0.0.0.0:7447"]
-    ports: ["7447:7447"]
-    profiles: [sim, robot]
+    <<: *wander
+    command: ["wander", "run", "router", "--mode", "router", "--listen", "tcp/0.0.0.0:7447"]
+    ports: ["${ROUTER_PORT:-7447}:7447"]
+    profiles: [sim]
+    environment:
+      WANDER_ROBOT_ID: ${WANDER_ROBOT_ID:-wander1}
+      WANDER_LOG_LEVEL: ${WANDER_LOG_LEVEL:-info}
 
   base_bridge:
-    <<: *wander
+    <<: *sim
     command: ["wander", "run", "base_bridge"]
-    profiles: [sim, robot]
-    cap_add: [SYS_NICE]
-    devices: ["/dev/cpu_dma_latency:/dev/cpu_dma_latency"]
-    depends_on: [router]
     environment:
-      <<: *wander-env
+      <<: *sim-env
       WANDER_BASE_BRIDGE__DRIVER: ${WANDER_BASE_BRIDGE__DRIVER:-mock}
 
   admittance:
-    <<: *wander
+    <<: *sim
     command: ["wander", "run", "admittance"]
-    profiles: [sim, robot]
-    cap_add: [SYS_NICE]
-    devices: ["/dev/cpu_dma_latency:/dev/cpu_dma_latency"]
-    depends_on: [router]
 
   sensor_bridge:
-    <<: *wander
+    <<: *sim
     command: ["wander", "run", "sensor_bridge"]
-    profiles: [sim, robot]
-    cap_add: [SYS_NICE]
-    devices: ["/dev/cpu_dma_latency:/dev/cpu_dma_latency"]
-    depends_on: [router]
     environment:
-      <<: *wander-env
+      <<: *sim-env
       WANDER_SENSOR_BRIDGE__DRIVER: ${WANDER_SENSOR_BRIDGE__DRIVER:-mock}
       WANDER_SENSOR_BRIDGE__NETFT__HOST: ${WANDER_SENSOR_BRIDGE__NETFT__HOST:-192.168.1.1}
       WANDER_SENSOR_BRIDGE__PERSON__PATH: ${WANDER_SENSOR_BRIDGE__PERSON__PATH:-demo}
 
   optimizer:
-    <<: *wander
+    <<: *sim
     command: ["wander", "run", "optimizer"]
-    profiles: [sim, lab]
     volumes: ["./wander-data:/opt/wander/wander-data"]
-    environment: *lab-env
 
   recorder:
-    <<: *wander
+    <<: *sim
     command: ["wander", "run", "recorder"]
-    profiles: [sim, lab]
     volumes: ["./recordings:/opt/wander/recordings"]
-    environment: *lab-env
+
+  # The robot's router: the only entry point from outside. Its listeners, TLS files, users
+  # and roles are in ROBOT_CONFIG_DIR/router.toml (README "Security on the robot-lab link").
+  robot_router:
+    <<: *robot
+    command: ["wander", "run", "router", "--config", "/etc/wander/router.toml"]
+    depends_on: []
+    environment:
+      WANDER_ROBOT_ID:
+      WANDER_LOG_LEVEL:
+
+  robot_base_bridge:
+    <<: *robot-loop
+    command: ["wander", "run", "base_bridge"]
+    environment: *robot-env
+
+  robot_admittance:
+    <<: *robot-loop
+    command: ["wander", "run", "admittance"]
+    environment: *robot-env
+
+  robot_sensor_bridge:
+    <<: *robot-loop
+    command: ["wander", "run", "sensor_bridge"]
+    environment: *robot-env
+
+  lab_optimizer:
+    <<: *lab
+    command: ["wander", "run", "optimizer"]
+    volumes: ["${LAB_CONFIG_DIR:-./deploy/lab}:/etc/wander:ro", "./wander-data:/opt/wander/wander-data"]
+
+  lab_recorder:
+    <<: *lab
+    command: ["wander", "run", "recorder"]
+    volumes: ["${LAB_CONFIG_DIR:-./deploy/lab}:/etc/wander:ro", "./recordings:/opt/wander/recordings"]
+
+  # One-shot consoles from the lab: docker-compose --profile lab run --rm console wander status
+  console:
+    <<: *lab
+    profiles: [console]
+    command: ["wander", "status"]
+    volumes: ["${LAB_CONFIG_DIR:-./deploy/lab}:/etc/wander:ro"]
