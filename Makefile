@@ -35,15 +35,20 @@ bench-faults: $(VENV)/.installed
 	$(VENV)/bin/wander bench faults
 
 # The image every compose service runs: the project's wheels and its
-# dependencies' built on this host (the one step that needs a package index),
-# then `docker build` with no network from that wheelhouse. Any Debian-based
+# dependencies' built on this host (the one step that needs a package index;
+# none with WHEEL_CACHE, a folder of wheels that already has them all), then
+# `docker build` with no network from that wheelhouse. Any Debian-based
 # BASE_IMAGE with python3.11 and venv: `make image BASE_IMAGE=wander-base:bookworm`.
+# Same sources, same wheel bytes and times (SOURCE_DATE_EPOCH, touch): the
+# engine's layer cache then holds.
 BASE_IMAGE ?= python:3.11-slim
 DOCKER ?= docker
+WHEEL_CACHE ?=
 image: $(VENV)/.installed
 	rm -rf wheels
-	$(PY) -m pip wheel -q . -w wheels/deps
+	$(if $(WHEEL_CACHE),SOURCE_DATE_EPOCH=315532800 $(PY) -m pip wheel -q --no-index --find-links $(WHEEL_CACHE) . -w wheels/deps 2>/dev/null || )SOURCE_DATE_EPOCH=315532800 $(PY) -m pip wheel -q . -w wheels/deps
 	mv wheels/deps/wander-*.whl wheels/
+	touch -d @315532800 wheels/deps/*.whl wheels/*.whl
 	DOCKER_BUILDKIT=0 $(DOCKER) build --network none --build-arg BASE_IMAGE=$(BASE_IMAGE) -t wander:latest .
 
 # The compose deployment on a real engine (deploy/compose_check.py; README

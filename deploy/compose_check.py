@@ -264,7 +264,13 @@ def base_image(docker: str) -> None:
 
 # ----- 4. the project's image -------------------------------------------------------------------
 def project_image(docker: str) -> None:
-    run(["make", "image", f"BASE_IMAGE={BASE_IMAGE}", f"DOCKER={docker}"], timeout=1500)
+    wheels = CACHE / "wheels"
+    wheels.mkdir(parents=True, exist_ok=True)
+    run(["make", "image", f"BASE_IMAGE={BASE_IMAGE}", f"DOCKER={docker}", f"WHEEL_CACHE={wheels}"], timeout=1500)
+    # The dependencies' wheels for the next run: it resolves them with no index.
+    for whl in (ROOT / "wheels" / "deps").glob("*.whl"):
+        if not (wheels / whl.name).exists():
+            shutil.copy2(whl, wheels / whl.name)
     r = run([docker, "run", "--rm", "--network", "none", "wander:latest", "wander", "keys"], quiet=True)
     if "base/odom" not in r.stdout:
         raise Failed(f"wander:latest does not run wander: {r.stdout[-500:]} {r.stderr[-500:]}")
@@ -317,13 +323,14 @@ def client_session(endpoint: str, **zenoh_settings):
 class OdometryWatch:
     """The robot's odometry as the host sees it over the published port."""
 
-    def __init__(self, endpoint: str) -> None:
+    def __init__(self, endpoint: str, zenoh_cfg=None) -> None:
         from wander.bus.keys import Keys
         from wander.bus.messages import Odometry
 
         self.samples: list = []
         self.lock = threading.Lock()
-        self.session = wait_until(f"a Zenoh client session to {endpoint}", lambda: self._open(endpoint), 30, 1.0)
+        self.session = wait_until(f"a Zenoh client session to {endpoint}", lambda: self._open(endpoint, zenoh_cfg),
+                                  30, 1.0)
 
         def on_sample(sample) -> None:
             odom = Odometry.from_bytes(sample.payload.to_bytes())
@@ -333,11 +340,13 @@ class OdometryWatch:
         self.sub = self.session.declare_subscriber(Keys(ROBOT_ID).odom, on_sample)
 
     @staticmethod
-    def _open(endpoint: str):
+    def _open(endpoint: str, zenoh_cfg):
         import zenoh
 
+        from wander.bus.session import open_session
+
         try:
-            return client_session(endpoint)
+            return client_session(endpoint) if zenoh_cfg is None else open_session(zenoh_cfg)
         except zenoh.ZError:
             return None
 
@@ -467,6 +476,12 @@ def robot_profile(steps: Steps, compose: Compose, out: Path, tls_port: int) -> N
                            lambda: (lambda r: r if r.returncode == 0 else None)(
                                console("status", "--config", str(laptop))), 60, 1.0)
             print(r.stdout[-400:])
+        with steps("robot: the robot moves, its odometry seen by the workstation over TLS"):
+            watch = OdometryWatch(lab_zenoh.connect[0], lab_zenoh)
+            try:
+                print(wait_moving(watch, MOVE_TIMEOUT_S))
+            finally:
+                watch.close()
     except Failed:
         print(compose.logs())
         raise
