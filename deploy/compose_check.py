@@ -13,9 +13,11 @@ The same steps as README "Deploying with docker-compose", run for real:
    (``ROUTER_PORT``); from the host, over that port: the robot moves (its
    odometry), ``wander estop`` is confirmed by both latches and stops it,
    ``wander estop --release`` is confirmed, ``wander status`` answers;
-6. the robot profile's secured router up with certificates made by
-   ``wander certs``: a workstation with its certificate links over TLS, a
-   plain-TCP client gets no link;
+6. the robot profile with the folders deploy/make-config.sh makes (its
+   certificates from ``wander certs``): its router refuses a plain-TCP
+   client and links the workstation over TLS; the loop comes up on the
+   host's network and the workstation sees the robot move; the lab profile
+   and the console container answer over TLS;
 7. everything torn down (containers, networks; the images stay cached).
 
 Each step's duration is printed at the end. A step that cannot be done fails
@@ -482,15 +484,22 @@ def robot_profile(steps: Steps, compose: Compose, out: Path, tls_port: int) -> N
                 print(wait_moving(watch, MOVE_TIMEOUT_S))
             finally:
                 watch.close()
+        with steps("lab: the lab profile up, a console container over TLS"):
+            compose("--profile", "lab", "up", "-d")
+            r = wait_until("docker-compose run --rm console wander status answering over TLS",
+                           lambda: (lambda r: r if r.returncode == 0 else None)(
+                               compose("run", "--rm", "console", "wander", "status", check=False)), 60, 1.0)
+            alive = [line for line in r.stdout.splitlines() if line.startswith("services alive")]
+            print(f"the console container answered: {alive[0] if alive else r.stdout[-300:]}")
     except Failed:
         print(compose.logs())
         raise
 
 
-def robot_deploy_folder(tmp: Path, inner_port: int, tls_port: int) -> Path:
+def robot_deploy_folder(tmp: Path, inner_port: int, tls_port: int, robot_host: str) -> Path:
     """The folders deploy/make-config.sh makes, with this test's ports (the robot
     profile shares the host's network, where 7447 may be taken)."""
-    run([str(ROOT / "deploy" / "make-config.sh"), "--out", str(tmp), "--robot-host", "127.0.0.1",
+    run([str(ROOT / "deploy" / "make-config.sh"), "--out", str(tmp), "--robot-host", robot_host,
          "--control", "lab1", "--telemetry", "viewer", "--tls-port", str(tls_port),
          "--loopback-port", str(inner_port)], env=dict(os.environ, WANDER_BIN=str(BIN / "wander")))
     robot = tmp / "robot"
@@ -519,8 +528,12 @@ def main() -> int:
         with steps("make image: wheels, then wander:latest with no network"):
             project_image(engine.docker)
         port, inner, tls = free_port(), free_port(), free_port()
-        deploy = robot_deploy_folder(tmp, inner, tls)
-        compose = Compose(f"wanderci{os.getpid()}", {"ROUTER_PORT": str(port), "ROBOT_CONFIG_DIR": str(deploy)})
+        # The robot as the lab containers reach it: the host's address on the engine's bridge.
+        host = run([engine.docker, "network", "inspect", "bridge", "--format",
+                    "{{(index .IPAM.Config 0).Gateway}}"], quiet=True).stdout.strip()
+        deploy = robot_deploy_folder(tmp, inner, tls, host)
+        compose = Compose(f"wanderci{os.getpid()}", {"ROUTER_PORT": str(port), "ROBOT_CONFIG_DIR": str(deploy),
+                                                     "LAB_CONFIG_DIR": str(tmp / "lab-lab1")})
         sim_profile(steps, compose, port)
         with steps("sim: down"):
             compose.down()
