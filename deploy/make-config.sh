@@ -101,8 +101,9 @@ tls = { root_ca = "$dir/ca.pem", cert = "$dir/$w.pem", key = "$dir/$w.key", mtls
 TOML
   done
 done
-# What is handed out holds no CA key; the CA's folder keeps it.
+# What is handed out holds no CA key (wander certs keeps it in the CA's folder or beside it).
 rm -f "$ca"/*.srl
+ca_key="$(find "$ca" "$ca-ca-private" -name ca.key 2>/dev/null | head -1)"
 echo "robot:        $robot   (to the robot PC's deploy/robot)"
 for w in "${control[@]}" "${telemetry[@]}"; do echo "workstation:  $out/lab-$w   (to $w's deploy/lab)"; done
-echo "CA key:       $ca/ca.key   (keep it off the robot and the workstations)"
+echo "CA key:       ${ca_key:-$ca/ca.key}   (keep it off the robot and the workstations)"

@@ -108,7 +108,8 @@ def test_make_config_makes_a_robot_router_with_tls_only_towards_the_network(tmp_
             assert lab.user == w and lab.password == users[w] and lab.tls.cert.endswith(f"/{w}.pem")
     # The CA's key is kept apart from everything handed out.
     assert {p.name for p in robot.rglob("*.key")} == {"robot.key"}
-    assert not [p for p in tmp_path.rglob("ca.key") if p.parent.name != "ca"]
+    handed_out = [robot, *tmp_path.glob("lab-*")]
+    assert list(tmp_path.rglob("ca.key")) and not [k for d in handed_out for k in d.rglob("ca.key")]
 
 
 def test_the_image_builds_from_a_wheelhouse_with_no_network():
