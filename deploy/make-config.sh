@@ -103,7 +103,7 @@ TOML
 done
 # What is handed out holds no CA key (wander certs keeps it in the CA's folder or beside it).
 rm -f "$ca"/*.srl
-ca_key="$(find "$ca" "$ca-ca-private" -name ca.key 2>/dev/null | head -1)"
+ca_key="$(find "$ca" "$ca-ca-private" -name ca.key 2>/dev/null | head -1 || true)"
 echo "robot:        $robot   (to the robot PC's deploy/robot)"
 for w in "${control[@]}" "${telemetry[@]}"; do echo "workstation:  $out/lab-$w   (to $w's deploy/lab)"; done
 echo "CA key:       ${ca_key:-$ca/ca.key}   (keep it off the robot and the workstations)"
