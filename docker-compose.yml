@@ -29,9 +29,11 @@ x-wander: &wander
   restart: "no"
 
 # ----- sim ---------------------------------------------------------------------------
+# Clients of the router: each container's loopback is its own, and a peer listens on
+# nothing but loopback unless told to, so peers in separate containers never meet.
 x-sim-env: &sim-env
   WANDER_ROBOT_ID: ${WANDER_ROBOT_ID:-wander1}
-  WANDER_ZENOH__MODE: peer
+  WANDER_ZENOH__MODE: client
   WANDER_ZENOH__CONNECT: '["tcp/router:7447"]'
   WANDER_LOG_LEVEL: ${WANDER_LOG_LEVEL:-info}
 
