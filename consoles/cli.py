@@ -318,12 +318,21 @@ def cmd_profiles(args, session, keys) -> int:
 def cmd_bench_faults(args) -> int:
     from wander.evaluation.bench.faults import FAULTS, bench_faults, table
 
-    unknown = [f for f in args.only or [] if f not in FAULTS]
+    unknown = [f for f in args.only or [] if f not in FAULTS and f != "lab flood"]
     if unknown:
         print(f"wander bench faults: unknown fault {unknown[0]!r}; known: {', '.join(FAULTS)}", file=sys.stderr)
         return 2
-    rows = bench_faults(config_from_args(args), args.only, progress=True)
-    print(json.dumps(rows) if args.json else table(rows))
+    from wander.consoles.lab_flood import LAB_FLOOD, bench_lab_flood
+    from wander.consoles.lab_flood import table as flood_table
+
+    cfg = config_from_args(args)
+    only = [f for f in args.only or [] if f != LAB_FLOOD]
+    rows = bench_faults(cfg, only, progress=True) if (only or not args.only) else []
+    flood = bench_lab_flood(cfg, progress=True) if (not args.only or LAB_FLOOD in args.only) else None
+    if args.json:
+        print(json.dumps({"faults": rows, "lab_flood": flood}))
+    else:
+        print("\n\n".join(t for t in (rows and table(rows), flood and flood_table(flood)) if t))
     return 0
 
 

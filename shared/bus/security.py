@@ -123,7 +123,11 @@ _ACL_MESSAGES: dict[tuple[str, str], dict[str, list[str]]] = {
 # anything reaches a robot service: a flood from any identity is cut to this
 # (Zenoh downsampling keeps the first message of each period).
 ESTOP_MAX_HZ = 50.0
-QUERY_MAX_HZ = 50.0
+QUERY_MAX_HZ = 50.0  # reading queries (a console confirming an e-stop asks at 10 Hz)
+# Queries that act on the robot: a person asks a few a second at most, and
+# each takes the controller's lock beside the 1 kHz loop.
+ACTING_QUERIES = ("params_set", "tare", "estop_release", "profiles_apply", "session_apply")
+ACTING_QUERY_MAX_HZ = 5.0
 PUBLISH_MAX_HZ = 50.0  # session state and the lab services' diagnostics
 LAB_LINK_PROTOCOLS = ["tls", "quic"]
 
@@ -205,7 +209,8 @@ def access_control(sec: SecurityConfig, keys: Keys, tls: bool = True) -> dict:
 def rate_limits(keys: Keys) -> list[dict]:
     """The router's ``downsampling`` section for lab links."""
     estop = [{"key_expr": keys.estop, "freq": ESTOP_MAX_HZ}]
-    queries = [{"key_expr": f"{keys.prefix}/{g.suffix}", "freq": QUERY_MAX_HZ}
+    queries = [{"key_expr": f"{keys.prefix}/{g.suffix}",
+                "freq": ACTING_QUERY_MAX_HZ if g.spec.name in ACTING_QUERIES else QUERY_MAX_HZ}
                for g in POLICY if g.spec.kind == "query"]
     published = [{"key_expr": f"{keys.prefix}/{g.suffix}", "freq": PUBLISH_MAX_HZ}
                  for g in POLICY if g.spec.kind == "pub" and g.spec.name != "estop"
