@@ -193,6 +193,22 @@ def test_roles_do_what_they_may_and_nothing_reaches_a_robot_service_directly(hos
     mixed = lab("wander estop", "mixed")
     assert mixed.returncode != 0, "a mixed identity cannot even engage (nothing confirms it)"
 
+    # README's last lab step: the operator's workstation hosts the optimizer and the recorder.
+    up = [c for c in readme_block("lab1").splitlines() if c.startswith("wander up")]
+    assert up == ["wander up --profile lab --config lab1.toml"]
+    p = subprocess.Popen(["ip", "netns", "exec", h.lab_ns, *CLI, *up[0].split()[1:], "--quiet"], cwd=h.lab_dir,
+                         env=h.env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    h.procs.append(p)
+    deadline, out = time.monotonic() + 40, ""
+    while time.monotonic() < deadline and not ("optimizer" in out and "recorder" in out):
+        time.sleep(1.0)
+        out = lab("wander status", "viewer").stdout  # seen by the viewer, through the robot's router
+        out = next((line for line in out.splitlines() if line.startswith("services alive")), "")
+    assert "optimizer" in out and "recorder" in out, out
+    profiles = lab("wander profiles", "lab1")
+    assert profiles.returncode == 0, profiles.stdout + profiles.stderr
+    assert lab("wander profiles", "viewer").returncode != 0  # subjects' data: the operator's
+
     # Every port the robot listens on, from the lab: only the router's TLS port answers.
     ss = h.run(h.robot_ns, ["ss", "-ltnH"], h.robot_dir).stdout
     listening = sorted({(m.group(1), int(m.group(2))) for m in re.finditer(r"\s(\S+):(\d+)\s", ss)})
