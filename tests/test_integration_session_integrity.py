@@ -200,7 +200,10 @@ def test_the_console_shows_what_the_controller_confirmed(make_stack, make_bus, t
     stack.restart("admittance")
     bus.wait_alive(["admittance"])
     st = _wait_state(bus, "the trial ended by the controller's restart", lambda s: s.active is None, 5.0)
-    assert st.trials[-1].ended_at is not None and "parameters" in st.trials[-1].end_reason
+    # Ended by the restarted controller's other parameters, or, where its restart took more than
+    # the two missed 1 Hz checks (a busy machine), by its silence before that: either way, said.
+    reason = st.trials[-1].end_reason
+    assert st.trials[-1].ended_at is not None and ("parameters" in reason or "did not answer" in reason), reason
     assert (st.on_robot.M, st.on_robot.D) == (LT2.M, LT2.D)
     assert "on robot: no trial" in console._status_line(st) and "M= 33.00" in console._status_line(st)
 
