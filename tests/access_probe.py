@@ -20,6 +20,7 @@ import zenoh
 from wander.bus.keys import KEY_TABLE, Keys
 from wander.bus.messages import (AdmittanceParams, BaseState, EStop, EStopRelease, ParamsRequest, SafetyState,
                                  TareReply, TareRequest)
+from wander.bus.security import ACTING_QUERY_MAX_HZ
 from wander.bus.session import open_session, request
 from wander.config import load_config
 
@@ -36,9 +37,10 @@ def _session(path: str, connect: str | None) -> tuple[zenoh.Session, Keys]:
 
 
 def _outcome(session, key, payload, model, timeout_s=1.5) -> str:
-    # Queries from a lab link beyond 50 a second per key are dropped by the
-    # router (a wildcard counts against the keys it covers): one at a time.
-    time.sleep(0.1)
+    # Queries from a lab link beyond the router's rate per key (5 a second for
+    # those that act on the robot) are dropped, and a wildcard counts against
+    # every key it covers: one at a time, slower than that.
+    time.sleep(1.5 / ACTING_QUERY_MAX_HZ)
     try:
         request(session, key, payload, model, timeout_s=timeout_s)
         return "ok"
