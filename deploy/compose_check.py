@@ -35,13 +35,14 @@ import math
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
 import threading
 import time
 from pathlib import Path
+
+from wander.processes import free_port, listening
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent  # the project's virtual environment: wander, pip
@@ -86,20 +87,6 @@ def docker_cli() -> str:
         if path and os.access(path, os.X_OK):
             return path
     raise Failed("no docker client (apt-get install docker.io)")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def listening(port: int, host: str = "127.0.0.1") -> bool:
-    try:
-        with socket.create_connection((host, port), timeout=0.3):
-            return True
-    except OSError:
-        return False
 
 
 def wait_until(what: str, cond, timeout_s: float, period_s: float = 0.25):
@@ -406,7 +393,7 @@ def sim_profile(steps: Steps, compose: Compose, port: int) -> None:
     remote = ["--mode", "client", "--connect", endpoint]
     with steps("sim: up"):
         compose("--profile", "sim", "up", "-d")
-        wait_until(f"the router published on 127.0.0.1:{port}", lambda: listening(port), 60)
+        wait_until(f"the router published on 127.0.0.1:{port}", lambda: listening(port, timeout_s=0.3), 60)
     watch = None
     try:
         with steps("sim: the robot moves (odometry over the published port)"):
@@ -452,7 +439,7 @@ def robot_profile(steps: Steps, compose: Compose, out: Path, tls_port: int) -> N
     try:
         with steps("robot: the secured router up (TLS, users, access control)"):
             compose("--profile", "robot", "up", "-d", "robot_router")
-            wait_until(f"the robot router's TLS listener on {tls_port}", lambda: listening(tls_port), 60)
+            wait_until(f"the robot router's TLS listener on {tls_port}", lambda: listening(tls_port, timeout_s=0.3), 60)
         with steps("robot: plain TCP gets no link; the workstation links over TLS"):
             plain = f"tcp/127.0.0.1:{tls_port}"
             for creds in ({}, {"user": lab_zenoh.user, "password": lab_zenoh.password}):

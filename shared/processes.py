@@ -27,9 +27,9 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def listening(port: int, host: str = "127.0.0.1") -> bool:
+def listening(port: int, host: str = "127.0.0.1", timeout_s: float = 0.2) -> bool:
     try:
-        with socket.create_connection((host, port), timeout=0.2):
+        with socket.create_connection((host, port), timeout=timeout_s):
             return True
     except OSError:
         return False

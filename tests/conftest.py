@@ -4,7 +4,10 @@ session is reaped by a finalizer, pass or fail."""
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import subprocess
 import threading
 import time
 from dataclasses import dataclass
@@ -155,3 +158,30 @@ def path_file(tmp_path):
         return str(f)
 
     return make
+
+
+@contextlib.contextmanager
+def two_hosts(prefix: str, robot_ip: str, lab_ip: str):
+    """A robot and a lab host: two Linux network namespaces joined by a veth
+    pair on one /24 (root only). Yields (robot_ns, lab_ns, robot_dev); both
+    are deleted afterwards, whatever happened."""
+    def sh(*args: str) -> None:
+        subprocess.run(args, check=True, capture_output=True)
+
+    tag = str(os.getpid() % 100000)
+    robot, lab, vr, vl = f"{prefix}r{tag}", f"{prefix}l{tag}", f"v{prefix}r{tag}", f"v{prefix}l{tag}"
+    sh("ip", "netns", "add", robot)
+    try:
+        sh("ip", "netns", "add", lab)
+        sh("ip", "link", "add", vr, "type", "veth", "peer", "name", vl)
+        sh("ip", "link", "set", vr, "netns", robot)
+        sh("ip", "link", "set", vl, "netns", lab)
+        sh("ip", "-n", robot, "addr", "add", f"{robot_ip}/24", "dev", vr)
+        sh("ip", "-n", lab, "addr", "add", f"{lab_ip}/24", "dev", vl)
+        for ns, dev in ((robot, vr), (lab, vl)):
+            sh("ip", "-n", ns, "link", "set", dev, "up")
+            sh("ip", "-n", ns, "link", "set", "lo", "up")
+        yield robot, lab, vr
+    finally:
+        subprocess.run(["ip", "netns", "del", robot], capture_output=True)
+        subprocess.run(["ip", "netns", "del", lab], capture_output=True)

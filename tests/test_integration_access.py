@@ -7,6 +7,7 @@ allowed actions of each role are done with the consoles. Needs root."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -19,6 +20,7 @@ from pathlib import Path
 
 import pytest
 
+from conftest import two_hosts
 from wander.bus.security import POLICY, PUBLISH
 
 pytestmark = [
@@ -38,10 +40,6 @@ def readme_block(name: str) -> str:
     m = re.search(rf"<!-- security: {re.escape(name)} -->\n```\w*\n(.*?)```", text, re.S)
     assert m, f"README has no security block {name!r}"
     return m.group(1).replace(README_ROBOT, ROBOT_IP)
-
-
-def sh(*args: str) -> None:
-    subprocess.run(args, check=True, capture_output=True)
 
 
 class Hosts:
@@ -71,21 +69,11 @@ class Hosts:
 @pytest.fixture(scope="module")
 def hosts(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("access")
-    tag = str(os.getpid() % 100000)
-    robot_ns, lab_ns, vr, vl = f"ar{tag}", f"al{tag}", f"var{tag}", f"val{tag}"
-    sh("ip", "netns", "add", robot_ns)
-    sh("ip", "netns", "add", lab_ns)
+    namespaces = contextlib.ExitStack()
+    robot_ns, lab_ns, _ = namespaces.enter_context(two_hosts("a", ROBOT_IP, LAB_IP))
     h = Hosts(tmp, robot_ns, lab_ns)
     log = open(tmp / "robot-up.log", "w+")
     try:
-        sh("ip", "link", "add", vr, "type", "veth", "peer", "name", vl)
-        sh("ip", "link", "set", vr, "netns", robot_ns)
-        sh("ip", "link", "set", vl, "netns", lab_ns)
-        sh("ip", "-n", robot_ns, "addr", "add", f"{ROBOT_IP}/24", "dev", vr)
-        sh("ip", "-n", lab_ns, "addr", "add", f"{LAB_IP}/24", "dev", vl)
-        for ns, dev in ((robot_ns, vr), (lab_ns, vl)):
-            sh("ip", "-n", ns, "link", "set", dev, "up")
-            sh("ip", "-n", ns, "link", "set", "lo", "up")
         # --- on the robot PC, as README says
         h.robot_dir.mkdir()
         certs = h.wander(robot_ns, readme_block("certs").strip(), h.robot_dir)
@@ -130,8 +118,7 @@ def hosts(tmp_path_factory):
         log.seek(0)
         print(log.read()[-3000:])
         log.close()
-        subprocess.run(["ip", "netns", "del", robot_ns], capture_output=True)
-        subprocess.run(["ip", "netns", "del", lab_ns], capture_output=True)
+        namespaces.close()
 
 
 def test_the_robot_router_refuses_every_lab_write_wildcard_and_mixed_identity(hosts):

@@ -15,6 +15,7 @@ import time
 import pytest
 from mcap.reader import make_reader
 
+from conftest import two_hosts
 from wander.config import load_config
 from wander.processes import spawn_service, stop_processes, with_zenoh
 
@@ -32,23 +33,8 @@ def sh(*args: str) -> None:
 
 @pytest.fixture
 def netns():
-    tag = str(os.getpid() % 100000)
-    robot, lab, vr, vl = f"wr{tag}", f"wl{tag}", f"vr{tag}", f"vl{tag}"
-    sh("ip", "netns", "add", robot)
-    sh("ip", "netns", "add", lab)
-    try:
-        sh("ip", "link", "add", vr, "type", "veth", "peer", "name", vl)
-        sh("ip", "link", "set", vr, "netns", robot)
-        sh("ip", "link", "set", vl, "netns", lab)
-        sh("ip", "-n", robot, "addr", "add", f"{ROBOT_IP}/24", "dev", vr)
-        sh("ip", "-n", lab, "addr", "add", f"{LAB_IP}/24", "dev", vl)
-        for ns, dev in ((robot, vr), (lab, vl)):
-            sh("ip", "-n", ns, "link", "set", dev, "up")
-            sh("ip", "-n", ns, "link", "set", "lo", "up")
-        yield {"robot": robot, "lab": lab, "robot_dev": vr}
-    finally:
-        subprocess.run(["ip", "netns", "del", robot], capture_output=True)
-        subprocess.run(["ip", "netns", "del", lab], capture_output=True)
+    with two_hosts("w", ROBOT_IP, LAB_IP) as (robot, lab, robot_dev):
+        yield {"robot": robot, "lab": lab, "robot_dev": robot_dev}
 
 
 def test_partition_during_a_tuning_session(netns, tmp_path):
