@@ -206,6 +206,8 @@ def test_the_console_shows_what_the_controller_confirmed(make_stack, make_bus, t
     # the two missed 1 Hz checks (a busy machine), by its silence before that: either way, said.
     reason = st.trials[-1].end_reason
     assert st.trials[-1].ended_at is not None and ("parameters" in reason or "did not answer" in reason), reason
+    # after a silence the optimizer learns what runs from its 1 Hz check
+    st = _wait_state(bus, "the restarted controller's parameters shown", lambda s: s.on_robot is not None, 5.0)
     assert (st.on_robot.M, st.on_robot.D) == (LT2.M, LT2.D)
     assert "on robot: no trial" in console._status_line(st) and "M= 33.00" in console._status_line(st)
 
@@ -245,6 +247,14 @@ def test_a_session_can_be_left_and_profiles_keep_their_history(make_stack, make_
     assert len(profiles[0].history) == 2 and profiles[0].history[-1].session_id == profiles[0].session_id
 
 
+def _as_from_a_terminal() -> None:
+    """Ctrl-C reaches a console started from a terminal. A suite started in
+    the background of a script (``make test-loaded &``) ignores SIGINT, its
+    children inherit that and Python then installs no KeyboardInterrupt: the
+    protocol ran on to its end through the test's Ctrl-C."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_protocol_with_the_start_up_recording_and_ctrl_c_keeps_every_entry(make_stack, make_bus, tmp_path):
     """Reproduction 5: 'already recording' right after wander up; Ctrl-C lost the NASA-TLX entered,
     and the recorder kept writing."""
@@ -263,7 +273,8 @@ def test_protocol_with_the_start_up_recording_and_ctrl_c_keeps_every_entry(make_
     env = dict(os.environ, WANDER_OPTIMIZER__DATA_DIR=str(data))
     proc = subprocess.Popen([sys.executable, "-m", "wander.consoles.cli", "protocol", "--subject", "p01", "--mass", "70",
                              "--height", "1.7", "--pbo", "60", "80", "--script", str(script), "--connect", stack.endpoint],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            preexec_fn=_as_from_a_terminal)
     try:
         deadline = time.monotonic() + 60.0
         started = []

@@ -123,14 +123,19 @@ class OptimizerNode(Service):
                 self._changed()
 
     def check_robot(self) -> None:
-        """Once a second, while a trial runs: does the controller still run it?"""
+        """Once a second, while a session is open: does the controller still
+        run the trial's set, and what does it run? After a silence (a
+        restarted controller) this is how the console learns what is on the
+        robot again, even with no trial left to end."""
         with self.lock:
             s = self.tuning
-            if s is None or s.closed or s.running is None:
+            if s is None or s.closed or (s.running is None and self.on_robot is not None):
                 return
             try:
                 p = request(self.session, self.keys.params_get, None, AdmittanceParams, timeout_s=0.8)
             except (Unreachable, RequestRejected):
+                if s.running is None:
+                    return
                 self.missed_checks += 1
                 if self.missed_checks >= MISSED_CHECKS_END_TRIAL:
                     t = s.running
@@ -140,7 +145,10 @@ class OptimizerNode(Service):
                     self._changed()
                 return
             self.missed_checks = 0
+            unknown = self.on_robot is None
             self._controller_has(p, time.time(), "the controller runs other parameters")
+            if unknown:
+                self._changed()
 
     # ----- helpers ----------------------------------------------------------------------
     def _tuned(self, point) -> dict[str, float]:
