@@ -97,14 +97,23 @@ def test_fuzz_every_subscribed_key(make_stack, make_bus, path_file):
     time.sleep(2.5)  # two diagnostics periods
     for name, p in stack.procs.items():
         assert p.poll() is None, f"{name} crashed under fuzzing"
+    def dropped(d):
+        return d.dropped_invalid.get(label, 0) + d.dropped_stale.get(label, 0)
+
     for label, services in targets.items():
         for svc in services:
-            d = bus.wait_for(lambda: (x := last_diag(diags, svc)) and x.received.get(label, 0) >= N and x, 10.0,
-                             f"{svc} to have received the fuzz on {label}")
-            dropped = d.dropped_invalid.get(label, 0) + d.dropped_stale.get(label, 0)
+            # Waiting for the count of drops, not of receipts: a real stream on
+            # the key (the base's odometry, the sensor's wrenches) fills
+            # "received" too, and on a busy machine the last report can come
+            # before the service has worked through the fuzz.
+            try:
+                d = bus.wait_for(lambda: (x := last_diag(diags, svc)) and x.received.get(label, 0) >= N
+                                 and dropped(x) >= sent_invalid[label] and x, 15.0,
+                                 f"{svc} to have dropped the {sent_invalid[label]} schema-invalid payloads on {label}")
+            except AssertionError as exc:
+                raise AssertionError(f"{exc}\nits last report: {last_diag(diags, svc)}") from None
             # every sample is accounted for, and at least every schema-invalid one was dropped
-            assert d.received[label] == d.accepted.get(label, 0) + dropped, (svc, label, d)
-            assert dropped >= sent_invalid[label], (svc, label)
+            assert d.received[label] == d.accepted.get(label, 0) + dropped(d), (svc, label, d)
     # the robot was never commanded outside its limits
     for h in cmds:
         c = h.msg
