@@ -37,8 +37,9 @@ class Trace:
 
 
 class ClosedLoop:
-    def __init__(self, cfg: WanderConfig, path: WalkingPath | None = None):
+    def __init__(self, cfg: WanderConfig, path: WalkingPath | None = None, epoch: float = EPOCH):
         sb = cfg.sensor_bridge
+        self.epoch = epoch  # the stamp of simulated time zero
         self.cfg = cfg
         self.path = path or WalkingPath(load_path_spec(sb.person.path), loop=sb.person.loop)
         self.person = SimulatedPerson(sb.person, self.path)
@@ -65,9 +66,9 @@ class ClosedLoop:
         self.k += 1
         planar = self.person.step(self.t, self.dt, self.seen_pose, self.seen_vel)
         reading, saturated = self.sensor.measure(planar, self.seen_pose[2])
-        w = Wrench.of(EPOCH + self.t, self.k, reading, saturated=saturated)
+        w = Wrench.of(self.epoch + self.t, self.k, reading, saturated=saturated)
         self.last_wrench = w
-        cmd = self.pipeline.on_wrench(w, rx=self.t, wall=EPOCH + self.t)
+        cmd = self.pipeline.on_wrench(w, rx=self.t, wall=self.epoch + self.t)
         self.cmd = np.array([cmd.vx, cmd.vy, cmd.wz])
         self.base.step(self.cmd, self.dt)
         self.odom_due = self.k % self.odom_every == 0
@@ -78,7 +79,7 @@ class ClosedLoop:
 
     def odometry(self):
         """The base's state as the base bridge would publish it now."""
-        return self.base.odometry(EPOCH + self.t, self.k)
+        return self.base.odometry(self.epoch + self.t, self.k)
 
     def run(self, seconds: float, trace_every: int = 1) -> dict[str, np.ndarray]:
         tr = Trace()

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
-from concurrent.futures import ProcessPoolExecutor
+from wander.evaluation.workers import worker_pool
 from pathlib import Path
 
 import numpy as np
@@ -100,7 +100,7 @@ def sweep(workers: int = 2, subjects=DEFAULT_SUBJECTS) -> list[dict]:
             _h, mass, m, d = TABLE_II[subject]
             jobs.append(((sk, f"S{subject}"), m, d, float(mass), settings, subject))
     out: dict = {}
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with worker_pool(workers) as pool:
         for key, r in pool.map(_job, jobs):
             out[key] = r
     rows = []

@@ -35,9 +35,10 @@ Deterministic for a seed.
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from wander.evaluation.workers import worker_pool
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -226,18 +227,18 @@ def evaluate(subject: int, pbo: list[float], cfg: StudyConfig, base: WanderConfi
     out = {"order": list(order), "tlx": {}, "params": {}}
     for cond in order:
         m, d = pbo if cond == "PBO" else CONDITIONS[cond]
-        loop = ClosedLoop(_loop_config(base, mass, cfg.evaluation_path, cfg.rate_hz, subject, cfg.calibrated))
-        loop.set_params(m, d)
         shift = offset  # conditions follow each other on one time line in the file
+        loop = ClosedLoop(_loop_config(base, mass, cfg.evaluation_path, cfg.rate_hz, subject, cfg.calibrated),
+                          epoch=EPOCH + shift)
+        loop.set_params(m, d)
         lags = []
 
-        def sink(w, odom, shift=shift, loop=loop):
-            log.write(keys.wrench, w.model_copy(update={"stamp": w.stamp + shift}).to_bytes(),
-                      int((w.stamp + shift) * 1e9))
+        def sink(w, odom, loop=loop):
+            log.write(keys.wrench, w.to_bytes(), int(w.stamp * 1e9))
             if odom is not None:
-                log.write(keys.odom, odom.model_copy(update={"stamp": odom.stamp + shift}).to_bytes(),
-                          int((odom.stamp + shift) * 1e9))
-                lags.append(float(np.hypot(*(loop.path.pose(loop.t)[:2] - loop.base.pose[:2]))))
+                log.write(keys.odom, odom.to_bytes(), int(odom.stamp * 1e9))
+                (px, py, _), (bx, by, _) = loop.path.pose(loop.t).tolist(), loop.base.pose.tolist()
+                lags.append(math.hypot(px - bx, py - by))
 
         # events logged on the simulated clock: the same seed writes the same file
         start = EPOCH + shift + 0.0005
@@ -301,7 +302,7 @@ def add_robustness(out_dir: str, repeats: int, workers: int = 2) -> dict:
                                       "robustness_rates": tuple(study["config"]["robustness_rates"])})
     t0 = time.perf_counter()
     jobs = [(s["subject"], cfg, s["surface"]) for s in study["subjects"]]
-    with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
+    with worker_pool(workers) as pool:
         for s, rob in zip(study["subjects"], pool.map(_robustness_job, jobs)):
             s["robustness"] = rob
     study["config"]["robustness_repeats"] = repeats
@@ -325,7 +326,7 @@ def run_study(cfg: StudyConfig, base: WanderConfig | None = None, progress: bool
     t0 = time.perf_counter()
     jobs = [(s, cfg, base.model_dump_json()) for s in cfg.subjects]
     results = []
-    with ProcessPoolExecutor(max_workers=max(1, cfg.workers)) as pool:
+    with worker_pool(cfg.workers) as pool:
         for k, r in enumerate(pool.map(run_subject, jobs), 1):
             results.append(r)
             if progress:

@@ -24,7 +24,7 @@ import io
 import math
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from wander.evaluation.workers import worker_pool
 
 import numpy as np
 
@@ -163,7 +163,7 @@ def bench_pbo(problems, budgets, oracles, seeds, optimizers, workers: int = 2, p
     runs = []
     # A user's problems file is loaded in the workers too (functions by reference).
     ctx_problems = problems_file
-    with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker, initargs=(ctx_problems,)) as pool:
+    with worker_pool(workers, initializer=_init_worker, initargs=(ctx_problems,)) as pool:
         named = [(j[0]["name"],) + j[1:] for j in jobs]
         for k, run in enumerate(pool.map(_one_named, named)):
             runs.append(run)

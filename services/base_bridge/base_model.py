@@ -16,11 +16,6 @@ from wander.bus.messages import Odometry
 from wander.config.base_bridge import BaseModelConfig
 
 
-def _clip_norm2(v: np.ndarray, limit: float) -> np.ndarray:
-    n = math.hypot(v[0], v[1])
-    return v if n <= limit else v * (limit / n)
-
-
 class OmniBase:
     def __init__(self, cfg: BaseModelConfig, pose=(0.0, 0.0, 0.0)):
         self.cfg = cfg
@@ -34,19 +29,24 @@ class OmniBase:
         if dt <= 0:
             return
         c = self.cfg
-        a_xy, alpha = c.a_xy_max, c.alpha_max
-        target = np.asarray(target, dtype=float)
-        lagged = self.vel + (-math.expm1(-dt / c.lag_s)) * (target - self.vel)
-        dv = lagged - self.vel
-        dv[:2] = _clip_norm2(dv[:2], a_xy * dt)
-        dv[2] = min(max(dv[2], -alpha * dt), alpha * dt)
-        new_vel = self.vel + dv
-        yaw_mid = self.pose[2] + 0.5 * dt * (self.vel[2] + new_vel[2]) / 2.0
-        v_avg = 0.5 * (self.vel + new_vel)
+        # scalar arithmetic, the same steps as on arrays: this runs at the base rate
+        a_xy, alpha = c.a_xy_max * dt, c.alpha_max * dt
+        v0, v1, v2 = (float(v) for v in self.vel)
+        t0, t1, t2 = (float(v) for v in target)
+        g = -math.expm1(-dt / c.lag_s)
+        d0, d1, d2 = (v0 + g * (t0 - v0)) - v0, (v1 + g * (t1 - v1)) - v1, (v2 + g * (t2 - v2)) - v2
+        n = math.hypot(d0, d1)
+        if n > a_xy:
+            d0, d1 = d0 * (a_xy / n), d1 * (a_xy / n)
+        d2 = min(max(d2, -alpha), alpha)
+        n0, n1, n2 = v0 + d0, v1 + d1, v2 + d2
+        x, y, yaw = (float(v) for v in self.pose)
+        yaw_mid = yaw + 0.5 * dt * (v2 + n2) / 2.0
+        a0, a1, a2 = 0.5 * (v0 + n0), 0.5 * (v1 + n1), 0.5 * (v2 + n2)
         cy, sy = math.cos(yaw_mid), math.sin(yaw_mid)
-        self.pose += dt * np.array([cy * v_avg[0] - sy * v_avg[1], sy * v_avg[0] + cy * v_avg[1], v_avg[2]])
-        self.acc = dv / dt
-        self.vel = new_vel
+        self.pose = np.array([x + dt * (cy * a0 - sy * a1), y + dt * (sy * a0 + cy * a1), yaw + dt * a2])
+        self.acc = np.array([d0 / dt, d1 / dt, d2 / dt])
+        self.vel = np.array([n0, n1, n2])
 
     def odometry(self, stamp: float, seq: int) -> Odometry:
         """Its state as the base bridge publishes it."""

@@ -31,21 +31,31 @@ def arrays(wrench: list[tuple], odom: list[tuple]) -> dict:
 def load(path: Path) -> dict:
     """{"meta": session metadata, "events": [...], "wrench": (t, 6 cols), "odom": (t, x, y, yaw, vx, vy, ax, ay)}"""
     wrench, odom, events, meta = [], [], [], {}
+    wrench_ns, odom_ns = [], []
     with open(path, "rb") as fh:
         reader = make_reader(fh)
         for rec in reader.iter_metadata():
             if rec.name == "session":
                 meta = dict(rec.metadata)
         with open(path, "rb") as fh2:
-            for _, channel, msg in make_reader(fh2).iter_messages():
+            # In file order, then a stable sort by log time: the order the
+            # reader's log-time merge gives, without its heap per message
+            # (most of the reading time of a long recording).
+            for _, channel, msg in make_reader(fh2).iter_messages(log_time_order=False):
                 topic = channel.topic
                 if topic.endswith("/sensor/wrench"):
                     wrench.append(wrench_row(json.loads(msg.data)))
+                    wrench_ns.append(msg.log_time)
                 elif topic.endswith("/base/odom"):
                     odom.append(odom_row(json.loads(msg.data)))
+                    odom_ns.append(msg.log_time)
                 elif topic == EVENTS_TOPIC:
                     events.append(json.loads(msg.data))
-    return {"meta": meta, "events": events, **arrays(wrench, odom)}
+    out = arrays(wrench, odom)
+    for name, ns in (("wrench", wrench_ns), ("odom", odom_ns)):
+        if any(b < a for a, b in zip(ns, ns[1:])):
+            out[name] = out[name][np.argsort(np.array(ns, dtype=np.int64), kind="stable")]
+    return {"meta": meta, "events": events, **out}
 
 
 def trials(rec: dict) -> list[tuple[str, float, float]]:

@@ -20,11 +20,12 @@ class FTSensorModel:
         self.bias = np.array(cfg.bias_n + cfg.bias_nm)
         self.noise = np.array(cfg.noise_n + cfg.noise_nm)
         self.range = np.array(cfg.range_n + cfg.range_nm)
+        self._bias, self._noise, self._range = self.bias.tolist(), self.noise.tolist(), self.range.tolist()
         self.vertical_load = -weight_support * body_mass_kg * G
         # Noise drawn in blocks: the same numbers in the same order as one
         # draw of six per sample (numpy's Generator fills sequentially), at a
         # fraction of the per-call cost.
-        self._normals = np.empty((0, 6))
+        self._normals: list[list[float]] = []
         self._next = 0
 
     def measure(self, wrench_world: np.ndarray, robot_yaw: float) -> tuple[np.ndarray, bool]:
@@ -32,11 +33,13 @@ class FTSensorModel:
         the world frame; the sensor frame is the base frame. Returns the
         reading and whether any axis saturated."""
         c, s = math.cos(robot_yaw), math.sin(robot_yaw)
-        fx, fy, tz = wrench_world
-        body = np.array([c * fx + s * fy, -s * fx + c * fy, self.vertical_load, 0.0, 0.0, tz])
+        fx, fy, tz = (float(v) for v in wrench_world)
         if self._next >= len(self._normals):
-            self._normals, self._next = self.rng.standard_normal((NOISE_BLOCK, 6)), 0
-        reading = body + self.bias + self.noise * self._normals[self._next]
+            self._normals, self._next = self.rng.standard_normal((NOISE_BLOCK, 6)).tolist(), 0
+        n = self._normals[self._next]
         self._next += 1
-        saturated = bool(np.any(np.abs(reading) >= self.range))
-        return np.clip(reading, -self.range, self.range), saturated
+        body = (c * fx + s * fy, -s * fx + c * fy, self.vertical_load, 0.0, 0.0, tz)
+        # scalar arithmetic: this runs at the sensor rate
+        reading = [x + b + k * e for x, b, k, e in zip(body, self._bias, self._noise, n)]
+        saturated = any(abs(x) >= r for x, r in zip(reading, self._range))
+        return np.array([min(max(x, -r), r) for x, r in zip(reading, self._range)]), saturated

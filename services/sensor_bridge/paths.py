@@ -106,13 +106,15 @@ class _Figure8(_Segment):
         u = np.linspace(0.0, 2.0 * math.pi, 4001)
         heading = np.unwrap(np.arctan2(self.b * np.cos(2 * u), self.a * np.cos(u)))
         self._u, self._heading = u, heading - heading[0]
+        self._turn = _rot(self.start[2] - self.entry).tolist()
 
     def pose(self, tau: float) -> np.ndarray:
         u = 2.0 * math.pi * (min_jerk(tau) if self.ramp_frac is None else ramped(tau, self.ramp_frac))
-        local = np.array([self.a * math.sin(u), self.b * math.sin(u) * math.cos(u)])
-        xy = self.start[:2] + _rot(self.start[2] - self.entry) @ local
-        yaw = self.start[2] + (float(np.interp(u, self._u, self._heading)) if self.tangent else 0.0)
-        return np.array([xy[0], xy[1], yaw])
+        lx, ly = self.a * math.sin(u), self.b * math.sin(u) * math.cos(u)
+        (r00, r01), (r10, r11) = self._turn
+        x0, y0, yaw0 = self.start
+        yaw = yaw0 + (float(np.interp(u, self._u, self._heading)) if self.tangent else 0.0)
+        return np.array([x0 + (r00 * lx + r01 * ly), y0 + (r10 * lx + r11 * ly), yaw])
 
 
 class WalkingPath:
@@ -173,16 +175,18 @@ class WalkingPath:
                     return seg.pose(t / seg.duration if seg.duration > 0 else 1.0)
                 t -= seg.duration
         t = max(t - self.intro_duration, 0.0)
-        offset = np.zeros(3)
+        offset = None
         if self.loop:
             laps, t = divmod(t, self.period)
             if laps and self._lap_delta is not None:
                 offset = laps * self._lap_delta
         for seg in self._segments:
             if t <= seg.duration:
-                return seg.pose(t / seg.duration if seg.duration > 0 else 1.0) + offset
+                p = seg.pose(t / seg.duration if seg.duration > 0 else 1.0)
+                return p if offset is None else p + offset
             t -= seg.duration
-        return self._segments[-1].end + offset
+        end = self._segments[-1].end
+        return end if offset is None else end + offset
 
     def intent(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pose, velocity and acceleration by central differences of the pose."""

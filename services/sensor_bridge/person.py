@@ -76,56 +76,75 @@ class SimulatedPerson:
             return True
         return False
 
-    def _gait(self, t: float, p_d, v_d, a_d):
-        """The intent with the gait's pelvis oscillation added along and across the walking direction."""
+    def _gait_offsets(self, t: float, vx: float, vy: float) -> tuple[float, ...] | None:
+        """What the gait's pelvis oscillation adds to the intent's planar
+        position, velocity and acceleration, along and across the walking
+        direction (vx, vy): (px, py, vx, vy, ax, ay), or None standing."""
         c = self.cfg
-        speed = math.hypot(v_d[0], v_d[1])
+        speed = math.hypot(vx, vy)
         scale = min(speed / c.gait_speed_m_s, 1.0)
         if scale <= 0.0:
-            return p_d, v_d, a_d
-        ex, ey = v_d[0] / speed, v_d[1] / speed
+            return None
+        ex, ey = vx / speed, vy / speed
         w = 2.0 * math.pi * c.gait_step_hz
         fa, lat = scale * c.gait_fore_aft_m, scale * c.gait_lateral_m
         # fore-aft at w, lateral at w / 2: position, velocity, acceleration of each
         s1, c1, s2, c2 = math.sin(w * t), math.cos(w * t), math.sin(0.5 * w * t), math.cos(0.5 * w * t)
-        along = (fa * s1, fa * w * c1, -fa * w * w * s1)
-        across = (lat * s2, 0.5 * lat * w * c2, -0.25 * lat * w * w * s2)
         out = []
-        for base, a, b in zip((p_d, v_d, a_d), along, across):
+        for a, b in ((fa * s1, lat * s2), (fa * w * c1, 0.5 * lat * w * c2),
+                     (-fa * w * w * s1, -0.25 * lat * w * w * s2)):
+            out += (ex * a - ey * b, ey * a + ex * b)
+        return tuple(out)
+
+    def _gait(self, t: float, p_d, v_d, a_d):
+        """The intent with the gait's pelvis oscillation added along and across the walking direction."""
+        add = self._gait_offsets(t, float(v_d[0]), float(v_d[1]))
+        if add is None:
+            return p_d, v_d, a_d
+        out = []
+        for k, base in enumerate((p_d, v_d, a_d)):
             base = np.array(base, dtype=float)
-            base[0] += ex * a - ey * b
-            base[1] += ey * a + ex * b
+            base[0] += add[2 * k]
+            base[1] += add[2 * k + 1]
             out.append(base)
         return tuple(out)
 
     def step(self, t: float, dt: float, robot_pose: np.ndarray, robot_vel_world: np.ndarray) -> np.ndarray:
         """Advance to time t (path time) by dt; returns the wrench the person
-        exerts on the robot, (Fx, Fy, tau_z), in the world frame."""
+        exerts on the robot, (Fx, Fy, tau_z), in the world frame. Scalar
+        arithmetic: this runs at the sensor rate, and the study runs it for
+        hours of simulated walking."""
         c = self.cfg
-        spring = robot_pose - self.pose
-        spring[2] = wrap(spring[2])
-        dv = robot_vel_world - self.vel
-        push = math.hypot(c.coupling_stiffness_n_per_m * spring[0], c.coupling_stiffness_n_per_m * spring[1])
-        if self._gives_way(dt, push, math.hypot(robot_vel_world[0], robot_vel_world[1])):
+        rx, ry, ryaw = (float(v) for v in robot_pose)
+        rvx, rvy, rvw = (float(v) for v in robot_vel_world)
+        hx, hy, hyaw = (float(v) for v in self.pose)
+        hvx, hvy, hvw = (float(v) for v in self.vel)
+        k, b = c.coupling_stiffness_n_per_m, c.coupling_damping_ns_per_m
+        sx, sy, syaw = rx - hx, ry - hy, wrap(ryaw - hyaw)
+        push = math.hypot(k * sx, k * sy)
+        if self._gives_way(dt, push, math.hypot(rvx, rvy)):
             self.paused_s += dt
-            p_d, v_d, a_d = robot_pose.astype(float), np.zeros(3), np.zeros(3)  # stand at the support
+            pdx, pdy, pdyaw, vdx, vdy, vdw, adx, ady, adw = rx, ry, ryaw, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         else:
             p_d, v_d, a_d = self.path.intent(t - self.paused_s)
+            (pdx, pdy, pdyaw), (vdx, vdy, vdw), (adx, ady, adw) = p_d.tolist(), v_d.tolist(), a_d.tolist()
             if c.gait_fore_aft_m > 0.0 or c.gait_lateral_m > 0.0:
-                p_d, v_d, a_d = self._gait(t - self.paused_s, p_d, v_d, a_d)
-        err = p_d - self.pose
-        err[2] = wrap(err[2])
-        f_c = np.array([
-            c.coupling_stiffness_n_per_m * spring[0] + c.coupling_damping_ns_per_m * dv[0],
-            c.coupling_stiffness_n_per_m * spring[1] + c.coupling_damping_ns_per_m * dv[1],
-            c.coupling_stiffness_nm_per_rad * spring[2] + c.coupling_damping_nms_per_rad * dv[2],
-        ])
-        inertia = np.array([self.mass, self.mass, self.inertia])
-        muscle = inertia * (a_d + KD * (v_d - self.vel) + KP * err)
-        n = math.hypot(muscle[0], muscle[1])
+                add = self._gait_offsets(t - self.paused_s, vdx, vdy)
+                if add is not None:
+                    pdx, pdy, vdx, vdy, adx, ady = (pdx + add[0], pdy + add[1], vdx + add[2], vdy + add[3],
+                                                    adx + add[4], ady + add[5])
+        fx = k * sx + b * (rvx - hvx)
+        fy = k * sy + b * (rvy - hvy)
+        fz = c.coupling_stiffness_nm_per_rad * syaw + c.coupling_damping_nms_per_rad * (rvw - hvw)
+        m, inertia = self.mass, self.inertia
+        mx = m * (adx + KD * (vdx - hvx) + KP * (pdx - hx))
+        my = m * (ady + KD * (vdy - hvy) + KP * (pdy - hy))
+        mz = inertia * (adw + KD * (vdw - hvw) + KP * wrap(pdyaw - hyaw))
+        n = math.hypot(mx, my)
         if n > c.max_force_n:
-            muscle[:2] *= c.max_force_n / n
-        muscle[2] = min(max(muscle[2], -c.max_torque_nm), c.max_torque_nm)
-        self.vel = self.vel + dt * (muscle + f_c) / inertia
-        self.pose = self.pose + dt * self.vel
-        return -f_c
+            mx, my = mx * (c.max_force_n / n), my * (c.max_force_n / n)
+        mz = min(max(mz, -c.max_torque_nm), c.max_torque_nm)
+        hvx, hvy, hvw = hvx + dt * (mx + fx) / m, hvy + dt * (my + fy) / m, hvw + dt * (mz + fz) / inertia
+        self.vel = np.array([hvx, hvy, hvw])
+        self.pose = np.array([hx + dt * hvx, hy + dt * hvy, hyaw + dt * hvw])
+        return np.array([-fx, -fy, -fz])

@@ -95,7 +95,9 @@ class Wrench(Message):
     def of(cls, stamp: float, seq: int, values, **fields) -> "Wrench":
         """From a 6-vector (Fx, Fy, Fz, Tx, Ty, Tz), as the drivers produce it."""
         fx, fy, fz, tx, ty, tz = (float(v) for v in values)
-        return cls(stamp=stamp, seq=seq, force=Vector3(x=fx, y=fy, z=fz), torque=Vector3(x=tx, y=ty, z=tz), **fields)
+        # one validation of the whole (nested dicts), not one per part: the sensor rate
+        return cls.model_validate({"stamp": stamp, "seq": seq, "force": {"x": fx, "y": fy, "z": fz},
+                                   "torque": {"x": tx, "y": ty, "z": tz}, **fields})
 
 
 class VelocityCommand(Message):

@@ -1,0 +1,27 @@
+"""Worker processes for the evaluation's parallel jobs (the study, its
+robustness sweep, the sensitivity sweep, the PBO benchmark).
+
+Each worker computes on one core, so its linear algebra runs on one thread:
+the BLAS library's own threads on top only contend for the same cores, and
+on the optimizer's small matrices they cost more than they give (measured on
+this project's 2-core machine: the robustness sweep of 4 subjects took 14.2 s
+of CPU with them and 6.9 s without, for the same 7 s of wall time). The
+limit must be in the environment before numpy loads, so the workers are
+started fresh (spawn) with it.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
+
+SINGLE_THREAD = {name: "1" for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+
+
+def worker_pool(workers: int, **kwargs) -> ProcessPoolExecutor:
+    """A process pool of ``workers`` (at least one), each single-threaded."""
+    for name, value in SINGLE_THREAD.items():
+        os.environ.setdefault(name, value)  # inherited by the spawned workers
+    return ProcessPoolExecutor(max_workers=max(1, workers), mp_context=multiprocessing.get_context("spawn"),
+                               **kwargs)
