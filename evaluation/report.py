@@ -345,6 +345,37 @@ def side_by_side_lines(result: dict, simulated: bool) -> list[str]:
     return lines
 
 
+def model_limits_lines(result: dict) -> list[str]:
+    """For a simulated study: where the simulation departs from Section V, and why (the sensitivity sweep's
+    findings, ``python -m wander.evaluation.sensitivity``), so a reader of the report does not take a size or a
+    direction for a finding about people."""
+    gaps = []
+    for m in METRICS:
+        for k, base in enumerate(("LT1", "LT2")):
+            paper, sim = PAPER_CHANGE[m][k], result["metrics"][m]["change_vs_LT1_LT2"][k]
+            if not np.isfinite(sim):
+                continue
+            if _direction(paper) != _direction(sim):
+                gaps.append(f"- {m} PBO vs {base}: opposite direction (paper {paper:+.2f} %, here {sim:+.2f} %)")
+            elif abs(sim) > 2 * abs(paper):
+                gaps.append(f"- {m} PBO vs {base}: {abs(sim) / abs(paper):.1f} times the paper's size "
+                            f"(paper {paper:+.2f} %, here {sim:+.2f} %)")
+    lines = ["## What the model does not reproduce, and why", ""]
+    lines += gaps or ["- every change of Section V within twice the paper's size and in its direction"]
+    lines += ["",
+              "E_L is force per metre; on the path's steady segments it is the damping along the motion "
+              "(eta D v, eq. 4), so its saving against LT1 (D = 120) follows D almost alone: the person "
+              "model lacks the force a walker spends independently of D, which would shrink the relative "
+              "changes. J_mean: LT1 (M = 10) is the jerkiest here because the sensor's noise reaches the "
+              "base as noise / M and the pelvis's gait oscillation is filtered by D + i w M, so Table II's "
+              "heavy sets are clearly smoother, where the paper found them about as smooth as LT1. The "
+              "sensitivity sweep (docs/figures/fig_sensitivity.png) varies the noise, the gait, the "
+              "coupling and the dead band one at a time: none keeps Table II's sets as jerky as LT1 while "
+              "E_L keeps the paper's order. E_A against LT2 is not significant in the paper nor here: a "
+              "sign that 12 subjects do not resolve either way.", ""]
+    return lines
+
+
 def console_summary(study: dict) -> list[str]:
     """What ``wander study`` prints: the replay check, the recovery per subject, the side-by-side table."""
     return replay_lines(study, {"robustness": "fig_robustness.png"}) + side_by_side_lines(analyse(study), True)
@@ -393,6 +424,8 @@ def write_report(study: dict, out: Path) -> Path:
               f"(n = {pr['n']}); paper: r = {PAPER_R}, p = {PAPER_P}.", ""]
     lines += replay_lines(study, figs)
     lines += side_by_side_lines(result, simulated)
+    if simulated:
+        lines += model_limits_lines(result)
     lines += ["",
               "## Metrics per subject and condition", "",
               "Each row's numbers come from the named recording, `wander metrics FILE --by-condition`.", "",

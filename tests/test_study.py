@@ -9,7 +9,7 @@ from scipy import stats
 from wander.config import load_config
 from wander.evaluation.recordings import file_metrics
 from wander.evaluation.study import StudyConfig, add_robustness, run_study
-from wander.evaluation.report import percent_change, wilcoxon_pairs
+from wander.evaluation.report import PAPER_CHANGE, model_limits_lines, percent_change, wilcoxon_pairs
 
 
 def test_statistics_agree_with_scipy_on_fixed_data():
@@ -37,6 +37,20 @@ def _messages(path):
     with open(path, "rb") as fh:
         return [(ch.topic, m.log_time, m.publish_time, m.sequence, m.data)
                 for _schema, ch, m in make_reader(fh).iter_messages(log_time_order=False)]
+
+
+def test_the_report_names_where_the_simulation_departs_from_the_paper():
+    # the paper's changes themselves: nothing departs
+    same = {"metrics": {m: {"change_vs_LT1_LT2": PAPER_CHANGE[m]} for m in PAPER_CHANGE}}
+    assert not [line for line in model_limits_lines(same) if line.startswith("- ") and "times" in line]
+    # E_A against LT2 reversed, J_mean against LT1 ten times the size
+    changed = {"metrics": {m: {"change_vs_LT1_LT2": list(PAPER_CHANGE[m])} for m in PAPER_CHANGE}}
+    changed["metrics"]["E_A"]["change_vs_LT1_LT2"][1] = -5.9
+    changed["metrics"]["J_mean"]["change_vs_LT1_LT2"][0] = -11.2
+    text = "\n".join(model_limits_lines(changed))
+    assert "E_A PBO vs LT2: opposite direction" in text
+    assert "J_mean PBO vs LT1: 10.0 times the paper's size" in text
+    assert "E_L PBO vs" not in text
 
 
 def test_two_subject_study_reproduces_byte_for_byte(tmp_path):
