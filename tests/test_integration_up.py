@@ -10,6 +10,7 @@ import sys
 import time
 
 import pytest
+import zenoh
 
 from wander.config import ZenohConfig
 from wander.bus.keys import Keys
@@ -44,7 +45,18 @@ def console():
     sessions = []
 
     def make(port):
-        s = open_session(ZenohConfig(connect=[f"tcp/127.0.0.1:{port}"]))
+        # a client of the router, as every console is (a peer would also
+        # dial each service directly and see tokens only over those links);
+        # a client needs the router up, which `wander up` starts first
+        deadline = time.monotonic() + 15
+        while True:
+            try:
+                s = open_session(ZenohConfig(mode="client", connect=[f"tcp/127.0.0.1:{port}"]))
+                break
+            except zenoh.ZError:  # the router is not listening yet
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.2)
         sessions.append(s)
         return s
 
@@ -93,11 +105,12 @@ def test_up_reports_a_crash_and_ctrl_c_stops_everything_within_2_s(up_process, c
     # the optimizer is off the control loop and resumes from disk: it is restarted
     os.kill(pids["optimizer"], signal.SIGKILL)
     deadline = time.monotonic() + 10
-    while time.monotonic() < deadline and "optimizer" not in (_alive(session) if "restarting" in
-                                                              open(out.name).read() else set()):
+    alive = set()
+    while time.monotonic() < deadline and "optimizer" not in alive:
         time.sleep(0.2)
+        alive = _alive(session) if "restarting" in open(out.name).read() else set()
     assert "optimizer exited with code -9; restarting it" in open(out.name).read()
-    assert "optimizer" in _alive(session)
+    assert "optimizer" in alive, f"alive: {sorted(alive)}\n{open(out.name).read()}"
     pids.update({n: int(pid) for n, pid in re.findall(r"^\s+(\w+)\s+pid (\d+)", open(out.name).read(), re.M)})
     t0 = time.monotonic()
     p.send_signal(signal.SIGINT)

@@ -74,6 +74,9 @@ def open_session(cfg: ZenohConfig, keys=None) -> zenoh.Session:
     return zenoh.open(zenoh_config(cfg, keys))
 
 
+ZENOH_TIMEOUT = b"Timeout"  # the error reply zenoh delivers to a query whose deadline passed (zenoh-python 1.x)
+
+
 def request(
     session: zenoh.Session,
     key: str,
@@ -90,10 +93,14 @@ def request(
     for reply in session.get(key, **kwargs):
         if reply.ok is not None:
             return reply_model.from_bytes(reply.ok.payload.to_bytes())
+        err = reply.err.payload.to_bytes()
+        if err == ZENOH_TIMEOUT:
+            # Zenoh's own reply when the deadline passed: nobody answered, no service refused.
+            break
         try:
-            rej = Rejection.from_bytes(reply.err.payload.to_bytes())
+            rej = Rejection.from_bytes(err)
         except ValueError:
-            raise RequestRejected(reply.err.payload.to_bytes().decode(errors="replace")) from None
+            raise RequestRejected(err.decode(errors="replace")) from None
         raise RequestRejected(rej.reason, rej.field, rej.code)
     waited = time.monotonic() - start
     if waited < timeout_s / 2:
