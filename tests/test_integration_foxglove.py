@@ -88,7 +88,9 @@ def test_an_independent_client_sees_the_bus_decimated_with_the_recordings_schema
         print(f"{topic}: {len(stamps)} at the client, {expected} kept by the decimation of the bus's {len(carried)}")
         assert abs(len(stamps) - expected) <= 0.05 * expected + 2, (topic, len(stamps), expected)
     assert len(by_channel[k.safety]) >= 2  # on change and at 1 Hz: undecimated at that rate
-    assert len(by_channel[f"{k.prefix}/base/odom/pose"]) == len(by_channel[k.odom])
+    # each odometry sample goes out as the sample and its pose, back to back: the
+    # window may open or close between the two, never more
+    assert abs(len(by_channel[f"{k.prefix}/base/odom/pose"]) - len(by_channel[k.odom])) <= 1
 
     # every message decodes with the advertised schema's model and equals the bus's sample of that seq
     for topic, model in ((k.wrench, Wrench), (k.odom, Odometry), (k.safety, SafetyState)):

@@ -330,8 +330,10 @@ def test_ten_megabyte_payloads_leave_memory_bounded(make_stack, make_bus, tmp_pa
           "; ".join(f"{n} " + " -> ".join(f"{r[n]:.0f}" for r in rss) for n in names))
     for n in names:
         # Dropped unread and freed: what stays is Zenoh's reassembly buffers,
-        # the same after one round as after three (before: +375 MB and rising).
-        assert rss[3][n] - rss[1][n] < 5.0, f"{n} grows with every round"
+        # allocated once (on a busy machine in the second round as often as
+        # in the first), the same after two rounds as after three (before:
+        # +375 MB and rising).
+        assert rss[3][n] - rss[2][n] < 5.0, f"{n} grows with every round"
         assert rss[3][n] < rss[0][n] + 40.0, f"{n}: {rss[0][n]:.0f} -> {rss[3][n]:.0f} MB"
     assert latches(bus) == (False, False)  # and none of it was taken for an e-stop
 
