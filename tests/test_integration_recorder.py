@@ -73,3 +73,29 @@ def test_recorder_killed_while_recording_is_recovered_up_to_its_last_flush(make_
           f"the last {t_kill - last:.2f} s before the kill lost")
     assert t_kill - last <= 0.5 + 0.5  # the flush period, plus delivery and scheduling slack
     assert len(records) > 1500
+
+
+def test_dropped_counts_the_gaps_of_the_recording_not_of_the_streams_before_it(make_stack, make_bus, tmp_path):
+    stack = make_stack(("recorder",), recorder={"folder": str(tmp_path / "rec"), "autostart": False})
+    bus = make_bus(stack)
+    pub = bus.publisher(bus.keys.odom)
+
+    def odom(seq):
+        return json.dumps({"stamp": time.time(), "seq": seq, "x": 0.0, "y": 0.0, "yaw": 0.0,
+                           "vx": 0.0, "vy": 0.0, "wz": 0.0}, separators=(",", ":")).encode()  # as the services write
+
+    for seq in (1, 2, 50, 51):  # a gap of 47 while nothing records
+        pub.put(odom(seq))
+        time.sleep(0.01)
+    time.sleep(0.5)
+    st = request(bus.session, bus.keys.record_start, RecordStart(name="gaps"), RecordStatus)
+    assert st.recording
+    time.sleep(0.3)
+    for seq in (100, 101, 102, 105, 106):  # 2 lost in the recording
+        pub.put(odom(seq))
+        time.sleep(0.01)
+    time.sleep(0.5)
+    st = request(bus.session, bus.keys.record_stop, None, RecordStatus)
+    assert st.dropped == 2, st
+    seqs = [json.loads(msg.data)["seq"] for t, msg in read_all(st.files[0]) if t == bus.keys.odom]
+    assert seqs == [100, 101, 102, 105, 106]

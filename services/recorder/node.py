@@ -93,6 +93,7 @@ class RecorderNode(Service):
             "configuration": self.cfg.model_dump_json(), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         } | req.metadata
         rc = self.cfg.recorder
+        self.last_seq.clear()  # the streams' seq before this recording are no gap in it
         self.log_file = McapLog(self.folder, name, self.keys.prefix, meta, rc.compression, rc.chunk_size,
                                 int(rc.rotate_mb * 1e6) if rc.rotate_mb else None, rc.rotate_s)
         self.log.info("recording to %s", self.log_file.files[0])
@@ -126,10 +127,12 @@ class RecorderNode(Service):
                 self.counters.reject("bus", RejectKind.INVALID, f"{key}: payload of {len(sample.payload)} bytes > {limit}")
                 continue
             payload = sample.payload.to_bytes()
-            self._count_gaps(key, payload)
             with self.lock:
                 if self.log_file is None:
                     continue
+                # gaps count while recording only: what a recording lacks
+                # (a stream's start-up while idle was counted against the trial)
+                self._count_gaps(key, payload)
                 try:
                     self.log_file.write(key, payload, now)
                 except ValueError as exc:
