@@ -31,6 +31,7 @@ COMPOSE_TEST_MIRROR (http://deb.debian.org/debian).
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import os
 import shutil
@@ -498,6 +499,37 @@ def robot_deploy_folder(tmp: Path, inner_port: int, tls_port: int, robot_host: s
     return robot
 
 
+# ----- the robot's address as the lab containers reach it ----------------------------------------
+def bridge_address(network: dict, interface_address) -> str:
+    """The host's IPv4 address on an engine network, from ``docker network inspect``'s record.
+
+    The IPAM record names a gateway only when the bridge interface had an
+    address before dockerd started: on a fresh machine (no docker0 yet) it
+    holds the subnet alone, and the address is then the interface's own,
+    read by ``interface_address(name)`` (None when it has none).
+    """
+    for config in (network.get("IPAM") or {}).get("Config") or []:
+        gateway = (config or {}).get("Gateway", "")
+        if gateway and ":" not in gateway:
+            return gateway
+    name = (network.get("Options") or {}).get("com.docker.network.bridge.name", "")
+    address = interface_address(name) if name else None
+    if not address:
+        raise Failed(f"the engine's bridge network names no gateway and its interface {name or '(unnamed)'} "
+                     f"has no IPv4 address: the lab containers could not reach the robot")
+    return address
+
+
+def interface_ipv4(name: str) -> str | None:
+    out = run(["ip", "-4", "-o", "addr", "show", "dev", name], check=False, quiet=True).stdout.split()
+    return out[out.index("inet") + 1].split("/")[0] if "inet" in out else None
+
+
+def bridge_host_address(docker: str) -> str:
+    record = json.loads(run([docker, "network", "inspect", "bridge"], quiet=True).stdout)[0]
+    return bridge_address(record, interface_ipv4)
+
+
 # ----- the whole test ---------------------------------------------------------------------------
 def main() -> int:
     steps = Steps()
@@ -515,9 +547,7 @@ def main() -> int:
         with steps("make image: wheels, then wander:latest with no network"):
             project_image(engine.docker)
         port, inner, tls = free_port(), free_port(), free_port()
-        # The robot as the lab containers reach it: the host's address on the engine's bridge.
-        host = run([engine.docker, "network", "inspect", "bridge", "--format",
-                    "{{(index .IPAM.Config 0).Gateway}}"], quiet=True).stdout.strip()
+        host = bridge_host_address(engine.docker)
         deploy = robot_deploy_folder(tmp, inner, tls, host)
         compose = Compose(f"wanderci{os.getpid()}", {"ROUTER_PORT": str(port), "ROBOT_CONFIG_DIR": str(deploy),
                                                      "LAB_CONFIG_DIR": str(tmp / "lab-lab1")})

@@ -195,3 +195,35 @@ def readme_wiring() -> dict[str, tuple[str, list[str]]]:
     found = re.findall(r"<!-- wiring: (\w+) -->\n```toml\n(.*?)```\n```sh\n(.*?)```", readme, re.S)
     return {name: (toml, [line for line in sh.splitlines() if line.startswith("wander ")])
             for name, toml, sh in found}
+
+
+def compose_check_module():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("compose_check", ROOT / "deploy" / "compose_check.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+# `docker network inspect bridge` on dockerd 20.10.24 (Debian's docker.io): after docker0 was
+# deleted (a fresh machine), then with docker0 already addressed when the engine started.
+FRESH_BRIDGE = {"IPAM": {"Driver": "default", "Options": None, "Config": [{"Subnet": "172.17.0.0/16"}]},
+                "Options": {"com.docker.network.bridge.default_bridge": "true",
+                            "com.docker.network.bridge.name": "docker0"}}
+KNOWN_BRIDGE = {"IPAM": {"Driver": "default", "Options": None,
+                         "Config": [{"Subnet": "172.17.0.0/16", "Gateway": "172.17.0.1"}]},
+                "Options": {"com.docker.network.bridge.name": "docker0"}}
+
+
+def test_the_compose_test_finds_the_hosts_bridge_address_on_a_fresh_engine_too():
+    # CI's fresh machine: the record has no gateway, and an empty --robot-host failed make-config.sh.
+    check = compose_check_module()
+    addresses = {"docker0": "172.17.0.1"}
+    assert check.bridge_address(FRESH_BRIDGE, addresses.get) == "172.17.0.1"
+    assert check.bridge_address(KNOWN_BRIDGE, lambda name: None) == "172.17.0.1"
+    try:
+        check.bridge_address(FRESH_BRIDGE, lambda name: None)
+    except check.Failed as exc:
+        assert "docker0" in str(exc)
+    else:
+        raise AssertionError("an address-less bridge must fail the test with the reason")

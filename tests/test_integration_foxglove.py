@@ -107,10 +107,14 @@ def test_an_independent_client_sees_the_bus_decimated_with_the_recordings_schema
         # the message time is the message's stamp
         for m, g in zip(by_channel[topic], got):
             assert m.log_time_ns == int(g.stamp * 1e9)
-    # the standard pose is the odometry's, in the odometry frame
-    odom = [Odometry.from_bytes(m.payload) for m in by_channel[k.odom]]
-    for o, m in list(zip(odom, by_channel[f"{k.prefix}/base/odom/pose"]))[-5:]:
+    # the standard pose is the odometry's, in the odometry frame, at the same message time (paired by
+    # it: when the window opened between a sample and its pose, the two lists are one apart)
+    odom = {m.log_time_ns: Odometry.from_bytes(m.payload) for m in by_channel[k.odom]}
+    poses = [m for m in by_channel[f"{k.prefix}/base/odom/pose"] if m.log_time_ns in odom]
+    assert len(poses) >= len(odom) - 1, (len(poses), len(odom))
+    for m in poses:
         frame, x, y = pose_xy(m.payload)
+        o = odom[m.log_time_ns]
         assert frame == "odom" and abs(x - o.x) < 1e-9 and abs(y - o.y) < 1e-9
 
 
