@@ -47,17 +47,15 @@ def test_the_gait_oscillation_is_off_by_default_and_follows_the_walk():
     person = SimulatedPerson(cfg, WalkingPath(spec))
     t = np.arange(2.0, 9.0, 0.001)  # cruising at 5 / 9 m/s > gait_speed: full amplitude
     base = [WalkingPath(spec).intent(x) for x in t]
-    gait = [person._gait(x, *b) for x, b in zip(t, base)]
-    along = np.array([g[0][0] - b[0][0] for g, b in zip(gait, base)])
-    across = np.array([g[0][1] - b[0][1] for g, b in zip(gait, base)])
+    # the offsets step() adds to the intent: position, velocity, acceleration, each (along x, along y)
+    offsets = np.array([person._gait_offsets(x, float(b[1][0]), float(b[1][1])) for x, b in zip(t, base)])
+    along, across, vel = offsets[:, 0], offsets[:, 1], offsets[:, 2]
     assert np.abs(along).max() == pytest.approx(0.01, rel=1e-3)
     assert np.abs(across).max() == pytest.approx(0.02, rel=1e-3)
     # the intent's velocity is the position's derivative (the muscles are driven consistently)
-    vel = np.array([g[1][0] - b[1][0] for g, b in zip(gait, base)])
     assert np.allclose(np.gradient(along, t), vel, atol=2e-3)
     # standing: no oscillation
-    still = (np.zeros(3), np.zeros(3), np.zeros(3))
-    assert all(np.array_equal(a, b) for a, b in zip(person._gait(1.0, *still), still))
+    assert person._gait_offsets(1.0, 0.0, 0.0) is None
 
 
 def _surface():

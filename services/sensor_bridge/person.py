@@ -96,19 +96,6 @@ class SimulatedPerson:
             out += (ex * a - ey * b, ey * a + ex * b)
         return tuple(out)
 
-    def _gait(self, t: float, p_d, v_d, a_d):
-        """The intent with the gait's pelvis oscillation added along and across the walking direction."""
-        add = self._gait_offsets(t, float(v_d[0]), float(v_d[1]))
-        if add is None:
-            return p_d, v_d, a_d
-        out = []
-        for k, base in enumerate((p_d, v_d, a_d)):
-            base = np.array(base, dtype=float)
-            base[0] += add[2 * k]
-            base[1] += add[2 * k + 1]
-            out.append(base)
-        return tuple(out)
-
     def step(self, t: float, dt: float, robot_pose: np.ndarray, robot_vel_world: np.ndarray) -> np.ndarray:
         """Advance to time t (path time) by dt; returns the wrench the person
         exerts on the robot, (Fx, Fy, tau_z), in the world frame. Scalar
