@@ -34,20 +34,12 @@ def sh(*args: str) -> None:
 # Run in the lab's namespace: a client of the robot's router that waits for
 # the named services' liveliness tokens (none: for the router itself).
 WAIT_ALIVE = """
-import sys, time, zenoh
+import sys
 from wander.bus.keys import Keys
-from wander.bus.session import open_session, wait_alive
+from wander.bus.session import open_session_within, wait_alive
 from wander.config import WanderConfig
 cfg = WanderConfig.model_validate_json(sys.argv[1])
-deadline = time.monotonic() + 60
-while True:
-    try:
-        session = open_session(cfg.zenoh)
-        break
-    except zenoh.ZError:
-        if time.monotonic() > deadline:
-            raise
-        time.sleep(0.2)
+session = open_session_within(cfg.zenoh, 60.0)
 wait_alive(session, Keys(cfg.robot_id).alive(), sys.argv[2:], 60.0)
 session.close()
 """

@@ -10,12 +10,11 @@ import sys
 import time
 
 import pytest
-import zenoh
 
 from wander.config import ZenohConfig
 from wander.bus.keys import Keys
 from wander.processes import PROFILES, free_port
-from wander.bus.session import alive_services, open_session
+from wander.bus.session import alive_services, open_session_within
 
 pytestmark = pytest.mark.integration
 
@@ -48,15 +47,7 @@ def console():
         # a client of the router, as every console is (a peer would also
         # dial each service directly and see tokens only over those links);
         # a client needs the router up, which `wander up` starts first
-        deadline = time.monotonic() + 15
-        while True:
-            try:
-                s = open_session(ZenohConfig(mode="client", connect=[f"tcp/127.0.0.1:{port}"]))
-                break
-            except zenoh.ZError:  # the router is not listening yet
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.2)
+        s = open_session_within(ZenohConfig(mode="client", connect=[f"tcp/127.0.0.1:{port}"]), 15.0)
         sessions.append(s)
         return s
 

@@ -74,6 +74,19 @@ def open_session(cfg: ZenohConfig, keys=None) -> zenoh.Session:
     return zenoh.open(zenoh_config(cfg, keys))
 
 
+def open_session_within(cfg: ZenohConfig, timeout_s: float, period_s: float = 0.2) -> zenoh.Session:
+    """open_session, retried until ``timeout_s``: a client fails at once while
+    its router is not listening yet (a stack being started)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return open_session(cfg)
+        except zenoh.ZError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(period_s)
+
+
 ZENOH_TIMEOUT = b"Timeout"  # the error reply zenoh delivers to a query whose deadline passed (zenoh-python 1.x)
 
 
