@@ -4,6 +4,7 @@ import re
 import tomllib
 from pathlib import Path
 
+import pytest
 import yaml
 
 from wander.config import ENV_RESERVED, env_names, load_config
@@ -221,9 +222,5 @@ def test_the_compose_test_finds_the_hosts_bridge_address_on_a_fresh_engine_too()
     addresses = {"docker0": "172.17.0.1"}
     assert check.bridge_address(FRESH_BRIDGE, addresses.get) == "172.17.0.1"
     assert check.bridge_address(KNOWN_BRIDGE, lambda name: None) == "172.17.0.1"
-    try:
+    with pytest.raises(check.Failed, match="docker0"):  # an address-less bridge fails it with the reason
         check.bridge_address(FRESH_BRIDGE, lambda name: None)
-    except check.Failed as exc:
-        assert "docker0" in str(exc)
-    else:
-        raise AssertionError("an address-less bridge must fail the test with the reason")
