@@ -653,7 +653,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(needs --config with TLS, users and access control, or --insecure); lab: optimizer, "
                         "recorder and the Foxglove bridge against the robot's router (--connect)")
     p.add_argument("--port", type=int, default=None,
-                   help=f"router port on loopback (default {DEFAULT_PORT}); a secured robot profile takes its "
+                   help=f"router port on loopback (default {DEFAULT_PORT}; 0: one the system chooses, said at start); "
+                        "a secured robot profile takes its "
                         "ports from zenoh.listen")
     p.add_argument("--insecure", action="store_true",
                    help="robot profile without TLS or access control, its router on loopback only (a bench "

@@ -30,7 +30,7 @@ from wander.config import SecurityConfig, TlsConfig, WanderConfig, ZenohConfig
 from wander.consoles.certs import make_certs
 from wander.consoles.robot import engage_estop, release_estop
 from wander.evaluation.bench.faults import WALK
-from wander.processes import LocalStack, free_port, robot_tuned
+from wander.processes import LocalStack, robot_tuned
 
 LAB_FLOOD = "lab flood"  # its name for wander bench faults --only
 FLOOD_S = 5.0
@@ -82,7 +82,6 @@ def bench_lab_flood(cfg: WanderConfig, seconds: float = FLOOD_S, rate_hz: float 
     pw = {n: secrets.token_hex(8) for n in ("robot", "lab1", "lab2")}
     (tmp / "users.txt").write_text("".join(f"{n}:{p}\n" for n, p in pw.items()))
     (tmp / "walk.json").write_text(json.dumps(WALK))
-    inner, outer = free_port(), free_port()
     c = cfg.model_copy(deep=True)
     c.sensor_bridge.person.path = str(tmp / "walk.json")
     # On one computer the lab's TLS link arrives on loopback too: the robot's
@@ -95,8 +94,9 @@ def bench_lab_flood(cfg: WanderConfig, seconds: float = FLOOD_S, rate_hz: float 
     # The robot profile's real-time settings, as on the robot: the flooder
     # shares this computer's two cores, where a workstation would have its own.
     c = robot_tuned(c)
-    stack = LocalStack(c, inner, ("base_bridge", "admittance", "sensor_bridge"),
-                       router_listen=[f"tcp/127.0.0.1:{inner}", f"tls/localhost:{outer}"],
+    # Port 0: the router binds ports the system chooses and says which.
+    stack = LocalStack(c, 0, ("base_bridge", "admittance", "sensor_bridge"),
+                       router_listen=["tcp/127.0.0.1:0", "tls/localhost:0"],
                        output=open(tmp / "stack.log", "w"))
     keys = Keys(c.robot_id)
     rows = []
@@ -106,7 +106,7 @@ def bench_lab_flood(cfg: WanderConfig, seconds: float = FLOOD_S, rate_hz: float 
         stack.start()
         robot = open_session(stack.peer_config().zenoh)
         wait_alive(robot, keys.alive(), stack.services, 30.0)
-        console = open_session(_lab_zenoh(certs, "lab2", pw["lab2"], f"tls/localhost:{outer}"))
+        console = open_session(_lab_zenoh(certs, "lab2", pw["lab2"], stack.router_listen[1]))
         received: list[tuple[float, float | None]] = []
         lock = threading.Lock()
 
@@ -130,7 +130,7 @@ def bench_lab_flood(cfg: WanderConfig, seconds: float = FLOOD_S, rate_hz: float 
             return 0 if d is None else (d.received.get(label, 0) + d.dropped_invalid.get(label, 0)
                                         + d.dropped_stale.get(label, 0))
         time.sleep(3.0)  # the person starts walking
-        lab1 = str(zenoh_config(_lab_zenoh(certs, "lab1", pw["lab1"], f"tls/localhost:{outer}")))
+        lab1 = str(zenoh_config(_lab_zenoh(certs, "lab1", pw["lab1"], stack.router_listen[1])))
         for kind, name, payload in TARGETS:
             key = getattr(keys, name) if "/" not in name else f"{keys.prefix}/{name}"
             report = ctx.Queue()

@@ -16,7 +16,7 @@ from wander.bus.keys import Keys
 from wander.bus.messages import AdmittanceValues, BaseBridgeValues, Diagnostics
 from wander.bus.session import open_session, wait_alive
 from wander.config import DEFAULT_ROUTER_PORT, WanderConfig
-from wander.processes import PROFILES, LocalStack, PortTaken, robot_tuned
+from wander.processes import PROFILES, LocalStack, PortTaken, StartFailed, robot_tuned
 
 # Services that ``wander up`` restarts after a crash: they are off the control
 # loop and resume from disk (session logs, recordings). The control loop's
@@ -47,7 +47,7 @@ def up(cfg: WanderConfig, args) -> int:
     if args.path:
         cfg.sensor_bridge.person.path = args.path
     router_listen = None
-    port = args.port or DEFAULT_ROUTER_PORT
+    port = DEFAULT_ROUTER_PORT if args.port is None else args.port
     if args.profile == "robot":
         secured = _robot_router(cfg, args)
         if secured is None:
@@ -73,10 +73,14 @@ def up(cfg: WanderConfig, args) -> int:
               "7447 by default), run ours beside it on other ports and connect the two (README, \"Wiring beside "
               "the ROS side's router\"); otherwise stop it or choose other ports.", file=sys.stderr)
         return 1
-    except TimeoutError as exc:
+    except (TimeoutError, StartFailed) as exc:
         print(f"wander up: the router did not start: {exc}", file=sys.stderr)
         stack.stop()
         return 1
+    if console_url is not None:
+        console_url = _bound_url(stack, "console", cfg.console, console_url)
+    if "foxglove" in services:
+        _bound_url(stack, "foxglove", cfg.foxglove, "")
     listens = ", ".join(stack.router_listen or [stack.endpoint])
     where = f"Zenoh router at {listens}" if remote is None else f"robot router {remote}"
     print(f"\nWANDER {args.profile} profile for robot {cfg.robot_id!r}, {where}:")
@@ -140,31 +144,44 @@ def _browser_console(cfg: WanderConfig) -> str:
     a free one when the configured one is taken (another stack's console)."""
     import secrets
 
-    from wander.processes import free_port, port_free, port_holder
+    from wander.processes import port_free, port_holder
 
     cc = cfg.console
     if cc.token is None:
         cc.token = secrets.token_urlsafe(12)
-    if cc.port == 0 or not port_free(cc.port):
-        if cc.port:
-            print(f"wander up: the browser console's port {cc.port} is taken "
-                  f"({port_holder(cc.port) or 'by a process this user cannot see'}); it uses another",
-                  file=sys.stderr)
-        cc.port = free_port()
+    if cc.port and not port_free(cc.port):
+        print(f"wander up: the browser console's port {cc.port} is taken "
+              f"({port_holder(cc.port) or 'by a process this user cannot see'}); it uses one the system chooses "
+              "(said below)", file=sys.stderr)
+        cc.port = 0
     host = "localhost" if cc.host in ("127.0.0.1", "0.0.0.0", "::", "localhost") else cc.host
     return f"http://{host}:{cc.port}/?token={cc.token}"
 
 
 def _foxglove_port(cfg: WanderConfig) -> None:
     """The Foxglove bridge's port: a free one when the configured one is taken (another stack's bridge)."""
-    from wander.processes import free_port, port_free, port_holder
+    from wander.processes import port_free, port_holder
 
     fc = cfg.foxglove
-    if fc.port == 0 or not port_free(fc.port):
-        if fc.port:
-            print(f"wander up: the Foxglove bridge's port {fc.port} is taken "
-                  f"({port_holder(fc.port) or 'by a process this user cannot see'}); it uses another", file=sys.stderr)
-        fc.port = free_port()
+    if fc.port and not port_free(fc.port):
+        print(f"wander up: the Foxglove bridge's port {fc.port} is taken "
+              f"({port_holder(fc.port) or 'by a process this user cannot see'}); it uses one the system chooses "
+              "(said below)", file=sys.stderr)
+        fc.port = 0
+
+
+def _bound_url(stack: LocalStack, name: str, section, url: str) -> str:
+    """With port 0 the service binds one the system chooses (no other process
+    can take it between a pick and the bind) and says which once it is up: the
+    URL gets that port, and so does a restart of the service."""
+    if section.port != 0:
+        return url
+    try:
+        section.port = stack.ready(name)["port"]
+    except StartFailed as exc:
+        print(f"wander up: {exc}", file=sys.stderr)
+        return url
+    return url.replace(":0/", f":{section.port}/", 1)
 
 
 def _robot_router(cfg: WanderConfig, args) -> tuple[list[str] | None, int] | None:
@@ -174,7 +191,7 @@ def _robot_router(cfg: WanderConfig, args) -> tuple[list[str] | None, int] | Non
     from wander.processes import endpoint_port
 
     if args.insecure:
-        port = args.port or DEFAULT_ROUTER_PORT
+        port = DEFAULT_ROUTER_PORT if args.port is None else args.port
         print(f"wander up: --insecure: the router has no TLS, credentials or access control and listens on "
               f"tcp/127.0.0.1:{port} only; nothing off this computer can reach it.", file=sys.stderr)
         return None, port

@@ -3,17 +3,23 @@ integration tests all use this, so what they run is what a lab runs."""
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
+import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import IO
 
 from wander.config import WanderConfig
+from wander.ready import READY_FILE_ENV
 
 # The module every service process runs (``wander run <name>``).
 CLI_MODULE = "wander.consoles.cli"
@@ -22,9 +28,23 @@ _PR_SET_PDEATHSIG = 1
 
 
 def free_port() -> int:
+    """A port free at the moment of asking, for a person's default (a console
+    or bridge beside another stack's). Not for a process started next: by its
+    bind the port may be taken (an outgoing connection's is enough). Give such
+    a process port 0 and read what it bound (wait_ready, start_router)."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+@contextlib.contextmanager
+def refused_port():
+    """A loopback TCP port that is bound and not listening while the block
+    runs: connecting to it is refused, and no other process can take it
+    meanwhile (a port merely free may be listened on by the time it is tried)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        yield s.getsockname()[1]
 
 
 def listening(port: int, host: str = "127.0.0.1", timeout_s: float = 0.2) -> bool:
@@ -42,6 +62,55 @@ def wait_for_port(port: int, timeout_s: float = 10.0, host: str = "127.0.0.1") -
             return
         time.sleep(0.05)
     raise TimeoutError(f"nothing listens on {host}:{port} after {timeout_s:g} s")
+
+
+class StartFailed(RuntimeError):
+    """A started process died, or did not say it was ready in time: with its
+    exit code and the last lines it wrote, so the cause is in the failure."""
+
+    def __init__(self, what: str, returncode: int | None, tail: str, waited_s: float):
+        self.what, self.returncode, self.tail = what, returncode, tail
+        how = (f"exited with code {returncode}" if returncode is not None
+               else f"is running but did not say it was ready after {waited_s:.1f} s")
+        super().__init__(f"{what} {how}" + (f"; its last output:\n{tail}" if tail else "; it wrote nothing"))
+
+
+TAIL_LINES = 20
+
+
+def output_tail(path: str | Path | None, lines: int = TAIL_LINES) -> str:
+    """The last lines of a process's output file ("" if there is none)."""
+    if path is None:
+        return ""
+    try:
+        with open(path, errors="replace") as f:
+            return "".join(f.readlines()[-lines:]).rstrip()
+    except OSError:
+        return ""
+
+
+def wait_ready(proc: subprocess.Popen, ready_file: str | Path, timeout_s: float, what: str,
+               output: str | Path | None = None) -> dict:
+    """What ``proc`` wrote to its ready file (``wander.ready.announce``), once
+    it has; StartFailed with its exit code and output if it dies first or
+    stays silent past ``timeout_s``."""
+    start = time.monotonic()
+    while True:
+        try:
+            with open(ready_file) as f:
+                return json.load(f)
+        except (FileNotFoundError, json.JSONDecodeError):
+            pass
+        if proc.poll() is not None:
+            raise StartFailed(what, proc.returncode, output_tail(output), time.monotonic() - start)
+        if time.monotonic() - start > timeout_s:
+            raise StartFailed(what, None, output_tail(output), time.monotonic() - start)
+        time.sleep(0.02)
+
+
+def ready_file_env(path: str | Path) -> dict[str, str]:
+    """The environment that asks a started process to announce itself in ``path``."""
+    return {READY_FILE_ENV: str(path)}
 
 
 class PortTaken(Exception):
@@ -109,9 +178,13 @@ def _die_with_parent() -> None:
 
 
 def spawn_service(name: str, cfg: WanderConfig, output: IO | None = None,
-                  prefix: tuple[str, ...] = ()) -> subprocess.Popen:
-    """``prefix`` runs it under another command, e.g. ("ip", "netns", "exec", NS)."""
+                  prefix: tuple[str, ...] = (), ready_file: str | Path | None = None) -> subprocess.Popen:
+    """``prefix`` runs it under another command, e.g. ("ip", "netns", "exec", NS);
+    ``ready_file``: where it says what it bound once alive (wait_ready)."""
     env = dict(os.environ, WANDER_CONFIG_JSON=cfg.model_dump_json(), PYTHONUNBUFFERED="1")
+    env.pop(READY_FILE_ENV, None)  # a started stack's own file is not its children's
+    if ready_file is not None:
+        env.update(ready_file_env(ready_file))
     return subprocess.Popen(
         [*prefix, sys.executable, "-m", CLI_MODULE, "run", name],
         env=env,
@@ -145,6 +218,40 @@ def with_zenoh(cfg: WanderConfig, **zenoh) -> WanderConfig:
 
 
 ROUTER_START_S = 30.0
+
+
+def start_router(cfg: WanderConfig, output: IO | None = None, prefix: tuple[str, ...] = (),
+                 timeout_s: float = ROUTER_START_S) -> tuple[subprocess.Popen, list[str]]:
+    """A router process (``cfg.zenoh`` in router mode) and the endpoints it
+    listens on, ports chosen by the system where the configuration says 0,
+    in the order configured; StartFailed, with its output, if it does not come up."""
+    ready_dir = Path(tempfile.mkdtemp(prefix="wander-ready-"))
+    try:
+        proc = spawn_service("router", cfg, output, prefix, ready_file=ready_dir / "router.json")
+        facts = wait_ready(proc, ready_dir / "router.json", timeout_s, "the Zenoh router", getattr(output, "name", None))
+    finally:
+        shutil.rmtree(ready_dir, ignore_errors=True)
+    return proc, bound_in_order(cfg.zenoh.listen, facts["listen"])
+
+
+def bound_in_order(configured: list[str], bound: list[str]) -> list[str]:
+    """The configured endpoints with each port 0 replaced by the one bound for
+    it: matched by protocol, in order (a router reports its locators by
+    protocol), once the configured fixed ports are set aside."""
+    fixed = {endpoint_port(e) for e in configured} - {0, None}
+    by_proto: dict[str, list[str]] = {}
+    for e in bound:
+        if endpoint_port(e) not in fixed:
+            by_proto.setdefault(e.split("/", 1)[0], []).append(e)
+    out = []
+    for e in configured:
+        free = by_proto.get(e.split("/", 1)[0])
+        if endpoint_port(e) == 0 and free:
+            out.append(f"{e.split('#')[0].rsplit(':', 1)[0]}:{endpoint_port(free.pop(0))}")
+        else:
+            out.append(e)
+    return out
+
 
 # The control loop's SCHED_FIFO priority on the robot: above every ordinary
 # process, well below the kernel's own real-time threads (priority 50 and up).
@@ -180,7 +287,8 @@ class LocalStack:
     """A router on 127.0.0.1:port and the services as peers connected to it.
     Peers also listen on loopback, so after discovery through the router
     they exchange data directly (one hop). With ``remote`` (the lab profile)
-    no router is started and the services connect to the robot's router."""
+    no router is started and the services connect to the robot's router.
+    Port 0: the router binds one the system chooses, and ``port`` is it once started."""
 
     cfg: WanderConfig
     port: int
@@ -191,6 +299,7 @@ class LocalStack:
     remote: str | None = None
     # Routers ours connects to: the ROS side's (zenoh-bridge-ros2dds, rmw_zenohd).
     router_connect: list[str] = field(default_factory=list)
+    _ready_dir: Path | None = field(default=None, repr=False)
 
     @property
     def endpoint(self) -> str:
@@ -205,40 +314,63 @@ class LocalStack:
                           multicast_scouting=False)
 
     def start(self) -> None:
+        self._ready_dir = Path(tempfile.mkdtemp(prefix="wander-ready-"))
         if self.remote is None:
             # Checked first: with the port taken, our router would fail while
-            # the services joined whatever listens there, unnoticed.
-            for port in {self.port, *filter(None, map(endpoint_port, self.router_listen or []))}:
+            # the services joined whatever listens there, unnoticed. Port 0
+            # (tests, benchmarks) is the system's choice at bind, never taken.
+            for port in {self.port, *filter(None, map(endpoint_port, self.router_listen or []))} - {0}:
                 if not port_free(port):
                     raise PortTaken(port, port_holder(port))
             self.start_router()
         peer = self.peer_config()
         for name in self.services:
-            self.procs[name] = spawn_service(name, peer, self.output)
+            self._spawn(name, peer)
+
+    def _spawn(self, name: str, cfg: WanderConfig) -> None:
+        ready = self._ready_dir / f"{name}.json"
+        ready.unlink(missing_ok=True)
+        self.procs[name] = spawn_service(name, cfg, self.output, ready_file=ready)
+
+    def ready(self, name: str, timeout_s: float = ROUTER_START_S) -> dict:
+        """What a service said once alive (the ports it bound), or StartFailed."""
+        return wait_ready(self.procs[name], self._ready_dir / f"{name}.json", timeout_s, name,
+                          getattr(self.output, "name", None))
 
     def start_router(self) -> None:
         # The router checks credentials (its users file) and shows none: a
         # Zenoh node that offers a username cannot link to one without a users
         # file, such as the ROS side's router it connects to.
-        router = with_zenoh(self.cfg, mode="router", listen=self.router_listen or [self.endpoint],
+        listen = self.router_listen or [self.endpoint]
+        router = with_zenoh(self.cfg, mode="router", listen=listen,
                             connect=self.router_connect, multicast_scouting=False, user=None, password=None)
-        proc = self.procs["router"] = spawn_service("router", router, self.output)
+        self._spawn("router", router)
         # Starting Python and Zenoh takes a fraction of a second on an idle
         # machine and several seconds on a busy one; nothing else waits on it.
-        wait_for_port(self.port, timeout_s=ROUTER_START_S)
-        time.sleep(0.1)
-        if proc.poll() is not None:
-            # It failed (a port taken between the check and its bind): what
-            # answers on the port is not ours, and no service may join it.
-            raise PortTaken(self.port, port_holder(self.port))
+        try:
+            bound = self.ready("router", ROUTER_START_S)["listen"]
+        except StartFailed:
+            if self.port and not port_free(self.port):
+                # Taken between the check and its bind: what answers on the
+                # port is not ours, and no service may join it.
+                raise PortTaken(self.port, port_holder(self.port)) from None
+            raise
+        if self.port == 0:
+            # The ports the system chose; the stack's own endpoint is the first listener.
+            listen = bound_in_order(listen, bound)
+            self.port = endpoint_port(listen[0]) or 0
+            if self.router_listen:
+                self.router_listen = listen
 
     def restart(self, name: str) -> None:
         """Start a service again (after it died), as it was started."""
-        self.procs[name] = spawn_service(name, self.peer_config(), self.output)
+        self._spawn(name, self.peer_config())
 
     def stop(self) -> None:
         # Services first, the router last, so nobody loses its link mid-shutdown.
         stop_processes([p for n, p in self.procs.items() if n != "router"])
         stop_processes([p for n, p in self.procs.items() if n == "router"])
+        if self._ready_dir is not None:
+            shutil.rmtree(self._ready_dir, ignore_errors=True)
 
 

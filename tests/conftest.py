@@ -16,7 +16,7 @@ import pytest
 import zenoh
 
 from wander.config import load_config
-from wander.processes import ROBOT_RT_PRIORITY, LocalStack, free_port
+from wander.processes import ROBOT_RT_PRIORITY, LocalStack
 from wander.bus.messages import Message
 from wander.bus.session import open_session, wait_alive
 
@@ -125,7 +125,9 @@ def make_stack(tmp_path):
             # the supervisor rightly stops the robot, whatever the test tries.
             cfg = cfg.model_copy(update={"realtime_priority": ROBOT_RT_PRIORITY})
         log = open(tmp_path / f"stack{len(made)}.log", "w")
-        stack = LocalStack(cfg, free_port(), tuple(services), output=log)
+        # Port 0: the router binds one the system chooses and says which (a
+        # port picked "free" first can be taken before the router binds it).
+        stack = LocalStack(cfg, 0, tuple(services), output=log)
         made.append(stack)
         stack.start()
         return stack

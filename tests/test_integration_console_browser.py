@@ -14,7 +14,7 @@ import pytest
 
 from wander.bus.session import open_session, wait_alive
 from wander.config import load_config
-from wander.processes import LocalStack, free_port
+from wander.processes import LocalStack
 
 pytestmark = pytest.mark.integration
 
@@ -47,13 +47,13 @@ def stack(tmp_path_factory):
     stand = tmp / "stand.json"
     stand.write_text('{"name": "stand", "loop": false, "segments": [{"pause": 600.0}]}')
     cfg = load_config(env={}, overrides={
-        "console": {"port": free_port(), "token": TOKEN},
+        "console": {"port": 0, "token": TOKEN},  # the console binds one the system chooses and says which
         "sensor_bridge": {"person": {"path": str(stand)}},
         "optimizer": {"data_dir": str(tmp / "data"), "trial_s": 0.6, "settle_s": 0.0, "min_trial_s": MIN_TRIAL_S},
         "recorder": {"folder": str(tmp / "recordings"), "autostart": False},
     })
     log = open(tmp / "stack.log", "w")
-    s = LocalStack(cfg, free_port(), ("base_bridge", "admittance", "sensor_bridge", "optimizer", "recorder",
+    s = LocalStack(cfg, 0, ("base_bridge", "admittance", "sensor_bridge", "optimizer", "recorder",
                                       "console"), output=log)
     try:
         s.start()
@@ -62,6 +62,7 @@ def stack(tmp_path_factory):
             wait_alive(probe, f"wander/{cfg.robot_id}/alive/*", s.services, timeout_s=45.0)
         finally:
             probe.close()
+        cfg.console.port = s.ready("console")["port"]
         yield s
     finally:
         s.stop()

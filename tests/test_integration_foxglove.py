@@ -16,7 +16,6 @@ from foxglove_ws_client import FoxgloveClient, pose_xy, schema_problems
 from wander.bus.messages import AdmittanceParams, Odometry, SafetyState, Wrench
 from wander.bus.schemas import json_schema
 from wander.foxglove.decimation import Decimator
-from wander.processes import free_port
 
 pytestmark = pytest.mark.integration
 
@@ -25,8 +24,8 @@ WINDOW_S = 4.0
 
 
 def _stack(make_stack, make_bus, **foxglove):
-    port = free_port()
-    stack = make_stack(SERVICES, foxglove={"port": port, **foxglove})
+    stack = make_stack(SERVICES, foxglove={"port": 0, **foxglove})  # it binds one the system chooses
+    port = stack.ready("foxglove")["port"]
     bus = make_bus(stack)
     return stack, bus, f"ws://127.0.0.1:{port}"
 

@@ -9,22 +9,20 @@ import pytest
 
 from wander.config import load_config
 from wander.bus.keys import Keys
-from wander.processes import free_port, spawn_service, stop_processes, wait_for_port, with_zenoh
+from wander.processes import spawn_service, start_router, stop_processes, with_zenoh
 from wander.bus.session import alive_services, open_session, wait_alive
 
 pytestmark = pytest.mark.integration
 
 
 def test_a_frozen_lab_workstation_is_noticed_within_about_a_second(tmp_path):
-    port = free_port()
     base = load_config(env={}, overrides={"optimizer": {"data_dir": str(tmp_path)}})
-    endpoint = f"tcp/127.0.0.1:{port}"
     log = open(tmp_path / "log.txt", "w")
-    router = spawn_service("router", with_zenoh(base, mode="router", listen=[endpoint], connect=[], lease_ms=1000), log)
+    router, (endpoint,) = start_router(with_zenoh(base, mode="router", listen=["tcp/127.0.0.1:0"], connect=[],
+                                                  lease_ms=1000), log)
     procs = [router]
     session = None
     try:
-        wait_for_port(port)
         lab = spawn_service("optimizer", with_zenoh(base, mode="client", connect=[endpoint], listen=[], lease_ms=1000),
                             log)
         procs.append(lab)

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -15,15 +14,9 @@ import pytest
 
 from wander.bus.messages import Odometry, SafetyState, VelocityCommand
 from wander.bus.session import request
-from wander.processes import ROBOT_RT_PRIORITY, wait_for_port
+from wander.processes import ROBOT_RT_PRIORITY, ready_file_env, wait_ready
 
 pytestmark = pytest.mark.integration
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def as_hardware() -> None:
@@ -42,13 +35,17 @@ def netft_device(tmp_path):
     procs = []
 
     def start(*args):
-        udp, http = free_udp_port(), free_udp_port()
-        log = open(tmp_path / "netft.log", "w")
-        p = subprocess.Popen([sys.executable, "-m", "wander.consoles.cli", "netft-sim", "--port", str(udp), "--http-port",
-                              str(http), *args], stdout=log, stderr=subprocess.STDOUT, preexec_fn=as_hardware)
+        # Port 0 for both: the device binds what the system gives it and says
+        # which (ports picked "free" first raced other processes: a UDP port
+        # free is no sign its TCP twin is, and either can be taken before the bind).
+        log_path, ready = tmp_path / "netft.log", tmp_path / "netft.ready.json"
+        log = open(log_path, "w")
+        p = subprocess.Popen([sys.executable, "-m", "wander.consoles.cli", "netft-sim", "--port", "0", "--http-port",
+                              "0", *args], stdout=log, stderr=subprocess.STDOUT, preexec_fn=as_hardware,
+                             env=dict(os.environ, **ready_file_env(ready)))
         procs.append((p, log))
-        wait_for_port(http, timeout_s=20.0)  # it serves HTTP once its UDP socket is bound
-        return udp, http
+        bound = wait_ready(p, ready, 20.0, "the simulated Net F/T", log_path)
+        return bound["port"], bound["http_port"]
 
     yield start
     for p, log in procs:

@@ -23,7 +23,7 @@ from wander.consoles.certs import make_certs
 from wander.base_bridge.drivers import ros2_wire as ros2
 from wander.bus.keys import Keys
 from wander.bus.messages import Diagnostics, Odometry
-from wander.processes import CLI_MODULE, free_port, listening, wait_for_port
+from wander.processes import CLI_MODULE, free_port, port_free, wait_for_port
 
 pytestmark = pytest.mark.integration
 
@@ -31,7 +31,9 @@ ROS_PORT, OUR_PORT, SERVICES_PORT = 7447, 7448, 7449  # as README names them
 
 
 def _port(default: int) -> int:
-    return default if not listening(default) else free_port()
+    # README's ports (below Linux's ephemeral range, so no outgoing connection
+    # holds one); another only where something already has README's.
+    return default if port_free(default) else free_port()
 
 
 class Procs:

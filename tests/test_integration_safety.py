@@ -35,7 +35,7 @@ from wander.bus.messages import (
     Wrench,
 )
 from wander.bus.session import request
-from wander.processes import free_port
+from wander.processes import refused_port
 
 pytestmark = pytest.mark.integration
 
@@ -97,9 +97,10 @@ class WrenchStream:
 
 # ----- 1. a confirmed e-stop --------------------------------------------------------------------
 def test_estop_with_nothing_running_exits_non_zero_within_its_deadline():
-    t0 = time.monotonic()
-    out = subprocess.run([*CLI, "estop", "--connect", f"tcp/127.0.0.1:{free_port()}"], capture_output=True,
-                         text=True, timeout=30)
+    with refused_port() as port:
+        t0 = time.monotonic()
+        out = subprocess.run([*CLI, "estop", "--connect", f"tcp/127.0.0.1:{port}"], capture_output=True,
+                             text=True, timeout=30)
     elapsed = time.monotonic() - t0
     assert out.returncode != 0, out.stdout
     assert "engaged" not in out.stdout

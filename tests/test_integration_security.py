@@ -13,7 +13,7 @@ from wander.consoles.certs import make_certs
 from wander.config import load_config
 from wander.bus.errors import RequestRejected
 from wander.bus.keys import Keys
-from wander.processes import free_port, spawn_service, stop_processes, wait_for_port, with_zenoh
+from wander.processes import spawn_service, start_router, stop_processes, with_zenoh
 from wander.bus.messages import AdmittanceParams, EStop, EStopRelease, ParamsRequest, SafetyState
 from wander.bus.session import Unreachable, open_session, request, wait_alive
 
@@ -26,26 +26,25 @@ def secured_robot(tmp_path):
     make_certs(certs, [], ["lab", "intruder"])
     users = tmp_path / "users.txt"
     users.write_text("robot:robot-pw\nlab:lab-pw\nviewer:viewer-pw\n")
-    inner, outer = free_port(), free_port()
     base = load_config(env={}, overrides={"admittance": {"tare_on_start": False}})
     tls = {"root_ca": str(certs / "ca.pem"), "cert": str(certs / "robot.pem"), "key": str(certs / "robot.key")}
     router = base.model_copy(deep=True)
     router.zenoh = router.zenoh.model_validate({
-        "mode": "router", "listen": [f"tcp/127.0.0.1:{inner}", f"tls/localhost:{outer}"], "tls": tls,
+        "mode": "router", "listen": ["tcp/127.0.0.1:0", "tls/localhost:0"], "tls": tls,
         "security": {"enabled": True, "control": ["lab"], "telemetry": ["viewer"], "robot": ["robot"],
                      "trusted_interfaces": [], "users_file": str(users)}})
-    robot_side = with_zenoh(base, mode="client", connect=[f"tcp/127.0.0.1:{inner}"], listen=[], user="robot",
-                            password="robot-pw")
     log = open(tmp_path / "robot.log", "w")
-    procs = [spawn_service("router", router, log)]
-    wait_for_port(inner)
+    # Ports the router binds itself (0) and reports: none picked first to race for.
+    proc, (inner, outer) = start_router(router, log)
+    procs = [proc]
+    robot_side = with_zenoh(base, mode="client", connect=[inner], listen=[], user="robot", password="robot-pw")
     procs.append(spawn_service("admittance", robot_side, log))
     inside = open_session(robot_side.zenoh)
     keys = Keys(base.robot_id)
     wait_alive(inside, keys.alive(), {"admittance"})
 
     def client(cert: str | None, user: str | None, password: str | None):
-        z = {"mode": "client", "connect": [f"tls/localhost:{outer}"], "user": user, "password": password,
+        z = {"mode": "client", "connect": [outer], "user": user, "password": password,
              "tls": {"root_ca": str(certs / "ca.pem")} | (
                  {"cert": str(certs / f"{cert}.pem"), "key": str(certs / f"{cert}.key")} if cert else {})}
         return open_session(base.zenoh.model_validate(z))

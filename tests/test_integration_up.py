@@ -13,7 +13,7 @@ import pytest
 
 from wander.config import ZenohConfig
 from wander.bus.keys import Keys
-from wander.processes import PROFILES, free_port
+from wander.processes import PROFILES
 from wander.bus.session import alive_services, open_session_within
 
 pytestmark = pytest.mark.integration
@@ -24,12 +24,13 @@ def up_process(tmp_path):
     procs = []
 
     def start(*args):
-        port = free_port()
+        # --port 0: the router binds a port the system chooses and wander up
+        # says which (a port picked "free" here could be taken before its bind).
         out = open(tmp_path / "up.log", "w+")
-        p = subprocess.Popen([sys.executable, "-m", "wander.consoles.cli", "up", "--port", str(port), *args],
+        p = subprocess.Popen([sys.executable, "-m", "wander.consoles.cli", "up", "--port", "0", *args],
                              stdout=out, stderr=subprocess.STDOUT, start_new_session=True, cwd=tmp_path)
         procs.append((p, out))
-        return p, out, port
+        return p, out, said_port(p, out.name)
 
     yield start
     for p, out in procs:
@@ -37,6 +38,19 @@ def up_process(tmp_path):
             os.killpg(p.pid, signal.SIGKILL)
             p.wait()
         out.close()
+
+
+def said_port(p: subprocess.Popen, log: str, timeout_s: float = 30.0) -> int:
+    """The router's port, as wander up says it at start."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        text = open(log).read()
+        if m := re.search(r"Zenoh router at tcp/127\.0\.0\.1:(\d+)", text):
+            return int(m.group(1))
+        if p.poll() is not None:
+            raise AssertionError(f"wander up exited with code {p.returncode}:\n{text[-3000:]}")
+        time.sleep(0.05)
+    raise AssertionError(f"wander up said no router port after {timeout_s:g} s:\n{open(log).read()[-3000:]}")
 
 
 @pytest.fixture

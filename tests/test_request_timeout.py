@@ -10,18 +10,18 @@ import pytest
 
 from wander.bus.errors import RequestRejected
 from wander.bus.messages import SafetyState
-from wander.bus.session import Unreachable, open_session, request
+from wander.bus.session import Unreachable, listening_endpoints, open_session, request
 from wander.config import ZenohConfig
-from wander.processes import free_port
 
 
 @pytest.fixture
 def silent_service():
-    port = free_port()
-    service = open_session(ZenohConfig(listen=[f"tcp/127.0.0.1:{port}"]))
+    # A router on a port the system chooses (one picked "free" first could be taken before the bind).
+    service = open_session(ZenohConfig(mode="router", listen=["tcp/127.0.0.1:0"], multicast_scouting=False))
+    (endpoint,) = listening_endpoints(service)
     queries = []
     queryable = service.declare_queryable("test/silent", queries.append)  # held, never answered
-    client = open_session(ZenohConfig(mode="client", connect=[f"tcp/127.0.0.1:{port}"]))
+    client = open_session(ZenohConfig(mode="client", connect=[endpoint]))
     yield client
     client.close()
     queryable.undeclare()

@@ -27,7 +27,7 @@ from wander.bus.keys import Keys
 from wander.bus.messages import Diagnostics
 from wander.bus.session import open_session, wait_alive
 from wander.config import WanderConfig
-from wander.processes import LocalStack, free_port
+from wander.processes import LocalStack
 
 TOKEN = "bench-console-token"
 SLOW_READ_S = 0.5
@@ -82,12 +82,12 @@ async def _pages(port: int, seconds: float, pages: int, slow_pages: int) -> tupl
 def bench_console(cfg: WanderConfig, seconds: float = 20.0, pages: int = 1, slow_pages: int = 1,
                   progress: bool = True) -> dict:
     cfg = cfg.model_copy(deep=True)
-    cfg.console.port = free_port()
+    cfg.console.port = 0  # bound by the console, read back once it is up
     cfg.console.token = TOKEN
     cfg.sensor_bridge.person.path = "demo"
     cfg.optimizer.data_dir = tempfile.mkdtemp(prefix="wander-bench-console-")
     log = open(Path(cfg.optimizer.data_dir) / "stack.log", "w")
-    stack = LocalStack(cfg, free_port(), ("base_bridge", "admittance", "sensor_bridge", "console"), output=log)
+    stack = LocalStack(cfg, 0, ("base_bridge", "admittance", "sensor_bridge", "console"), output=log)
     keys = Keys(cfg.robot_id)
     try:
         stack.start()
@@ -101,7 +101,7 @@ def bench_console(cfg: WanderConfig, seconds: float = 20.0, pages: int = 1, slow
             if progress:
                 print(f"console bench: {pages} page(s) and {slow_pages} slow page(s) for {seconds:g} s at "
                       f"{cfg.sensor_bridge.rate_hz:g} Hz wrench...", flush=True)
-            lat, counts = asyncio.run(_pages(cfg.console.port, seconds, pages, slow_pages))
+            lat, counts = asyncio.run(_pages(stack.ready("console")["port"], seconds, pages, slow_pages))
             cpu1, t1 = _cpu_seconds(pid), time.monotonic()
             after = _diag(probe, keys)
         finally:

@@ -129,6 +129,9 @@ class ConsoleNode(Service):
         if not self.http_ready.wait(10.0) or self.url is None:
             raise RuntimeError(f"the console's HTTP server did not start on {cc.host}:{cc.port}")
 
+    def ready_facts(self) -> dict:
+        return {"port": self.http_port}
+
     # ----- the bus side (input threads) ----------------------------------------------------------------------
     def _ring(self, key: str, label: str, model: type[Message], handler) -> None:
         sub = self.session.declare_subscriber(key, zenoh.handlers.RingChannel(RING))
@@ -302,7 +305,7 @@ class ConsoleNode(Service):
             self.http_ready.set()
             await runner.cleanup()
             return
-        port = runner.addresses[0][1]
+        port = self.http_port = runner.addresses[0][1]
         host = "localhost" if cc.host in LOOPBACK + ("0.0.0.0", "::") else cc.host
         self.url = f"http://{host}:{port}/"
         self.log.warning("console page: %s (operator: %s?token=%s)%s", self.url, self.url, self.token_value,

@@ -95,7 +95,7 @@ def _cpu_share(cfg: WanderConfig, seconds: float) -> float:
     c = cfg.model_copy(deep=True)
     c.recorder.folder = str(folder)
     out = open(folder / "stack.log", "w")
-    stack = LocalStack(c, free_port(), ("base_bridge", "admittance", "sensor_bridge", "recorder"), output=out)
+    stack = LocalStack(c, 0, ("base_bridge", "admittance", "sensor_bridge", "recorder"), output=out)
     stack.start()
     try:
         probe = open_session(stack.peer_config().zenoh)

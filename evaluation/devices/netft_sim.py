@@ -16,6 +16,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import numpy as np
 
+from wander.ready import announce
 from wander.sensor_bridge import netft
 
 FAULT_STATUS = 0x80020000  # error bit plus a device-specific code
@@ -129,8 +130,8 @@ def main(argv: list[str] | None = None) -> int:
 
     p = argparse.ArgumentParser(prog="wander netft-sim", description="a simulated ATI Net F/T on UDP (RDT) and HTTP")
     p.add_argument("--host", default="127.0.0.1")
-    p.add_argument("--port", type=int, default=netft.PORT)
-    p.add_argument("--http-port", type=int, default=8080)
+    p.add_argument("--port", type=int, default=netft.PORT, help="UDP port (0: one the system chooses)")
+    p.add_argument("--http-port", type=int, default=8080, help="HTTP port (0: one the system chooses)")
     p.add_argument("--rate", type=float, default=1000.0)
     p.add_argument("--loss", type=float, default=0.0, help="probability a record is not sent")
     # every time below counts from the first start request (when streaming begins)
@@ -142,6 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     dev = SimulatedNetFT(args.host, args.port, args.http_port, args.rate, args.loss, args.push, args.push_after)
     print(f"simulated Net F/T: RDT on udp/{args.host}:{dev.port}, http://{args.host}:{dev.http_port}/netftapi2.xml",
           flush=True)
+    announce({"port": dev.port, "http_port": dev.http_port})  # both bound: port 0 is the system's choice
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

@@ -79,6 +79,9 @@ class FoxgloveBridgeNode(Service):
     def port(self) -> int:
         return self.server.port
 
+    def ready_facts(self) -> dict:
+        return {"port": self.server.port}
+
     # ----- the bus to Foxglove ---------------------------------------------------------
     def _channel(self, key: str) -> foxglove.Channel | None:
         if key in self.channels:

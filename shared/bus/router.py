@@ -4,6 +4,8 @@ mode), so a machine without ``zenohd`` can host the stack's meeting point."""
 from __future__ import annotations
 
 from wander.bus.runtime import Service
+from wander.bus.session import listening_endpoints
+from wander.ready import ephemeral
 
 
 class RouterNode(Service):
@@ -12,3 +14,8 @@ class RouterNode(Service):
     def setup(self) -> None:
         if self.cfg.zenoh.mode != "router":
             raise ValueError("the router service needs zenoh.mode = router")
+
+    def ready_facts(self) -> dict:
+        listen = self.cfg.zenoh.listen
+        # Only an ephemeral router opens its admin space; a configured one listens where it was told.
+        return {"listen": listening_endpoints(self.session) if any(map(ephemeral, listen)) else list(listen)}

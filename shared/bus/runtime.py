@@ -23,6 +23,7 @@ import zenoh
 from pydantic import ValidationError
 
 from wander.config import WanderConfig
+from wander.ready import announce
 from wander.bus.errors import ErrorCode, InputRejected, RejectKind, RequestRejected
 from wander.bus.keys import Keys
 from wander.bus.messages import Diagnostics, LoopTiming, Message, Rejection, ServiceValues
@@ -440,6 +441,11 @@ class Service:
     def teardown(self) -> None:
         """Called after the inputs stop, before the session closes, if setup() finished."""
 
+    def ready_facts(self) -> dict:
+        """What this service bound (ports the system chose), told to whoever
+        started it once the service is alive (``wander.ready``)."""
+        return {}
+
     def values(self) -> ServiceValues | dict:
         """Service-specific figures for Diagnostics (a ServiceValues model
         where others read them)."""
@@ -490,6 +496,7 @@ class Service:
         self.every(self.cfg.diagnostics_period_s, diagnose, "diagnostics")
         # Declared last: "alive" means every input, output and queryable is in place.
         self.token(self.keys.alive(self.name))
+        announce({"service": self.name, "pid": os.getpid(), **self.ready_facts()})
         self.log.info("%s up: robot %s, zenoh %s", self.name, self.cfg.robot_id, self._where())
 
     def _where(self) -> str:

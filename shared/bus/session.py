@@ -12,6 +12,7 @@ import zenoh
 from wander.config import DEFAULT_ROUTER_PORT, ZenohConfig
 from wander.bus.errors import RequestRejected
 from wander.bus.messages import Message, Rejection
+from wander.ready import ephemeral
 
 M = TypeVar("M", bound=Message)
 
@@ -65,6 +66,11 @@ def zenoh_config(cfg: ZenohConfig, keys=None) -> zenoh.Config:
         cfg.mode, [])
     if listen:
         conf.insert_json5("listen/endpoints", json.dumps(listen))
+    if cfg.mode == "router" and any(map(ephemeral, listen)):
+        # A router told to bind port 0 (tests, benchmarks) says which port it
+        # got from its own admin space (listening_endpoints); a router on
+        # configured ports, the robot's, keeps the admin space closed.
+        conf.insert_json5("adminspace", json.dumps({"enabled": True, "permissions": {"read": True, "write": False}}))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
     return conf
 
@@ -85,6 +91,15 @@ def open_session_within(cfg: ZenohConfig, timeout_s: float, period_s: float = 0.
             if time.monotonic() > deadline:
                 raise
             time.sleep(period_s)
+
+
+def listening_endpoints(session: zenoh.Session, timeout_s: float = 2.0) -> list[str]:
+    """The endpoints a router listens on, with the ports the system chose
+    (its admin space, open only on a router given port 0)."""
+    for reply in session.get(f"@/{session.info.zid()}/router", timeout=timeout_s):
+        if reply.ok is not None:
+            return list(json.loads(reply.ok.payload.to_bytes()).get("locators", []))
+    return []
 
 
 ZENOH_TIMEOUT = b"Timeout"  # the error reply zenoh delivers to a query whose deadline passed (zenoh-python 1.x)

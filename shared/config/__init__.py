@@ -31,10 +31,11 @@ from wander.config.optimizer import OptimizerConfig
 from wander.config.recorder import RecorderConfig
 from wander.config.section import Section, validate_robot_id
 from wander.config.sensor_bridge import SensorBridgeConfig
+from wander.ready import READY_FILE_ENV
 
 ENV_PREFIX = "WANDER_"
 # Variables of ours that are not settings.
-ENV_RESERVED = ("WANDER_CONFIG", "WANDER_CONFIG_JSON")
+ENV_RESERVED = ("WANDER_CONFIG", "WANDER_CONFIG_JSON", READY_FILE_ENV)
 # docker-compose.yml's own variables before they became settings: what each is now.
 ENV_RENAMED = {
     "WANDER_BASE_DRIVER": "WANDER_BASE_BRIDGE__DRIVER",
