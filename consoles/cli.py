@@ -13,6 +13,7 @@ from pathlib import Path
 
 from wander.config import DEFAULT_ROUTER_PORT as DEFAULT_PORT
 from wander.config import ConfigError, WanderConfig, load_config, without_unknown_env
+from wander.config.optimizer import TUNING_LAP_S
 from wander.consoles.services import SERVICES
 
 def _set_path(data: dict, dotted: str, raw: str) -> None:
@@ -782,7 +783,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--subjects", type=int, nargs="+", help="Table II subject numbers (default all 12)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--comparisons", type=int, default=15)
-    p.add_argument("--trial-s", type=float, default=6.0, help="seconds on each set during tuning")
+    p.add_argument("--trial-s", type=float, default=TUNING_LAP_S,
+                   help=f"seconds on each set during tuning (default {TUNING_LAP_S:g}: one lap of the tuning walk)")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--preferences", choices=("table2", "model"), default="table2",
                    help="table2: each subject's hidden optimum at its Table II set (the replay); "

@@ -28,6 +28,7 @@ from typing import Callable, Iterator
 
 from wander.bus.errors import RequestRejected
 from wander.bus.messages import (
+    AnsweredComparison,
     Answer,
     ApplySet,
     SessionStart,
@@ -70,13 +71,26 @@ def fmt_full(p) -> str:
             f"eta = {p.eta:g}")
 
 
+def answer_line(e: AnsweredComparison, total: int, elapsed_s: float) -> str:
+    """One answered comparison as the terminal shows it: the two sets, the
+    answer, the best after it (that answer's own, not today's) and, when it is
+    not the set just preferred, why."""
+    bar = "#" * int(30 * e.iteration / total)
+    best = e.best if e.best is not None else (e.b if e.pi == -1 else e.a)
+    line = (f"[{bar:<30}] {e.iteration:2d}/{total}  A {fmt(e.a)} | B {fmt(e.b)}{' (re-test)' if e.retest else ''} "
+            f"-> {ANSWER_WORD[e.pi]:8s} best {fmt(best)}  ({elapsed_s:5.1f} s)")
+    return line + (f"\n    the optimizer {e.doubt}" if e.doubt else "")
+
+
 def comparisons_table(st: SessionState) -> str:
     """Every answered comparison: the two sets, how long each ran, the answer
     and, when the answerer measured them, the effort and jerk of each window."""
     rows = ["  k | A: M [kg] D [N s/m] | ran [s] | B: M [kg] D [N s/m] | ran [s] | answer   | "
-            "A effort [N] jerk [m/s^3] | B effort [N] jerk [m/s^3] | answered after B [s]",
+            "best after: M [kg] D [N s/m] | A effort [N] jerk [m/s^3] | B effort [N] jerk [m/s^3] | "
+            "answered after B [s]",
             "----|---------------------|---------|---------------------|---------|----------|"
-            "---------------------------|---------------------------|---------------------"]
+            "------------------------------|---------------------------|---------------------------|"
+            "---------------------"]
     for e in st.answers:
         cells = [f"{e.iteration:3d}"]
         for w, p in (("A", e.a), ("B", e.b)):
@@ -84,6 +98,9 @@ def comparisons_table(st: SessionState) -> str:
             ran = "-" if t is None or t.ended_at is None else f"{t.ran_s(t.ended_at):7.1f}"
             cells += [f"{p.M:8.2f} {p.D:10.2f}", f"{ran:>7}"]
         cells.append(f"{ANSWER_WORD[e.pi]:<8}")
+        best = e.best or (e.b if e.pi == -1 else e.a)
+        # * : the optimizer doubted this answer (its reason is in the session's lines)
+        cells.append(f"{best.M:11.2f} {best.D:14.2f} {'*' if e.doubt else ' '} ")
         for w in ("A", "B"):
             m = e.measured.get(w)
             cells.append("-".center(25) if m is None else f"{m.effort_n:12.1f} {m.jerk:12.3f}")
@@ -217,10 +234,7 @@ class TuningConsole:
             self.out(f"  {st.note}")
         while True:
             for last in st.answers[shown:]:  # a line for every answer, however it arrived
-                bar = "#" * int(30 * last.iteration / total)
-                self.out(f"[{bar:<30}] {last.iteration:2d}/{total}  A {fmt(last.a)} | B {fmt(last.b)}"
-                         f"{' (re-test)' if last.retest else ''} -> {ANSWER_WORD[last.pi]:8s} "
-                         f"best {fmt(st.a)}  ({time.monotonic() - started:5.1f} s)")
+                self.out(answer_line(last, total, time.monotonic() - started))
             shown = st.iteration
             if st.iteration >= total:
                 return st
@@ -300,8 +314,11 @@ class TuningConsole:
         if key in ANSWER_KEYS:
             # the optimizer decides (it knows the trials); its refusal says what is missing
             st = self.answer(st, ANSWER_KEYS[key])
-            print(f"\n  answered comparison {st.iteration}; next candidate B: {fmt(st.b)}"
-                  f"{' (a re-test of a set already tried)' if st.retest else ''}")
+            last = st.answers[-1] if st.answers else None
+            print(f"\n  answered comparison {st.iteration}; best {fmt(st.a)}"
+                  + (f"\n  the optimizer {last.doubt}" if last is not None and last.doubt else "")
+                  + (f"\n  next: A {fmt(st.a)} | B {fmt(st.b)}"
+                     f"{' (a re-test of a set already tried)' if st.retest else ''}" if st.b is not None else ""))
             return st
         if key == "u":
             st = self.undo()

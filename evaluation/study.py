@@ -52,6 +52,7 @@ from wander.evaluation.calibration import calibrate
 from wander.evaluation.subject.comfort import E_REF, J_REF, ComfortModel, trial_measurements
 from wander.evaluation.subject.replay import MeasuredSurface, ReplayPreference, box_distance
 from wander.evaluation.table2 import TABLE_II
+from wander.config.optimizer import TUNING_LAP_S
 from wander.optimizer.preference_optimizer import PreferenceOptimizer
 from wander.recorder.mcap_log import McapLog
 from wander.evaluation.recordings import file_metrics
@@ -64,7 +65,7 @@ class StudyConfig:
     subjects: tuple[int, ...] = tuple(TABLE_II)
     seed: int = 0
     comparisons: int = H_MAX
-    trial_s: float = 6.0
+    trial_s: float = TUNING_LAP_S  # one lap of the tuning walk
     settle_s: float = 0.5
     rate_hz: float = 250.0
     evaluation_path: str = "evaluation"

@@ -339,7 +339,7 @@ def test_a_conflict_is_re_tested_and_shown_as_a_re_test():
             opt.tell(compare(opt, c, opt.best))
         flags = [h.retest for h in opt.history]
         seen += sum(flags)
-        assert sum(flags) <= opt.max_retests
+        assert sum(flags) <= opt.retest_budget
         u = np.array(opt.x)
         assert len(u) == 16 - sum(flags)  # a re-test adds no sample
     assert seen > 0
@@ -385,3 +385,60 @@ def test_hyperparameters_a_request_can_set_are_bounded_and_so_is_the_work_of_one
         with pytest.raises(OptimizerError, match=said):
             PreferenceOptimizer(box, **hp)
     PreferenceOptimizer(box, pso_swarm=400, pso_iters=100)  # 40,000: allowed
+
+
+def _winner(opt, pi, a, b):
+    return b if pi == -1 else a
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_the_best_is_the_set_just_preferred_or_the_optimizer_says_why_and_asks_again(seed):
+    """Issue 33: after every answer the best is the set it preferred (kept on
+    "same"), or ``doubt`` names the answer, what favours the model's choice,
+    and the re-test it asks next; A of every comparison is the best shown
+    before it; a pair asked twice is settled by the person; the result is a
+    set the person preferred."""
+    rng = np.random.default_rng(seed)
+    opt = PreferenceOptimizer(BOX, max_evals=16, seed=seed)
+    shown = opt.best
+    doubts = retests_after_doubt = 0
+    while opt.remaining:
+        a = opt.best
+        assert np.allclose(a, shown)  # A is the best shown after the last answer
+        b = opt.ask()
+        pi = int(rng.choice([-1, 0, 1], p=[0.45, 0.1, 0.45]))  # a person answering at random
+        opt.tell(pi)
+        shown = opt.best
+        preferred = _winner(opt, pi, a, b)
+        d = opt.doubt
+        if np.allclose(shown, preferred):
+            assert d is None
+            continue
+        doubts += 1
+        assert d is not None and d.answer == len(opt.prefs)
+        assert np.allclose(d.preferred, preferred) and np.allclose(d.best, shown)
+        words = d.words(lambda p: f"({p[0]:.1f}, {p[1]:.1f})")
+        assert f"doubts answer {d.answer}" in words and f"({preferred[0]:.1f}, {preferred[1]:.1f})" in words
+        if d.retest:
+            assert np.allclose(opt.ask(), preferred) and opt.retest  # the two again, the person decides
+            retests_after_doubt += 1
+    ever = [np.asarray(_winner(opt, h.pi, h.best, h.candidate)) for h in opt.history if h.pi != 0]
+    assert any(np.allclose(opt.best, w) for w in ever) or np.allclose(opt.best, opt.from_unit(opt.x[0]))
+    assert retests_after_doubt <= opt.retest_budget
+
+
+def test_a_pair_asked_twice_is_settled_by_the_person_not_the_model():
+    # Answers that make the model prefer the reference, then the person twice prefers another set to it.
+    opt = PreferenceOptimizer(BOX, max_evals=16, seed=4)
+    rng = np.random.default_rng(4)  # random answers that make it doubt answer 14 (found by search)
+    for _ in range(14):
+        a, b = opt.best, opt.ask()
+        opt.tell(-1 if rng.random() < 0.5 else 1)
+        d = opt.doubt
+        if d is not None and d.retest:
+            winner = opt.ask()  # the re-test: the person keeps the answer the model doubted
+            opt.tell(-1)
+            assert np.allclose(opt.best, winner)
+            assert opt.doubt is None
+            return
+    raise AssertionError("no doubted answer in this run")

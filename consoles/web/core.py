@@ -128,11 +128,12 @@ def session_view(st: SessionState | None) -> dict | None:
         return None
     trials = [{"which": t.which, "applied_at": t.applied_at, "ended_at": t.ended_at,
                "end_reason": t.end_reason, "discarded": t.discarded} for t in st.trials]
-    answers = [{"k": e.iteration, "pi": e.pi, "a": params_view(e.a), "b": params_view(e.b), "retest": e.retest}
-               for e in st.answers]
+    answers = [{"k": e.iteration, "pi": e.pi, "a": params_view(e.a), "b": params_view(e.b), "retest": e.retest,
+                "best": params_view(e.best), "doubt": e.doubt} for e in st.answers]
     return {"id": st.session_id, "subject": st.subject, "k": st.iteration, "total": st.max_comparisons,
             "active": st.active, "active_since": st.active_since, "a": params_view(st.a), "b": params_view(st.b),
-            "on_robot": params_view(st.on_robot), "retest": st.retest, "trials": trials, "answers": answers,
+            "on_robot": params_view(st.on_robot), "retest": st.retest, "doubt": st.doubt, "trials": trials,
+            "answers": answers,
             "finished": st.finished, "abandoned": st.abandoned, "min_trial_s": st.min_trial_s, "note": st.note}
 
 

@@ -161,6 +161,13 @@ class OptimizerNode(Service):
         jz, dz, eta = paper.planned(v["M"], v["D"])
         return AdmittanceParams(M=v["M"], D=v["D"], Jz=v.get("Jz", jz), Dz=v.get("Dz", dz), eta=v.get("eta", eta))
 
+    def _doubt_words(self, doubt) -> str | None:
+        if doubt is None:
+            return None
+        units = {"M": "kg", "D": "N s/m", "Jz": "kg m^2", "Dz": "N m s/rad", "eta": ""}
+        return doubt.words(lambda p: "(" + ", ".join(f"{n} {x:.1f}{' ' + units[n] if units[n] else ''}" for n, x in
+                                                      zip(self.cfg.optimizer.variables, p)) + ")")
+
     def _state(self) -> SessionState:
         self.seq += 1
         s = self.tuning
@@ -174,9 +181,12 @@ class OptimizerNode(Service):
             iteration=s.iteration, max_comparisons=s.max_comparisons,
             active=None if active is None else active.which, active_since=None if active is None else active.applied_at,
             a=self._params(s.optimizer.best), b=None if b is None else self._params(b),
-            retest=s.optimizer.retest, region=s.optimizer.optimum_region(),
+            retest=s.optimizer.retest, doubt=self._doubt_words(s.optimizer.doubt),
+            region=s.optimizer.optimum_region(),
             answers=[AnsweredComparison(answer_id=e.answer_id, iteration=i + 1, pi=e.pi, a=self._params(e.a),
-                                        b=self._params(e.b), retest=e.retest, time=e.time, trials=e.trials,
+                                        b=self._params(e.b), retest=e.retest,
+                                        best=None if e.best is None else self._params(e.best),
+                                        doubt=self._doubt_words(e.doubt), time=e.time, trials=e.trials,
                                         measured=e.measured) for i, e in enumerate(s.answers)],
             finished=s.finished, abandoned=s.abandoned, min_trial_s=self.cfg.optimizer.min_trial_s,
             trials=s.open_trials(), on_robot=self.on_robot, note=self.note,

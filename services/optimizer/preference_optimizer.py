@@ -8,10 +8,16 @@ wrong answers, behind an ask/tell API.
         opt.tell(pi)              # pi = pi(candidate, best), eq. 6
 
 ``max_evals`` counts evaluations, so 16 are 15 comparisons (the paper's
-H_max = 15). ``best`` is GLISp's x* (the last set preferred) while the
-noisy-answer model (preference_model.py) believes every answer; once it
-disbelieves one, ``best`` is the tested set of lowest posterior mean, so a
-wrong answer that the other answers contradict cannot promote a set. Opt-in
+H_max = 15). ``best`` is the set the last answer preferred (B when B was
+better, else A: GLISp's x*) while the noisy-answer model
+(preference_model.py) believes every answer. Once it disbelieves one,
+``best`` is, of the sets the person preferred in some comparison, the one of
+lowest posterior mean, so a wrong answer that the other answers contradict
+cannot promote a set. When that contradicts the last answer, ``doubt`` says
+so (which answer, what favours the model's choice, how likely the model
+thinks it wrong) and the next comparison asks the same two sets again, so
+the person decides: a pair asked twice is settled by the person's latest
+answer, not the model. Opt-in
 (``retest_share``), a comparison may then re-test x* against the set that beat
 it (``retest`` is true and the candidate is a set already tested). Everything is deterministic for a seed, and ``state_dict()``
 / ``from_state()`` round-trip exactly (the random generator's state included),
@@ -68,6 +74,9 @@ LIMITS: dict[str, tuple[float, float]] = {
 MAX_SEQUENCE = 32  # entries of a list-valued hyperparameter (each one a fit per answer)
 MAX_PSO_EVALUATIONS = 40_000  # pso_swarm x pso_iters per ask: 10 times the default 40 x 100
 
+# At most this share of the comparisons re-test an answer the recommendation
+# contradicts (3 of the paper's 15); past it the model's choice stands, said.
+DOUBT_RETEST_SHARE = 0.2
 RETEST_DOUBT = 0.2  # re-test only while P(runner-up better than the recommendation) is at least this
 REGION_LEVEL = 0.8  # the optimum region holds this much of the posterior's argmin mass
 REGION_DRAWS = 256
@@ -83,6 +92,31 @@ class Comparison:
     best: list[float]
     pi: int
     retest: bool = False
+
+
+@dataclass
+class Doubt:
+    """Why ``best`` is not the set the last answer preferred (paper eq. 6's
+    pi taken as possibly wrong), in numbers; ``words`` says it."""
+
+    answer: int  # the doubted answer, 1-based: the last one
+    preferred: list[float]  # the set that answer preferred (or kept, on "same")
+    best: list[float]  # the model's recommendation instead
+    supporting: list[int]  # answers (1-based) in which ``best`` was preferred
+    chance: float  # the model's probability that ``preferred`` is in fact better
+    retest: bool  # the next comparison asks the two again
+
+    def words(self, fmt: Callable[[list[float]], str]) -> str:
+        why = (f"answer{'s' if len(self.supporting) > 1 else ''} {_numbers(self.supporting)} preferred "
+               f"{fmt(self.best)}" if self.supporting else f"the answers together favour {fmt(self.best)}")
+        then = (f"next: the same two again, so you decide" if self.retest
+                else f"no re-test left: A stays {fmt(self.best)}")
+        return (f"doubts answer {self.answer} ({fmt(self.preferred)} preferred): {why}, and the model puts the "
+                f"chance that {fmt(self.preferred)} is better at {100 * self.chance:.0f} %; {then}")
+
+
+def _numbers(ns: list[int]) -> str:
+    return ", ".join(map(str, ns[:-1])) + (" and " if len(ns) > 1 else "") + str(ns[-1])
 
 
 @dataclass
@@ -240,6 +274,11 @@ class PreferenceOptimizer:
     def max_retests(self) -> int:
         return int(self.hp["retest_share"] * (self.max_evals - 1))
 
+    @property
+    def retest_budget(self) -> int:
+        """Re-tests in all: the opt-in ones and those of a doubted answer."""
+        return max(self.max_retests, math.ceil(DOUBT_RETEST_SHARE * (self.max_evals - 1)))
+
     # ----- units -------------------------------------------------------------------------------
     def to_unit(self, x: np.ndarray) -> np.ndarray:
         lo, hi = self.bounds[:, 0], self.bounds[:, 1]
@@ -291,7 +330,10 @@ class PreferenceOptimizer:
             raise OptimizerError(f"the budget of {self.max_evals} evaluations is spent; read opt.best")
         self._start()
         self._update()
-        if len(self.x) < len(self.design):
+        doubted = self._doubt_retest()
+        if doubted is not None:  # the person decides again between the model's choice and their answer
+            self.pending = doubted
+        elif len(self.x) < len(self.design):
             self.pending = self._add(self.design[len(self.x)])
         else:
             runner_up = self._retest_candidate()
@@ -343,12 +385,60 @@ class PreferenceOptimizer:
         taus = hp["taus"] if any(p.pi == 0 for p in self.prefs) else (0.0,)
         self._post = best_posterior(x, self.prefs, (self.gamma,), hp["rbf"], hp["amplitudes"], taus)
         self._trust = bool(np.all(self._post.answer_probabilities(self.prefs) >= hp["disbelief"]))
-        if self._trust:  # GLISp's x*: the last set preferred
-            self.best_index = next((p.i for p in reversed(self.prefs) if p.pi == -1), 0)
+        last = self.last_preferred_index
+        if self._trust:  # GLISp's x*: the set the last answer preferred
+            self.best_index = last
         else:
+            # Of the sets the person preferred somewhere, the lowest posterior
+            # mean; a pair already asked twice is the person's to settle.
             f = self._post.f
-            tested = sorted({0} | {k for p in self.prefs for k in (p.i, p.j)})
-            self.best_index = min(tested, key=lambda k: (f[k], k))
+            b = min(self._preferred_sets() | {last}, key=lambda k: (f[k], k))
+            self.best_index = last if b != last and self._times_asked(b, last) >= 2 else b
+
+    @property
+    def last_preferred_index(self) -> int:
+        """The set the last answer preferred: B on -1, A on +1 or 0 (kept)."""
+        if not self.prefs:
+            return 0
+        p = self.prefs[-1]
+        return p.i if p.pi == -1 else p.j
+
+    def _preferred_sets(self) -> set[int]:
+        """Every set preferred in a comparison (or the reference, kept on "same")."""
+        out = {0}
+        for p in self.prefs:
+            if p.pi != 0:
+                out.add(p.i if p.pi == -1 else p.j)
+        return out
+
+    def _times_asked(self, a: int, b: int) -> int:
+        return sum({p.i, p.j} == {a, b} for p in self.prefs)
+
+    def _doubt_retest(self) -> int | None:
+        """The set to ask again when the recommendation contradicts the last
+        answer: that answer's preferred set, against the recommendation."""
+        last = self.last_preferred_index
+        if not self.prefs or self.best_index == last or self.remaining <= 0:
+            return None
+        retests = sum(self._seen_before(p.i, h) for h, p in enumerate(self.prefs))
+        if retests >= self.retest_budget:
+            return None
+        return last if self._times_asked(self.best_index, last) < 2 else None
+
+    @property
+    def doubt(self) -> Doubt | None:
+        """Why the recommendation is not the set the last answer preferred, or None when it is."""
+        self._start()
+        self._update()
+        last, b = self.last_preferred_index, self.best_index
+        if not self.prefs or b == last:
+            return None
+        d_mean, d_var = self._post.difference(self._model_samples()[[last]], self.x[b])
+        chance = float(ndtr(-d_mean[0] / math.sqrt(max(float(d_var[0]), 1e-12))))  # P(f(last) < f(best))
+        supporting = [h + 1 for h, p in enumerate(self.prefs) if p.pi != 0 and (p.i if p.pi == -1 else p.j) == b]
+        retest = (self.pending == last) if self.pending is not None else self._doubt_retest() is not None
+        return Doubt(len(self.prefs), self.from_unit(self.x[last]).tolist(), self.from_unit(self.x[b]).tolist(),
+                     supporting, chance, retest)
 
     @property
     def trusting(self) -> bool:

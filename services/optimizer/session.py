@@ -34,7 +34,7 @@ import numpy as np
 
 from wander.bus.errors import RequestRejected
 from wander.bus.messages import AdmittanceParams, Trial
-from wander.optimizer.preference_optimizer import PreferenceOptimizer
+from wander.optimizer.preference_optimizer import Doubt, PreferenceOptimizer
 
 
 def _append(path: Path, event: dict) -> None:
@@ -62,6 +62,8 @@ class Effective:
     a: list[float]
     b: list[float]
     retest: bool = False
+    best: list[float] | None = None  # the best after this answer (set A of the next comparison)
+    doubt: "Doubt | None" = None  # why that best is not the set this answer preferred
     time: float | None = None
     trials: dict = field(default_factory=dict)  # "A"/"B" -> Trial
     measured: dict = field(default_factory=dict)  # "A"/"B" -> the answerer's window measurement (a dict)
@@ -153,7 +155,9 @@ class TuningSession:
         b = opt.ask()
         a, retest = opt.best, opt.retest
         opt.tell(pi)
-        self.answers.append(Effective(answer_id, pi, a.tolist(), b.tolist(), retest, at, trials or {}, measured or {}))
+        # The best after the answer, by the optimizer's one rule, and its reason when it is not the set preferred.
+        self.answers.append(Effective(answer_id, pi, a.tolist(), b.tolist(), retest, opt.best.tolist(), opt.doubt, at,
+                                      trials or {}, measured or {}))
 
     # ----- what the robot gets -----------------------------------------------------------
     @property

@@ -343,6 +343,11 @@ class AnsweredComparison(Message):
     a: AdmittanceParams = _text("set A, the best then (units in AdmittanceParams)")
     b: AdmittanceParams = _text("set B, the candidate (units in AdmittanceParams)")
     retest: bool = _text("B was a set already tested: the recommendation against its runner-up", False)
+    best: AdmittanceParams | None = _text(
+        "the best after this answer, set A of the next comparison: the set this answer preferred (or kept), "
+        "unless ``doubt`` says why not (units in AdmittanceParams)", None)
+    doubt: str | None = _text("why the best after this answer is not the set it preferred, and what comes next "
+                              "(None: it is)", None)
     time: float | None = Field(None, description="when the optimizer accepted it, Unix time [s]")
     trials: dict[Literal["A", "B"], Trial] = _text("the two trials it judged", default_factory=dict)
     measured: dict[Literal["A", "B"], WindowMeasurement] = _text("the windows the answerer measured",
@@ -361,6 +366,7 @@ class SessionState(Message):
     a: AdmittanceParams | None = _text("the best so far (units in AdmittanceParams)", None)
     b: AdmittanceParams | None = _text("the candidate (units in AdmittanceParams)", None)
     retest: bool = _text("the open comparison re-tests B, a set already tested, against A", False)
+    doubt: str | None = _text("why A, the best, is not the set the last answer preferred (None: it is)", None)
     region: list[tuple[float, float]] | None = _text(
         "per optimised variable, the (low, high) range that likely holds the optimum (the optimizer's "
         "optimum_region), in that variable's unit (M: kg, D: N s/m)", None)

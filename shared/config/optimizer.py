@@ -9,6 +9,11 @@ from pydantic import Field, model_validator
 from wander import params as paper
 from wander.config.section import Section
 
+# One lap of the tuning walk (sensor_bridge/paths/tuning.json; a test checks
+# the two agree): a trial of this length walks the whole lap whatever the
+# phase it starts at, so sets A and B are judged on the same walk.
+TUNING_LAP_S = 16.8
+
 
 class OptimizerConfig(Section):
     data_dir: str = Field("wander-data", description="sessions/ and profiles/ are kept here, on the host that runs the service")
@@ -17,7 +22,8 @@ class OptimizerConfig(Section):
         description="what is optimised; the paper tunes M and D and plans Jz, Dz and eta")
     bounds: list[tuple[float, float]] = Field(default_factory=lambda: [tuple(r) for r in paper.MD_BOX],
                                               description="one (low, high) per variable; Table I for M and D")
-    trial_s: float = Field(6.0, gt=0.5, le=600.0, description="a simulated or scripted trial on each set")
+    trial_s: float = Field(TUNING_LAP_S, gt=0.5, le=600.0,
+                           description="a simulated or scripted trial on each set (default: one lap of the tuning walk)")
     settle_s: float = Field(0.5, ge=0.0, le=60.0, description="after a switch, not measured")
     min_trial_s: float = Field(5.0, ge=0.0, le=600.0,
                                description="an answer is taken only once both sets of the comparison ran this long")

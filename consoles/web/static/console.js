@@ -151,6 +151,7 @@
     $("progress").dataset.k = se.k; $("progress").dataset.total = se.total;
     $("progress").dataset.finished = se.finished ? "1" : "0";
     $("session-note").textContent = se.note || "";
+    $("doubt").textContent = se.doubt ? `The optimizer ${se.doubt}` : "";
     $("set-a").querySelector(".p").textContent = fmtP(se.a);
     $("set-b").querySelector(".p").textContent = fmtP(se.b) + (se.retest ? " (re-test)" : "");
     $("set-a").classList.toggle("active", se.active === "A");
@@ -160,7 +161,8 @@
     ol.innerHTML = "";
     for (const a of se.answers) {
       const li = document.createElement("li");
-      li.textContent = `A ${fmtP(a.a)} | B ${fmtP(a.b)} → ${a.pi === 1 ? "A better" : a.pi === 0 ? "same" : "B better"}`;
+      li.textContent = `A ${fmtP(a.a)} | B ${fmtP(a.b)} → ${a.pi === 1 ? "A better" : a.pi === 0 ? "same" : "B better"}` +
+        (a.best ? `; best ${fmtP(a.best)}` : "") + (a.doubt ? `: the optimizer ${a.doubt}` : "");
       ol.appendChild(li);
     }
     if (!$("subject").value && se.subject) $("subject").value = se.subject;
