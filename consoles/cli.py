@@ -369,6 +369,39 @@ def cmd_bench_console(args) -> int:
     return 0
 
 
+def cmd_bench_trials(args) -> int:
+    from wander.evaluation.bench.trials import bench_trials, checks, table
+
+    cfg = config_from_args(args)
+    say = None if args.json else (lambda r: print(f"  {r['path']:<10} M = {r['M']:5.1f} D = {r['D']:5.1f}: "
+                                                   f"push {r['push_n']:6.1f} N, {100 * r['at_limit']:.2f} % at a limit",
+                                                   file=sys.stderr, flush=True))
+    rows = bench_trials(cfg, args.paths, args.seconds, args.calibrated, progress=say)
+    failed = checks(rows)
+    if args.json:
+        print(json.dumps({"rows": rows, "failed": failed}))
+    else:
+        print(table(rows))
+        print("\n".join(f"NOT MET: {f}" for f in failed) or "tuning walk: under 1 % of samples at a limit for every "
+              "set; the push at the highest D at least twice the lowest's")
+    return 1 if failed else 0
+
+
+def cmd_bench_demo(args) -> int:
+    from wander.evaluation.demo import bench_demo
+
+    say = None if args.json else (lambda r: print(f"  seed {r['seed']}: result ({r['best'][0]:.1f}, {r['best'][1]:.1f})"
+                                                   f", hidden optimum ({r['optimum'][0]:.1f}, {r['optimum'][1]:.1f})"
+                                                   f": {r['error_box']:.3f} of the box", file=sys.stderr, flush=True))
+    out = bench_demo(range(args.seeds), args.grid, args.workers, progress=say)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"make run's subject over {args.seeds} seeds: distance of the result from its hidden optimum "
+              f"median {out['median']:.3f}, worst {out['worst']:.3f}, mean {out['mean']:.3f} of the box")
+    return 0
+
+
 def cmd_bench_prior(args) -> int:
     from wander.evaluation.bench.prior import bench_prior
 
@@ -843,6 +876,21 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--json", action="store_true")
     add_common(b)
     b.set_defaults(fn=cmd_bench_console)
+
+    b = bsub.add_parser("trials", help="how much a trial tells: push, J_mean and time at a limit per path and set")
+    b.add_argument("--paths", nargs="+", default=["tuning", "evaluation"], help="built-in path names or JSON files")
+    b.add_argument("--seconds", type=float, default=30.0, help="walked with each set")
+    b.add_argument("--calibrated", action="store_true", help="the study's person and sensor (default: the live stack's)")
+    b.add_argument("--json", action="store_true")
+    add_common(b)
+    b.set_defaults(fn=cmd_bench_trials)
+
+    b = bsub.add_parser("demo", help="does make run's simulated subject find its hidden optimum? (in-process)")
+    b.add_argument("--seeds", type=int, default=10, help="subject seeds 0..N-1")
+    b.add_argument("--grid", type=int, default=6, help="trials per axis for the subject's hidden cost")
+    b.add_argument("--workers", type=int, default=2)
+    b.add_argument("--json", action="store_true")
+    b.set_defaults(fn=cmd_bench_demo)
 
     b = bsub.add_parser("prior", help="does the population prior reach the same gap in fewer comparisons?")
     b.add_argument("--seeds", type=int, default=5)

@@ -117,8 +117,9 @@ class TrialWalk:
     """The tuning walk: the person walks the tuning path continuously while
     sets are switched on the fly; each trial is measured after settling."""
 
-    def __init__(self, subject: int, cfg: StudyConfig, base: WanderConfig):
-        _h, mass, *_ = TABLE_II[subject]
+    def __init__(self, subject: int, cfg: StudyConfig, base: WanderConfig, mass: float | None = None):
+        """Table II's subject, or (``mass``) a person of that mass whose seed is ``subject``."""
+        mass = TABLE_II[subject][1] if mass is None else mass
         self.cfg = cfg
         self.loop = ClosedLoop(_loop_config(base, mass, cfg.tuning_path, cfg.rate_hz, subject, cfg.calibrated))
         _run(self.loop, self.loop.path.intro_duration)
