@@ -184,14 +184,12 @@ def test_roles_do_what_they_may_and_nothing_reaches_a_robot_service_directly(hos
     up = [c for c in readme_block("lab1").splitlines() if c.startswith("wander up")]
     assert up == ["wander up --profile lab --config lab1.toml"]
     p = subprocess.Popen(["ip", "netns", "exec", h.lab_ns, *CLI, *up[0].split()[1:], "--quiet"], cwd=h.lab_dir,
-                         env=h.env, stdout=open("/tmp/labup.log", "w"), stderr=subprocess.STDOUT, start_new_session=True)
+                         env=h.env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     h.procs.append(p)
     deadline, out = time.monotonic() + 40, ""
     while time.monotonic() < deadline and not ("optimizer" in out and "recorder" in out):
         time.sleep(1.0)
-        full = lab("wander status", "viewer")  # seen by the viewer, through the robot's router
-        open("/tmp/status.log", "a").write(full.stdout + full.stderr + "\n-----\n")
-        out = full.stdout
+        out = lab("wander status", "viewer").stdout  # seen by the viewer, through the robot's router
         out = next((line for line in out.splitlines() if line.startswith("services alive")), "")
     assert "optimizer" in out and "recorder" in out, out
     profiles = lab("wander profiles", "lab1")
