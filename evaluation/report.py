@@ -217,7 +217,7 @@ def _figures(study: dict, result: dict, out: Path) -> dict[str, str]:
     from wander.recorder.reading import load
 
     first = study["subjects"][0]
-    rec = load(Path(first["evaluation"]["recording"]))
+    rec = load(_within(first["evaluation"]["recording"], out))
     fig, ax = plt.subplots(figsize=(6, 5), dpi=110)
     o = rec["odom"]
     ax.plot(o[:, 1], o[:, 2], lw=1)
@@ -245,7 +245,15 @@ def _figures(study: dict, result: dict, out: Path) -> dict[str, str]:
     return figs
 
 
+def _within(path: str, out: Path) -> Path:
+    """A path of study.json: relative ones are relative to the study's folder."""
+    p = Path(path)
+    return p if p.is_absolute() else Path(out) / p
+
+
 def _rel(path: str, out: Path) -> str:
+    if not Path(path).is_absolute():
+        return str(path)  # study.json's own: relative to the study's folder already
     try:
         return str(Path(path).resolve().relative_to(out.resolve()))
     except ValueError:

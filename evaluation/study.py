@@ -313,7 +313,7 @@ def add_robustness(out_dir: str, repeats: int, workers: int = 2) -> dict:
     study["report"] = str(write_report(study, out))
     study["wall_s"], study["cpu_s"] = wall, cpu
     study["robustness_wall_s"] = time.perf_counter() - t0
-    (out / "study.json").write_text(json.dumps(study, indent=1, default=float))
+    (out / "study.json").write_text(json.dumps(portable(study, out), indent=1, default=float))
     return study
 
 
@@ -344,5 +344,32 @@ def run_study(cfg: StudyConfig, base: WanderConfig | None = None, progress: bool
     # seed reproduces byte for byte) and in study.json and on the console
     study["wall_s"] = time.perf_counter() - t0
     study["cpu_s"] = sum(r["cpu_s"] for r in results)
-    (out / "study.json").write_text(json.dumps(study, indent=1, default=float))
+    (out / "study.json").write_text(json.dumps(portable(study, out), indent=1, default=float))
     return study
+
+
+PATH_KEYS = ("recording", "file", "report")
+
+
+def portable(study: dict, out: Path) -> dict:
+    """study.json as it is kept and shared: every path relative to its own
+    folder (``out``), none of the machine that ran it."""
+    root = Path(out).resolve()
+
+    def rel(v: str) -> str:
+        p = Path(v)
+        try:
+            return str(p.resolve().relative_to(root)) if p.is_absolute() or p.exists() else v
+        except ValueError:
+            return v
+
+    def walk(v, key=None):
+        if isinstance(v, dict):
+            return {k: walk(x, k) for k, x in v.items()}
+        if isinstance(v, list):
+            return [walk(x, key) for x in v]
+        return rel(v) if key in PATH_KEYS and isinstance(v, str) else v
+
+    doc = walk(study)
+    doc["config"] = dict(doc["config"], out_dir=".")
+    return doc

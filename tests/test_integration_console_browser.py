@@ -180,6 +180,25 @@ def test_a_refusal_is_shown_with_its_reason(stack, browser, tmp_path):
     by_id(browser, "tabs").find_element(By.CSS_SELECTOR, "[data-tab=tuning]").click()
 
 
+def the_page_and_its_picture_agree(drv, k: int) -> None:
+    """Issue 33: after answer k the set shown as A (best), the best the answer's
+    line names and the surrogate picture's star are one set; and where that
+    is not the set the answer preferred, the line and the page say why."""
+    until(drv, lambda d: by_id(d, "surrogate").is_displayed() and attr(d, "surrogate", "data-k").endswith(f"-{k}"),
+          f"the picture after answer {k}", 40.0)
+    # one snapshot of the page (it redraws the list with every frame)
+    shown_a, line, star, doubt = drv.execute_script(
+        "const li = document.querySelectorAll('#answers li');"
+        "return [document.querySelector('#set-a .p').textContent, li.length ? li[li.length - 1].textContent : '',"
+        " document.getElementById('surrogate').dataset.best, document.getElementById('doubt').textContent];")
+    assert star == shown_a, (star, shown_a)
+    assert f"best {shown_a}" in line, (line, shown_a)
+    head = line.split("→")[0]
+    preferred = head.split("| B ")[1].strip() if "B better" in line else head.split("| B ")[0][2:].strip()
+    if preferred != shown_a:
+        assert "the optimizer doubts answer" in line and doubt.startswith("The optimizer doubts"), (line, doubt)
+
+
 def test_a_full_15_comparison_session_by_clicking(stack, browser, tmp_path):
     open_page(browser, stack)
     until(browser, lambda d: attr(d, "progress", "data-total") == "15", "the open session shown")
@@ -197,6 +216,7 @@ def test_a_full_15_comparison_session_by_clicking(stack, browser, tmp_path):
         assert ok, said
         k += 1
         until(browser, lambda d: attr(d, "progress", "data-k") == str(k), f"comparison {k} answered")
+        the_page_and_its_picture_agree(browser, k)
     # the surrogate after the answers, and the answered table
     until(browser, lambda d: by_id(d, "surrogate").is_displayed(), "the surrogate picture", 40.0)
     assert len(browser.find_elements(By.CSS_SELECTOR, "#answers li")) == 15

@@ -106,6 +106,7 @@ class ConsoleNode(Service):
         self.surrogate_k = -1  # the comparison the picture shows
         self.surrogate_session: str | None = None  # and its session
         self.surrogate_png: bytes | None = None
+        self.surrogate_best: list[float] | None = None  # the picture's star: the optimizer's best when it was drawn
         self.state_version = 0
         self.frames_sent = self.frames_dropped = 0
         self.pages: set[PageOut] = set()
@@ -252,7 +253,7 @@ class ConsoleNode(Service):
         path = surrogate_png(grid, self.picture_dir / "surrogate.png")
         with self.lock:
             self.surrogate_png = path.read_bytes()
-            self.surrogate_session, self.surrogate_k = grid.session_id, k
+            self.surrogate_session, self.surrogate_k, self.surrogate_best = grid.session_id, k, list(grid.best)
             self.state_version += 1
 
     # ----- what the page shows ------------------------------------------------------------------------------
@@ -270,6 +271,8 @@ class ConsoleNode(Service):
                 # the picture of this session only, never the last subject's
                 "surrogate_k": self.surrogate_k if self.surrogate_png is not None and self.session_state is not None
                 and self.surrogate_session == self.session_state.session_id else None,
+                "surrogate_best": None if self.surrogate_best is None else
+                {"M": round(self.surrogate_best[0], 4), "D": round(self.surrogate_best[1], 4)},
                 "protocol": self.protocol.view(),
             }
 

@@ -111,7 +111,7 @@ class Doubt:
                f"{fmt(self.best)}" if self.supporting else f"the answers together favour {fmt(self.best)}")
         then = (f"next: the same two again, so you decide" if self.retest
                 else f"no re-test left: A stays {fmt(self.best)}")
-        return (f"doubts answer {self.answer} ({fmt(self.preferred)} preferred): {why}, and the model puts the "
+        return (f"doubts answer {self.answer}, which preferred {fmt(self.preferred)}: {why}, and the model puts the "
                 f"chance that {fmt(self.preferred)} is better at {100 * self.chance:.0f} %; {then}")
 
 

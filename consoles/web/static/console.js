@@ -133,12 +133,16 @@
     renderSession(state.session);
     renderProtocol(state.protocol);
     const img = $("surrogate");
-    if (state.surrogate_k !== null && state.surrogate_k !== undefined && state.session) {
+    // Only the picture of the comparison shown: an older one's star could name another best than A.
+    if (state.surrogate_k !== null && state.surrogate_k !== undefined && state.session
+        && state.surrogate_k === state.session.k) {
       const key = state.session.id + "-" + state.surrogate_k;
       if (img.dataset.k !== key) { img.src = "/surrogate.png?k=" + encodeURIComponent(key); img.dataset.k = key; }
+      img.dataset.best = fmtP(state.surrogate_best);
+      img.title = `the learnt surrogate after ${state.surrogate_k} answers; its star, the best: ${img.dataset.best}`;
       img.classList.remove("hidden");
     } else {
-      img.classList.add("hidden");  // no picture of this session yet
+      img.classList.add("hidden");  // no picture of this comparison yet (being drawn)
     }
   }
 
