@@ -229,13 +229,16 @@ class TuningConsole:
         both; a comparison whose trials were lost (a restart) is run again."""
         total = st.max_comparisons
         started = time.monotonic()
-        shown = st.iteration
+        # Each answer's line once, by its id: a reply that left the optimizer
+        # before the last answer (a slower status query) must not print it again.
+        shown = {a.answer_id for a in st.answers}
         if st.note:
             self.out(f"  {st.note}")
         while True:
-            for last in st.answers[shown:]:  # a line for every answer, however it arrived
-                self.out(answer_line(last, total, time.monotonic() - started))
-            shown = st.iteration
+            for last in st.answers:  # a line for every answer, however it arrived
+                if last.answer_id not in shown:
+                    shown.add(last.answer_id)
+                    self.out(answer_line(last, total, time.monotonic() - started))
             if st.iteration >= total:
                 return st
             k = st.iteration + 1

@@ -373,10 +373,10 @@ class PreferenceOptimizer:
         h = len(self.prefs)
         if self._fitted_at == h:
             return
-        self._fitted_at = h
         hp, x = self.hp, self._model_samples()
         if not self.prefs:
             self._fit, self._post, self._trust = fit_surrogate(np.zeros((1, 1)), [], hp["sigma"], hp["lam"]), None, True
+            self._fitted_at = h
             return
         if h in self.recalibrate_at and self.calibrated != h:
             self._recalibrate()
@@ -394,6 +394,7 @@ class PreferenceOptimizer:
             f = self._post.f
             b = min(self._preferred_sets() | {last}, key=lambda k: (f[k], k))
             self.best_index = last if b != last and self._times_asked(b, last) >= 2 else b
+        self._fitted_at = h  # last: a fit cut short is done again, never taken as done
 
     @property
     def last_preferred_index(self) -> int:
@@ -404,8 +405,8 @@ class PreferenceOptimizer:
         return p.i if p.pi == -1 else p.j
 
     def _preferred_sets(self) -> set[int]:
-        """Every set preferred in a comparison (or the reference, kept on "same")."""
-        out = {0}
+        """Every set preferred to another in a comparison."""
+        out = set()
         for p in self.prefs:
             if p.pi != 0:
                 out.add(p.i if p.pi == -1 else p.j)
@@ -431,7 +432,7 @@ class PreferenceOptimizer:
         self._start()
         self._update()
         last, b = self.last_preferred_index, self.best_index
-        if not self.prefs or b == last:
+        if not self.prefs or b == last or self._post is None:
             return None
         d_mean, d_var = self._post.difference(self._model_samples()[[last]], self.x[b])
         chance = float(ndtr(-d_mean[0] / math.sqrt(max(float(d_var[0]), 1e-12))))  # P(f(last) < f(best))
@@ -444,7 +445,7 @@ class PreferenceOptimizer:
     def trusting(self) -> bool:
         """Whether the model, which expects wrong answers, still believes
         every answer (predicts each with probability >= ``disbelief``). Then the answers
-        are taken as exact, as in GLISp: x* is the last set preferred, no
+        are taken as exact, as in GLISp: x* is the set the last answer preferred, no
         candidate is refused as indistinguishable and nothing is re-tested."""
         return self._trust
 
