@@ -1,6 +1,7 @@
 """The simulated study end to end (small), its determinism, and the statistics against scipy."""
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -76,8 +77,12 @@ def test_two_subject_study_reproduces_byte_for_byte(tmp_path):
     for fig in ("fig_metrics.png", "fig_tlx.png", "fig_trajectory.png", "fig_weight_mass.png", "fig_robustness.png"):
         assert (a / fig).read_bytes()[:4] == b"\x89PNG"
         assert (a / fig).read_bytes() == (b / fig).read_bytes(), fig
+    for folder in (a, b):  # study.json is shared: no path of the folder it was made in (issue 33)
+        assert str(folder) not in (folder / "study.json").read_text()
     for sa, sb in zip(*(r["subjects"] for r in runs)):
-        fa, fb = sa["evaluation"]["recording"], sb["evaluation"]["recording"]
+        # its paths are relative to its folder
+        fa, fb = (str(p if os.path.isabs(p) else folder / p) for p, folder in
+                  ((sa["evaluation"]["recording"], a), (sb["evaluation"]["recording"], b)))
         ma, mb = _messages(fa), _messages(fb)
         assert len(ma) > 1000 and ma == mb
         assert open(fa, "rb").read() == open(fb, "rb").read()
@@ -93,7 +98,7 @@ def test_two_subject_study_reproduces_byte_for_byte(tmp_path):
         assert [r["error_rate"] for r in sa["robustness"]] == [0.0, 0.1, 0.2, 0.3]
     # all but the run times and the output folder's name
     strip = lambda st, out: json.dumps([{k: v for k, v in s.items() if k not in ("seconds", "cpu_s")}  # noqa: E731
-                                        for s in st["subjects"]], sort_keys=True).replace(str(out), "OUT")
+                                        for s in st["subjects"]], sort_keys=True).replace(str(out) + "/", "")
     assert strip(runs[0], a) == strip(runs[1], b)
 
 
