@@ -311,14 +311,18 @@ def test_one_wrong_answer_does_not_promote_a_point_the_other_answers_contradict(
     x, prefs = _samples_and_prefs(consistent=True)
     f = ((x - 0.4) ** 2).sum(axis=1)
     best, bad = int(np.argmin(f)), int(np.argmax(f))
+    # The model's choice stands against an answer only while a re-test can follow (issue 33): these
+    # hand-made answers compare most sets several times, so the re-test budget is the whole session's.
     for disbelief, promoted in ((0.5, False), (0.0, True)):  # 0: every answer is believed, as in GLISp
-        opt = PreferenceOptimizer([[0.0, 1.0], [0.0, 1.0]], max_evals=40, seed=0, disbelief=disbelief)
+        opt = PreferenceOptimizer([[0.0, 1.0], [0.0, 1.0]], max_evals=40, seed=0, disbelief=disbelief,
+                                  retest_share=1.0)
         opt.design[0] = x[0]
         opt.x = [u.copy() for u in x]
         opt.prefs = prefs + [Preference(bad, best, -1)]  # the worst set "preferred" to the best, once
         assert np.array_equal(opt.best, x[bad]) == promoted
         assert opt.trusting == promoted
-    opt = PreferenceOptimizer([[0.0, 1.0], [0.0, 1.0]], max_evals=40, seed=0, disbelief=0.5)
+        assert (opt.doubt is None) == promoted and (promoted or opt.doubt.retest)  # said, and asked again
+    opt = PreferenceOptimizer([[0.0, 1.0], [0.0, 1.0]], max_evals=40, seed=0, disbelief=0.5, retest_share=1.0)
     opt.design[0] = x[0]
     opt.x, opt.prefs = [u.copy() for u in x], prefs + [Preference(bad, best, -1)]
     pick = next(k for k in range(len(x)) if np.array_equal(opt.best, x[k]))
@@ -442,3 +446,17 @@ def test_a_pair_asked_twice_is_settled_by_the_person_not_the_model():
             assert opt.doubt is None
             return
     raise AssertionError("no doubted answer in this run")
+
+
+def test_with_no_re_test_left_the_persons_last_answer_stands():
+    """The same wrong answer as the last of the budget: nothing can ask again, so the answer stands."""
+    x, prefs = _samples_and_prefs(consistent=True)
+    f = ((x - 0.4) ** 2).sum(axis=1)
+    best, bad = int(np.argmin(f)), int(np.argmax(f))
+    opt = PreferenceOptimizer([[0.0, 1.0], [0.0, 1.0]], max_evals=len(prefs) + 2, seed=0, disbelief=0.5,
+                              retest_share=1.0)
+    opt.design[0] = x[0]
+    opt.x = [u.copy() for u in x]
+    opt.prefs = prefs + [Preference(bad, best, -1)]
+    assert opt.remaining == 0
+    assert np.array_equal(opt.best, x[bad]) and opt.doubt is None

@@ -17,7 +17,8 @@ cannot promote a set. When that contradicts the last answer, ``doubt`` says
 so (which answer, what favours the model's choice, how likely the model
 thinks it wrong) and the next comparison asks the same two sets again, so
 the person decides: a pair asked twice is settled by the person's latest
-answer, not the model. Opt-in
+answer, not the model, and so is any answer when no re-test is left (the
+last comparison, or 3 of the 15 used). Opt-in
 (``retest_share``), a comparison may then re-test x* against the set that beat
 it (``retest`` is true and the candidate is a set already tested). Everything is deterministic for a seed, and ``state_dict()``
 / ``from_state()`` round-trip exactly (the random generator's state included),
@@ -392,8 +393,10 @@ class PreferenceOptimizer:
             # Of the sets the person preferred somewhere, the lowest posterior
             # mean; a pair already asked twice is the person's to settle.
             f = self._post.f
+            # Its choice stands against the last answer only with a re-test to follow, so the person
+            # decides: a pair asked twice, or no re-test left (the budget's end), is the person's.
             b = min(self._preferred_sets() | {last}, key=lambda k: (f[k], k))
-            self.best_index = last if b != last and self._times_asked(b, last) >= 2 else b
+            self.best_index = b if b == last or self._can_retest(b, last) else last
         self._fitted_at = h  # last: a fit cut short is done again, never taken as done
 
     @property
@@ -415,16 +418,19 @@ class PreferenceOptimizer:
     def _times_asked(self, a: int, b: int) -> int:
         return sum({p.i, p.j} == {a, b} for p in self.prefs)
 
+    def _can_retest(self, b: int, last: int) -> bool:
+        """Whether a comparison is left to ask ``b`` against ``last`` (again)."""
+        if self.remaining <= 0 or self._times_asked(b, last) >= 2:
+            return False
+        return sum(self._seen_before(p.i, h) for h, p in enumerate(self.prefs)) < self.retest_budget
+
     def _doubt_retest(self) -> int | None:
         """The set to ask again when the recommendation contradicts the last
         answer: that answer's preferred set, against the recommendation."""
         last = self.last_preferred_index
-        if not self.prefs or self.best_index == last or self.remaining <= 0:
+        if not self.prefs or self.best_index == last or not self._can_retest(self.best_index, last):
             return None
-        retests = sum(self._seen_before(p.i, h) for h, p in enumerate(self.prefs))
-        if retests >= self.retest_budget:
-            return None
-        return last if self._times_asked(self.best_index, last) < 2 else None
+        return last
 
     @property
     def doubt(self) -> Doubt | None:
