@@ -79,7 +79,7 @@ class OptimizerNode(Service):
         k = self.keys
         self.state_pub = self.publisher(k.session_state, "session_state", STATE)
         self.serve(k.session_start, "session_start", self.on_start, SessionStart)
-        self.serve(k.session_status, "session_status", self._state_now)
+        self.serve(k.session_status, "session_status", self._state)
         self.serve(k.session_apply, "session_apply", self.on_apply, ApplySet)
         self.serve(k.session_answer, "session_answer", self.on_answer, Answer)
         self.serve(k.session_undo, "session_undo", self.on_undo)
@@ -160,11 +160,6 @@ class OptimizerNode(Service):
         v = self._tuned(point)
         jz, dz, eta = paper.planned(v["M"], v["D"])
         return AdmittanceParams(M=v["M"], D=v["D"], Jz=v.get("Jz", jz), Dz=v.get("Dz", dz), eta=v.get("eta", eta))
-
-    def _state_now(self) -> SessionState:
-        # Under the lock: an answer being told refits the optimizer on another thread.
-        with self.lock:
-            return self._state()
 
     def _doubt_words(self, doubt) -> str | None:
         if doubt is None:

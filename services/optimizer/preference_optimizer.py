@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import threading
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
@@ -253,6 +254,9 @@ class PreferenceOptimizer:
         self._fitted_at: int | None = None  # the comparison count they were fitted at
         self._trust = True
         self._region: tuple[int, list] | None = None
+        # A service reads the state (a status query) on one thread while an answer is told on another:
+        # one refit at a time, and none seen half done.
+        self._fitting = threading.RLock()
 
     # ----- schedules (scaled with the budget when set to None) ---------------------------------
     @property
@@ -371,6 +375,10 @@ class PreferenceOptimizer:
         and the noisy-answer posterior (noise level and tie width by the
         evidence at every answer), whose lowest posterior mean over the
         tested sets is the recommendation."""
+        with self._fitting:
+            self._refit()
+
+    def _refit(self) -> None:
         h = len(self.prefs)
         if self._fitted_at == h:
             return
@@ -435,12 +443,13 @@ class PreferenceOptimizer:
     @property
     def doubt(self) -> Doubt | None:
         """Why the recommendation is not the set the last answer preferred, or None when it is."""
-        self._start()
-        self._update()
-        last, b = self.last_preferred_index, self.best_index
-        if not self.prefs or b == last or self._post is None:
+        with self._fitting:
+            self._start()
+            self._update()
+            last, b, post = self.last_preferred_index, self.best_index, self._post
+        if not self.prefs or b == last or post is None:
             return None
-        d_mean, d_var = self._post.difference(self._model_samples()[[last]], self.x[b])
+        d_mean, d_var = post.difference(self._model_samples()[[last]], self.x[b])
         chance = float(ndtr(-d_mean[0] / math.sqrt(max(float(d_var[0]), 1e-12))))  # P(f(last) < f(best))
         supporting = [h + 1 for h, p in enumerate(self.prefs) if p.pi != 0 and (p.i if p.pi == -1 else p.j) == b]
         retest = (self.pending == last) if self.pending is not None else self._doubt_retest() is not None
