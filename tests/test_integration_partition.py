@@ -113,7 +113,9 @@ def test_partition_during_a_tuning_session(netns, tmp_path):
     # the control loop on the robot carried on through the partition
     (rec,) = (tmp_path / "rec").glob("*.mcap")
     with open(rec, "rb") as fh:
-        stamps = sorted(m.log_time / 1e9 for _, _, m in make_reader(fh).iter_messages())
+        # The commands' own stamps (the controller's clock, under SCHED_FIFO), not when the recorder, a
+        # normally scheduled process, received them: on a busy machine the recorder lags, the loop does not.
+        stamps = sorted(m.publish_time / 1e9 for _, _, m in make_reader(fh).iter_messages())
     during = [t for t in stamps if t_cut + 0.5 < t < t_heal - 0.5]
     gaps = [b - a for a, b in zip(during, during[1:])]
     print(f"\npartition of {t_heal - t_cut:.1f} s: {len(during)} commands on the robot meanwhile "
