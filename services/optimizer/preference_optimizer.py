@@ -13,7 +13,7 @@ better, else A: GLISp's x*) while the noisy-answer model
 (preference_model.py) believes every answer. Once it disbelieves one,
 ``best`` is, of the sets the person preferred in some comparison, the one of
 lowest posterior mean, so a wrong answer that the other answers contradict
-cannot promote a set. When that contradicts the last answer, ``doubt`` says
+does not promote a set unless the person confirms it. When that contradicts the last answer, ``doubt`` says
 so (which answer, what favours the model's choice, how likely the model
 thinks it wrong) and the next comparison asks the same two sets again, so
 the person decides: a pair asked twice is settled by the person's latest
@@ -77,7 +77,7 @@ MAX_SEQUENCE = 32  # entries of a list-valued hyperparameter (each one a fit per
 MAX_PSO_EVALUATIONS = 40_000  # pso_swarm x pso_iters per ask: 10 times the default 40 x 100
 
 # At most this share of the comparisons re-test an answer the recommendation
-# contradicts (3 of the paper's 15); past it the model's choice stands, said.
+# contradicts (3 of the paper's 15); past it the person's answers stand as given.
 DOUBT_RETEST_SHARE = 0.2
 RETEST_DOUBT = 0.2  # re-test only while P(runner-up better than the recommendation) is at least this
 REGION_LEVEL = 0.8  # the optimum region holds this much of the posterior's argmin mass
@@ -398,8 +398,7 @@ class PreferenceOptimizer:
         if self._trust:  # GLISp's x*: the set the last answer preferred
             self.best_index = last
         else:
-            # Of the sets the person preferred somewhere, the lowest posterior
-            # mean; a pair already asked twice is the person's to settle.
+            # Of the sets the person preferred somewhere, the lowest posterior mean.
             f = self._post.f
             # Its choice stands against the last answer only with a re-test to follow, so the person
             # decides: a pair asked twice, or no re-test left (the budget's end), is the person's.
