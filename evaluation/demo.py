@@ -22,20 +22,12 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from wander.config import WanderConfig, load_config
-from wander.evaluation.study import MeasuredSurface, StudyConfig, TrialWalk, grid_points
+from wander.evaluation.study import MeasuredSurface, StudyConfig, TrialWalk, grid_points, tune
 from wander.evaluation.subject.comfort import W_PERSONAL, ComfortModel
 from wander.evaluation.subject.replay import box_distance
 from wander.params import MD_BOX
 
 FINE = 121  # points per axis of the grid the hidden optimum is searched on
-
-
-class DemoSubject(ComfortModel):
-    """The comfort model with its effort and jerk read off the measured surface (for the hidden optimum)."""
-
-    def hidden_cost(self, surface: MeasuredSurface, m, d):
-        personal = ((m - self.m_pref) / 30.0) ** 2 + ((d - self.d_pref) / 60.0) ** 2
-        return surface.terms(m, d) + W_PERSONAL * personal
 
 
 def recovery(seed: int, grid: int = 6, mass: float | None = None, base_json: str | None = None) -> dict:
@@ -47,30 +39,16 @@ def recovery(seed: int, grid: int = 6, mass: float | None = None, base_json: str
     values = np.array([walk.trial(p) for p in grid_points(grid)]).reshape(grid, grid, 2)
     surface = MeasuredSurface(np.linspace(*MD_BOX[0], grid), np.linspace(*MD_BOX[1], grid),
                               values[..., 0], values[..., 1])
-    subject = DemoSubject(mass, seed=seed)  # the simulated subject node's model: ComfortModel(mass, person seed)
+    subject = ComfortModel(mass, seed=seed)  # the simulated subject node's model: ComfortModel(mass, person seed)
     mm, dd = np.meshgrid(np.linspace(*MD_BOX[0], FINE), np.linspace(*MD_BOX[1], FINE), indexing="ij")
-    cost = subject.hidden_cost(surface, mm, dd)
+    cost = surface.terms(mm, dd) + W_PERSONAL * subject.personal(mm, dd)  # ComfortModel.cost, off the surface
     k = np.unravel_index(int(np.argmin(cost)), cost.shape)
     optimum = [float(mm[k]), float(dd[k])]
-    # The session, with its own walk: the trials the subject answers from, in the order the optimizer asks.
-    session = _session(seed, cfg, base, mass, subject)
+    # The session, with its own walk: the study's tuning, answered by this subject.
+    session = tune(seed, cfg, base, subject, mass=mass)
     return {"seed": seed, "mass_kg": mass, "optimum": optimum, "best": session["best"],
             "error_box": box_distance(session["best"], optimum), "m_pref": subject.m_pref, "d_pref": subject.d_pref,
             "surface": {"effort_n": values[..., 0].tolist(), "jerk": values[..., 1].tolist()}}
-
-
-def _session(seed, cfg, base, mass, subject) -> dict:
-    from wander.optimizer.preference_optimizer import PreferenceOptimizer
-
-    walk = TrialWalk(seed, cfg, base, mass=mass)
-    opt = PreferenceOptimizer(MD_BOX, max_evals=cfg.comparisons + 1, seed=seed)
-    while opt.remaining:
-        a = opt.best
-        b = opt.ask()
-        cost_a = subject.cost(*walk.trial(a), *a)
-        cost_b = subject.cost(*walk.trial(b), *b)
-        opt.tell(subject.compare(cost_b, cost_a))
-    return {"best": opt.best.tolist()}
 
 
 def bench_demo(seeds=range(10), grid: int = 6, workers: int = 2, progress=None) -> dict:

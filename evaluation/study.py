@@ -155,8 +155,8 @@ def hidden_preference(subject: int, cfg: StudyConfig, surface: MeasuredSurface |
     return ReplayPreference((m, d), surface, cfg.error_rate if error_rate is None else error_rate, seed=seed)
 
 
-def tune(subject: int, cfg: StudyConfig, base: WanderConfig, model) -> dict:
-    walk = TrialWalk(subject, cfg, base)
+def tune(subject: int, cfg: StudyConfig, base: WanderConfig, model, mass: float | None = None) -> dict:
+    walk = TrialWalk(subject, cfg, base, mass=mass)
     opt = PreferenceOptimizer(MD_BOX, max_evals=cfg.comparisons + 1, seed=cfg.seed * 1000 + subject)
     opt.ask()
     log = []

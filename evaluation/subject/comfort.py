@@ -51,9 +51,12 @@ class ComfortModel:
         self.d_pref = float(40.0 + 60.0 * rng.random())
         self.rng = np.random.default_rng(104729 + self.seed)
 
+    def personal(self, m, d):
+        """The personal term's bracket at (m, d) (arrays broadcast)."""
+        return ((m - self.m_pref) / 30.0) ** 2 + ((d - self.d_pref) / 60.0) ** 2
+
     def cost(self, effort_n: float, jerk: float, m: float, d: float) -> float:
-        personal = ((m - self.m_pref) / 30.0) ** 2 + ((d - self.d_pref) / 60.0) ** 2
-        return effort_n / E_REF + W_SMOOTH * jerk / J_REF + W_PERSONAL * personal
+        return effort_n / E_REF + W_SMOOTH * jerk / J_REF + W_PERSONAL * self.personal(m, d)
 
     def compare(self, cost_b: float, cost_a: float) -> int:
         """pi(B, A): -1 B preferred, 0 the same, +1 A preferred."""
