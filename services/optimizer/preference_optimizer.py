@@ -117,6 +117,11 @@ class Doubt:
                 f"chance that {fmt(self.preferred)} is better at {100 * self.chance:.0f} %; {then}")
 
 
+def _preferred(p: Preference) -> int:
+    """The set an answer preferred: the candidate on -1, the reference on +1 and 0 (kept)."""
+    return p.i if p.pi == -1 else p.j
+
+
 def _numbers(ns: list[int]) -> str:
     return ", ".join(map(str, ns[:-1])) + (" and " if len(ns) > 1 else "") + str(ns[-1])
 
@@ -409,18 +414,11 @@ class PreferenceOptimizer:
     @property
     def last_preferred_index(self) -> int:
         """The set the last answer preferred: B on -1, A on +1 or 0 (kept)."""
-        if not self.prefs:
-            return 0
-        p = self.prefs[-1]
-        return p.i if p.pi == -1 else p.j
+        return _preferred(self.prefs[-1]) if self.prefs else 0
 
     def _preferred_sets(self) -> set[int]:
         """Every set preferred to another in a comparison."""
-        out = set()
-        for p in self.prefs:
-            if p.pi != 0:
-                out.add(p.i if p.pi == -1 else p.j)
-        return out
+        return {_preferred(p) for p in self.prefs if p.pi != 0}
 
     def _times_asked(self, a: int, b: int) -> int:
         return sum({p.i, p.j} == {a, b} for p in self.prefs)
@@ -450,7 +448,7 @@ class PreferenceOptimizer:
             return None
         d_mean, d_var = post.difference(self._model_samples()[[last]], self.x[b])
         chance = float(ndtr(-d_mean[0] / math.sqrt(max(float(d_var[0]), 1e-12))))  # P(f(last) < f(best))
-        supporting = [h + 1 for h, p in enumerate(self.prefs) if p.pi != 0 and (p.i if p.pi == -1 else p.j) == b]
+        supporting = [h + 1 for h, p in enumerate(self.prefs) if p.pi != 0 and _preferred(p) == b]
         retest = (self.pending == last) if self.pending is not None else self._doubt_retest() is not None
         return Doubt(len(self.prefs), self.from_unit(self.x[last]).tolist(), self.from_unit(self.x[b]).tolist(),
                      supporting, chance, retest)
@@ -490,8 +488,7 @@ class PreferenceOptimizer:
         if self.trusting or sum(self._seen_before(p.i, h) for h, p in enumerate(self.prefs)) >= self.max_retests:
             return None
         b, f = self.best_index, post.f
-        beat_b = {p.i if p.pi == -1 else p.j for p in self.prefs if p.pi != 0 and b in (p.i, p.j)
-                  and (p.i if p.pi == -1 else p.j) != b}
+        beat_b = {_preferred(p) for p in self.prefs if p.pi != 0 and b in (p.i, p.j) and _preferred(p) != b}
         if not beat_b:
             return None
         r = min(beat_b, key=lambda k: (f[k], k))
