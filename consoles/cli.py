@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from wander.consoles import quiet_start  # first: a Ctrl-C while starting is one line
+
 import argparse
 import json
 import os
@@ -11,10 +13,19 @@ import sys
 import time
 from pathlib import Path
 
-from wander.config import DEFAULT_ROUTER_PORT as DEFAULT_PORT
-from wander.config import ConfigError, WanderConfig, load_config, without_unknown_env
-from wander.config.optimizer import TUNING_LAP_S
+# Pydantic looks for plugins among every installed package's entry points the
+# first time a model is built: a quarter of a second of a console's start on a
+# busy machine (measured), for plugins this stack does not use. Its services,
+# started through this command line, inherit the setting.
+os.environ.setdefault("PYDANTIC_DISABLE_PLUGINS", "__all__")
+
+# Only what the parser needs is imported here: `wander --help`, and a mistyped
+# flag, answer before the configuration's models or numpy are loaded.
+from wander.consoles.failures import UsageError, explain
 from wander.consoles.services import SERVICES
+from wander.defaults import DEFAULT_ROUTER_PORT as DEFAULT_PORT
+from wander.defaults import TUNING_LAP_S
+
 
 def _set_path(data: dict, dotted: str, raw: str) -> None:
     node = data
@@ -40,8 +51,9 @@ def add_common(p: argparse.ArgumentParser) -> None:
                    help="override any setting, e.g. --set admittance.limits.v_xy_max=0.8 (repeatable)")
 
 
-def config_from_args(args: argparse.Namespace, default_connect: bool = False,
-                     env: dict | None = None) -> WanderConfig:
+def config_from_args(args: argparse.Namespace, default_connect: bool = False, env: dict | None = None):
+    from wander.config import ConfigError, load_config
+
     over: dict = {}
     if args.robot_id:
         over["robot_id"] = args.robot_id
@@ -81,15 +93,33 @@ def cmd_up(args) -> int:
     from wander.consoles.launcher import up
 
     cfg = config_from_args(args)
+    if args.tune:  # checked before anything starts, as the tuning session will
+        from wander.bus.messages import ProfileRequest
+        from wander.consoles.failures import validated
+
+        validated(ProfileRequest, {"subject": "--tune"}, subject=args.tune)
     return up(cfg, args)
 
 
-def console_config(args) -> WanderConfig:
+def port_number(text: str) -> int:
+    """An argparse type: a TCP port, 0 (the system chooses) to 65535."""
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a port number") from None
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"{port} is not a port (0 to 65535; 0: one the system chooses)")
+    return port
+
+
+def console_config(args):
     """A one-shot console is a Zenoh client of the router unless the
     configuration says otherwise: a fresh peer session sends before its
     routes exist; a client's router already has them."""
     # A console must work whatever is exported (the e-stop above all): an
     # unknown WANDER_* variable is said and left out; services refuse it.
+    from wander.config import without_unknown_env
+
     env, unknown = without_unknown_env(os.environ)
     for line in unknown:
         print(f"wander: {line}; ignored by this console", file=sys.stderr)
@@ -111,36 +141,32 @@ def _print(msg) -> None:
     print(json.dumps(msg.model_dump(), indent=2))
 
 
-def _consoled(*needs: str):
+def _consoled(*needs: str, check=None):
     """Run a console command with a session, once the services it ``needs``
-    are alive; refusals and unreachable services are one clear line, exit 1."""
+    are alive. ``check(args, cfg)`` validates the arguments first: a mistake
+    is said before any connection is tried. Refusals and unreachable services
+    go to the one error path (wander.consoles.failures)."""
     def decorate(fn):
         def wrapper(args) -> int:
+            cfg = args.console_cfg = console_config(args)
+            if check is not None:
+                check(args, cfg)
             import zenoh
 
-            from wander.bus.errors import RequestRejected
             from wander.bus.keys import Keys
-            from wander.bus.session import Unreachable, open_session
+            from wander.bus.session import open_session
+            from wander.consoles.failures import no_session
             from wander.consoles.robot import wait_for_services
 
-            cfg = args.console_cfg = console_config(args)
             keys = Keys(cfg.robot_id)
             try:
                 session = open_session(cfg.zenoh)
             except zenoh.ZError as exc:
-                print(f"unreachable: cannot open a Zenoh {cfg.zenoh.mode} session to "
-                      f"{', '.join(cfg.zenoh.connect) or 'the network'}: {str(exc).split(' at /')[0]}", file=sys.stderr)
-                return 1
+                raise no_session(cfg.zenoh, exc) from None
             try:
                 if needs:
                     wait_for_services(session, keys, needs, WAIT_FOR_SERVICES_S)
                 return fn(args, session, keys)
-            except RequestRejected as exc:
-                print(f"refused: {exc.reason}", file=sys.stderr)
-                return 1
-            except Unreachable as exc:
-                print(f"unreachable: {exc}", file=sys.stderr)
-                return 1
             finally:
                 session.close()
         return wrapper
@@ -149,40 +175,65 @@ def _consoled(*needs: str):
 
 @_consoled()  # no wait: the e-stop goes out at once, and is confirmed or fails loudly
 def cmd_estop(args, session, keys) -> int:
-    from wander.consoles.robot import engage_estop, release_estop
+    from wander.consoles.robot import engage_estop, process_age_s, release_estop
 
     if args.release:
         outcome = release_estop(session, keys, args.source, args.reason)
     else:
         outcome = engage_estop(session, keys, args.source, args.reason)
-    print(outcome.describe(), file=sys.stdout if outcome.ok else sys.stderr)
+    print(outcome.describe(process_age_s()), file=sys.stdout if outcome.ok else sys.stderr)
     if outcome.ok and not args.release:
         print("release with: wander estop --release")
     return 0 if outcome.ok else 1
 
 
-@_consoled("admittance")
+# The admittance parameters' flags and units, in the order the controller takes them.
+PARAM_UNITS = {"M": "kg", "D": "N s/m", "Jz": "kg m^2", "Dz": "N m s/rad", "eta": "(no unit)"}
+
+
+def _check_params(args, cfg, flag: str = "--") -> None:
+    """Before any connection: both of --M and --D, each value finite and
+    inside the bounds of this console's configuration (Table I's box unless
+    configured: wander.params); the controller checks its own again.
+    ``flag``: how the person gave them (``--pbo `` for the protocol's pair)."""
+    import math
+
+    given = {n: getattr(args, n) for n in PARAM_UNITS if getattr(args, n) is not None}
+    if given and (args.M is None or args.D is None):
+        raise UsageError("give both --M and --D (Jz, Dz and eta follow Table I's rule when left out)")
+    for name, value in given.items():
+        bound = getattr(cfg.admittance.bounds, name)
+        if not (math.isfinite(value) and bound.contains(value)):
+            raise UsageError(f"{flag}{name} {value:g} is outside the allowed {bound.lo:g} to {bound.hi:g} "
+                             f"{PARAM_UNITS[name]} (admittance.bounds.{name})")
+
+
+@_consoled("admittance", check=_check_params)
 def cmd_params(args, session, keys) -> int:
     from wander.bus.messages import AdmittanceParams, ParamsRequest
     from wander.bus.session import request
 
-    if args.M is None and args.D is None:
+    if args.M is None:
         _print(request(session, keys.params_get, None, AdmittanceParams))
         return 0
-    if args.M is None or args.D is None:
-        print("give both --M and --D", file=sys.stderr)
-        return 2
     req = ParamsRequest(M=args.M, D=args.D, Jz=args.Jz, Dz=args.Dz, eta=args.eta)
     _print(request(session, keys.params_set, req, AdmittanceParams))
     return 0
 
 
-@_consoled("admittance")
+def _check_tare(args, cfg) -> None:
+    from wander.bus.messages import TareRequest
+    from wander.consoles.failures import validated
+
+    args.request = validated(TareRequest, {"samples": "--samples"}, samples=args.samples)
+
+
+@_consoled("admittance", check=_check_tare)
 def cmd_tare(args, session, keys) -> int:
-    from wander.bus.messages import TareReply, TareRequest
+    from wander.bus.messages import TareReply
     from wander.bus.session import request
 
-    _print(request(session, keys.tare, TareRequest(samples=args.samples), TareReply, timeout_s=10.0))
+    _print(request(session, keys.tare, args.request, TareReply, timeout_s=10.0))
     return 0
 
 
@@ -238,31 +289,51 @@ def cmd_bench_pbo(args) -> int:
     return 0
 
 
-@_consoled("optimizer")
+def _check_tune(args, cfg) -> None:
+    """Before any connection: the subject, body and budget as the optimizer
+    will validate them, a readable answers file, a terminal for the interactive mode."""
+    from wander.bus.messages import SessionStart
+    from wander.consoles.failures import reading_file, validated
+    from wander.consoles.tuning import parse_answers
+
+    if args.abandon:
+        return
+    if not args.subject:
+        raise UsageError("name the subject (--subject), or --abandon the open session")
+    args.mass = args.mass if args.mass is not None else cfg.sensor_bridge.person.mass_kg
+    args.height = args.height if args.height is not None else cfg.sensor_bridge.person.height_m
+    validated(SessionStart, {"subject": "--subject", "body_mass_kg": "--mass", "height_m": "--height",
+                             "max_evals": "--max-evals", "seed": "--seed"},
+              subject=args.subject, body_mass_kg=args.mass, height_m=args.height, max_evals=args.max_evals,
+              seed=args.seed)
+    args.answer_list = None
+    if args.answers:
+        with reading_file(args.answers) as text:
+            try:
+                args.answer_list = parse_answers(text)
+            except ValueError as exc:
+                raise UsageError(f"--answers {args.answers}: {exc}") from None
+    elif not args.simulated and not sys.stdin.isatty():
+        raise UsageError("interactive mode needs a terminal; use --answers FILE or --simulated")
+
+
+@_consoled("optimizer", check=_check_tune)
 def cmd_tune(args, session, keys) -> int:
     from pathlib import Path
 
-    from wander.consoles.tuning import TuningConsole, comparisons_table, kept_message, parse_answers, result_message
+    from wander.consoles.tuning import TuningConsole, comparisons_table, kept_message, result_message
 
     cfg = args.console_cfg
     console = args.console = TuningConsole(session, keys, cfg)
     if args.abandon:
         return _abandon(console, args.yes)
-    if not args.subject:
-        print("wander tune: name the subject (--subject), or --abandon the open session", file=sys.stderr)
-        return 2
-    mass = args.mass if args.mass is not None else cfg.sensor_bridge.person.mass_kg
-    height = args.height if args.height is not None else cfg.sensor_bridge.person.height_m
-    st = console.start(args.subject, mass, height, args.max_evals, args.seed, not args.no_prior)
+    st = console.start(args.subject, args.mass, args.height, args.max_evals, args.seed, not args.no_prior)
     try:
-        if args.answers:
-            st = console.run_scripted(st, iter(parse_answers(Path(args.answers).read_text())))
+        if args.answer_list is not None:
+            st = console.run_scripted(st, iter(args.answer_list))
         elif args.simulated:
             st = console.run_scripted(st, None)
         else:
-            if not sys.stdin.isatty():
-                print("wander tune: interactive mode needs a terminal; use --answers FILE or --simulated", file=sys.stderr)
-                return 2
             st = console.run_interactive(st)
     except KeyboardInterrupt:
         print("\n" + kept_message(console.last or st, args.subject))
@@ -299,13 +370,20 @@ def _abandon(console, yes: bool) -> int:
     return 0
 
 
-@_consoled("optimizer")
+def _check_profiles(args, cfg) -> None:
+    from wander.bus.messages import ProfileRequest
+    from wander.consoles.failures import validated
+
+    args.request = validated(ProfileRequest, {"subject": "--apply"}, subject=args.apply) if args.apply else None
+
+
+@_consoled("optimizer", check=_check_profiles)
 def cmd_profiles(args, session, keys) -> int:
-    from wander.bus.messages import AdmittanceParams, ProfileList, ProfileRequest
+    from wander.bus.messages import AdmittanceParams, ProfileList
     from wander.bus.session import request
 
-    if args.apply:
-        _print(request(session, keys.profiles_apply, ProfileRequest(subject=args.apply), AdmittanceParams, timeout_s=6.0))
+    if args.request is not None:
+        _print(request(session, keys.profiles_apply, args.request, AdmittanceParams, timeout_s=6.0))
         return 0
     plist = request(session, keys.profiles_list, None, ProfileList)
     if not plist.profiles:
@@ -402,6 +480,18 @@ def cmd_bench_demo(args) -> int:
     return 0
 
 
+def cmd_bench_cli(args) -> int:
+    from wander.evaluation.bench.cli import bench_cli, table
+
+    cfg = config_from_args(args)
+    say = None if args.json else (lambda r: print(f"  {r['command']:<16} {r['load']:<9} {r['answered']}/{r['runs']} "
+                                                   f"answered, p50 {r['p50_s'] or float('nan'):.3f} s", file=sys.stderr,
+                                                   flush=True))
+    rows = bench_cli(cfg, args.runs, robot_tuning=args.robot_tuning, progress=say)
+    print(json.dumps(rows) if args.json else table(rows))
+    return 0 if all(r["answered"] == r["runs"] for r in rows) else 1
+
+
 def cmd_bench_prior(args) -> int:
     from wander.evaluation.bench.prior import bench_prior
 
@@ -428,38 +518,46 @@ def cmd_recover(args) -> int:
     return 0
 
 
-@_consoled("recorder")
+def _check_record(args, cfg) -> None:
+    from wander.bus.messages import Mark, RecordStart
+    from wander.consoles.failures import validated
+
+    args.request = None
+    if args.action == "start":
+        args.request = validated(RecordStart, {"name": "--name", "subject": "--subject", "condition": "--condition"},
+                                 name=args.name, subject=args.subject, condition=args.condition)
+    elif args.action == "mark":
+        args.request = validated(Mark, {"kind": "--kind"}, kind=args.kind or "mark", detail={"note": args.note or ""})
+
+
+@_consoled("recorder", check=_check_record)
 def cmd_record(args, session, keys) -> int:
-    from wander.bus.messages import Mark, RecordStart, RecordStatus
+    from wander.bus.messages import RecordStatus
     from wander.bus.session import request
 
-    if args.action == "start":
-        req = RecordStart(name=args.name, subject=args.subject, condition=args.condition)
-        _print(request(session, keys.record_start, req, RecordStatus))
-    elif args.action == "stop":
-        _print(request(session, keys.record_stop, None, RecordStatus))
-    elif args.action == "mark":
-        _print(request(session, keys.record_mark, Mark(kind=args.kind or "mark", detail={"note": args.note or ""}),
-                       RecordStatus))
-    else:
-        _print(request(session, keys.record_status, None, RecordStatus))
+    key = {"start": keys.record_start, "stop": keys.record_stop, "mark": keys.record_mark,
+           "status": keys.record_status}[args.action]
+    _print(request(session, key, args.request, RecordStatus))
     return 0
 
 
 def cmd_metrics(args) -> int:
-    from wander.evaluation.recordings import file_metrics
-
     if args.live:
         if args.files:
-            print("wander metrics: give recordings or --live, not both", file=sys.stderr)
-            return 2
+            raise UsageError("give recordings or --live, not both")
         return cmd_live_metrics(args)
     if not args.files:
-        print("wander metrics: give one or more FILE.mcap, or --live", file=sys.stderr)
-        return 2
+        raise UsageError("give one or more FILE.mcap, or --live")
+    from wander.consoles.failures import check_recording, reading_recording
+    from wander.evaluation.metrics import Metrics, empty_because
+    from wander.evaluation.recordings import file_metrics
+
+    for f in args.files:  # every file checked before any is read
+        check_recording(f)
     rows = []
     for f in args.files:
-        rows += file_metrics(f, args.by_condition, args.jerk_filter_hz)
+        with reading_recording(f):
+            rows += file_metrics(f, args.by_condition, args.jerk_filter_hz)
     if args.json:
         print(json.dumps(rows))
         return 0
@@ -469,8 +567,9 @@ def cmd_metrics(args) -> int:
 
     print(f"{'file':<36} {'condition':<10} {'E_L [N]':>9} {'E_A [Nm]':>9} {'J_mean':>9} {'dist [m]':>9} {'angle':>7}")
     for r in rows:
+        why = empty_because(Metrics(**{k: r[k] for k in Metrics.__dataclass_fields__}))
         print(f"{Path(r['file']).name[-36:]:<36} {r['condition']:<10} {num(r['E_L'], '9.3f')} {num(r['E_A'], '9.3f')} "
-              f"{num(r['J_mean'], '9.3f')} {r['distance_m']:9.2f} {r['angle_rad']:7.2f}")
+              f"{num(r['J_mean'], '9.3f')} {r['distance_m']:9.2f} {r['angle_rad']:7.2f}" + (f"  ({why})" if why else ""))
     return 0
 
 
@@ -509,22 +608,19 @@ def cmd_replay(args) -> int:
 
     from wander.bus.keys import Keys
     from wander.bus.session import STATE, alive_services, open_session
+    from wander.consoles.failures import check_recording, no_session, reading_recording
     from wander.consoles.replay import CONTROL_SERVICES, DEFAULT_REPLAY_ID, replay
 
     path = Path(args.file)
-    if not path.is_file():
-        print(f"wander replay: no such file {path}", file=sys.stderr)
-        return 2
     if not args.rate > 0:
-        print("wander replay: --rate must be positive", file=sys.stderr)
-        return 2
+        raise UsageError(f"--rate {args.rate:g}: must be positive (1.0: as recorded)")
+    check_recording(path)
     cfg = console_config(args)
     target = Keys(args.robot_id or DEFAULT_REPLAY_ID)
     try:
         session = open_session(cfg.zenoh)
     except zenoh.ZError as exc:
-        print(f"unreachable: cannot open a Zenoh session to {', '.join(cfg.zenoh.connect)}: {exc}", file=sys.stderr)
-        return 1
+        raise no_session(cfg.zenoh, exc) from None
     stop = {"now": False}
     signal.signal(signal.SIGINT, lambda *_: stop.update(now=True))
     signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
@@ -544,7 +640,8 @@ def cmd_replay(args) -> int:
 
         print(f"replaying {path} onto {target.prefix}/ at rate {args.rate:g}" + (", looping" if args.loop else "")
               + "; Ctrl-C stops", flush=True)
-        counts = replay(path, publish, target, args.rate, args.loop, stop=lambda: stop["now"])
+        with reading_recording(path):
+            counts = replay(path, publish, target, args.rate, args.loop, stop=lambda: stop["now"])
         print(f"replayed {counts['published']} messages in {counts['seconds']:.1f} s ({counts['passes']} pass"
               f"{'es' if counts['passes'] != 1 else ''}; {counts['skipped']} not replayed: /events and keys not ours)")
         return 0
@@ -555,19 +652,18 @@ def cmd_replay(args) -> int:
 
 
 def cmd_export(args) -> int:
+    from wander.consoles.failures import check_recording, reading_recording
     from wander.evaluation.export import export_csv, export_parquet
 
     path = Path(args.file)
-    if not path.is_file():
-        print(f"wander export: no such file {path}", file=sys.stderr)
-        return 2
     if not (args.csv or args.parquet):
-        print("wander export: say where: --csv DIR and/or --parquet DIR", file=sys.stderr)
-        return 2
+        raise UsageError("say where: --csv DIR and/or --parquet DIR")
+    check_recording(path)
     for folder, write in ((args.csv, export_csv), (args.parquet, export_parquet)):
         if folder:
             try:
-                written = write(path, Path(folder))
+                with reading_recording(path):
+                    written = write(path, Path(folder))
             except ImportError as exc:
                 print(f"wander export: {exc}", file=sys.stderr)
                 return 2
@@ -600,16 +696,35 @@ def cmd_study(args) -> int:
     return 0
 
 
-@_consoled("recorder", "admittance")
+def _check_protocol(args, cfg) -> None:
+    """Before any connection: the subject and body as a tuning session takes
+    them, --pbo inside the bounds, a readable script or a terminal."""
+    from wander.bus.messages import SessionStart
+    from wander.consoles.failures import reading_file, validated
+
+    validated(SessionStart, {"subject": "--subject", "body_mass_kg": "--mass", "height_m": "--height"},
+              subject=args.subject, body_mass_kg=args.mass, height_m=args.height)
+    if args.pbo:
+        args.M, args.D, args.Jz, args.Dz, args.eta = *args.pbo, None, None, None
+        _check_params(args, cfg, flag="--pbo ")
+    args.script_doc = None
+    if args.script:
+        with reading_file(args.script) as text:
+            try:
+                args.script_doc = json.loads(text)
+            except json.JSONDecodeError as exc:
+                raise UsageError(f"--script {args.script}: not JSON ({exc})") from None
+    elif not sys.stdin.isatty():
+        raise UsageError("the interactive protocol needs a terminal; use --script FILE")
+
+
+@_consoled("recorder", "admittance", check=_check_protocol)
 def cmd_protocol(args, session, keys) -> int:
     from wander.consoles.protocol import ask_tlx, pbo_from_profiles, run_protocol
 
     cfg = args.console_cfg
     pbo = tuple(args.pbo) if args.pbo else pbo_from_profiles(session, keys, args.subject)
-    script = json.loads(Path(args.script).read_text()) if args.script else None
-    if script is None and not sys.stdin.isatty():
-        print("wander protocol: the interactive protocol needs a terminal; use --script FILE", file=sys.stderr)
-        return 2
+    script = args.script_doc
 
     def trial(cond):
         if script:
@@ -686,7 +801,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="sim: everything with mock drivers; robot: the secured router, bridges, controller "
                         "(needs --config with TLS, users and access control, or --insecure); lab: optimizer, "
                         "recorder and the Foxglove bridge against the robot's router (--connect)")
-    p.add_argument("--port", type=int, default=None,
+    p.add_argument("--port", type=port_number, default=None,
                    help=f"router port on loopback (default {DEFAULT_PORT}; 0: one the system chooses, said at start); "
                         "a secured robot profile takes its "
                         "ports from zenoh.listen")
@@ -846,7 +961,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.set_defaults(fn=cmd_bench)
 
     b = bsub.add_parser("pbo", help="the preference optimizer against the reference glis on test problems")
-    from wander.evaluation.bench.pbo import ORACLES as PBO_ORACLES
+    from wander.evaluation.bench.oracle_names import ORACLES as PBO_ORACLES
     b.add_argument("--seeds", type=int, default=20, help="seeds per problem, budget and oracle")
     b.add_argument("--budgets", type=int, nargs="+", default=[16, 31], help="evaluations per run")
     b.add_argument("--oracle", nargs="+", choices=list(PBO_ORACLES), default=["exact", "wrong20", "wrong20-ties"],
@@ -892,6 +1007,15 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--json", action="store_true")
     b.set_defaults(fn=cmd_bench_demo)
 
+    b = bsub.add_parser("cli", help="Enter to effect of --help, status, estop and estop --release, idle and with "
+                                     "two CPU hogs (a stack of its own)")
+    b.add_argument("--runs", type=int, default=20, help="runs of each command under each load")
+    b.add_argument("--robot-tuning", action="store_true",
+                   help="the stack under the robot profile's real-time settings (default: as wander up runs it)")
+    b.add_argument("--json", action="store_true")
+    add_common(b)
+    b.set_defaults(fn=cmd_bench_cli)
+
     b = bsub.add_parser("prior", help="does the population prior reach the same gap in fewer comparisons?")
     b.add_argument("--seeds", type=int, default=5)
     b.add_argument("--budget", type=int, default=16)
@@ -915,26 +1039,82 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("keys", help="print the key-expression table (Markdown)")
     p.set_defaults(fn=cmd_keys)
+    _name_each_parser(parser)
     return parser
+
+
+def _name_each_parser(parser: argparse.ArgumentParser) -> None:
+    """Each subcommand's parser in its own namespace (``command_parser``), so
+    that a mistake found later is said with that subcommand's usage."""
+    parser.set_defaults(command_parser=parser)
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                _name_each_parser(sub)
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    quiet_start.release()  # from here a Ctrl-C is a KeyboardInterrupt, said by _failed
     if argv[:1] == ["netft-sim"]:  # its own parser, with its own --help
         from wander.evaluation.devices.netft_sim import main as netft_sim
 
         return netft_sim(argv[1:])
-    args = build_parser().parse_args(argv)
+    args, extra = build_parser().parse_known_args(argv)
+    if extra:
+        _unrecognized(args.command_parser, extra)
     if args.fn is not cmd_run and args.fn is not cmd_up:
         # A console's output piped into head: end quietly, as any shell tool does.
         signal.signal(signal.SIGPIPE, signal.SIG_DFL)
     try:
         return args.fn(args)
-    except ConfigError as exc:
-        print(f"wander: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 130
+    except (Exception, KeyboardInterrupt) as exc:
+        return _failed(args, exc)
+
+
+def _unrecognized(parser: argparse.ArgumentParser, extra: list[str]) -> None:
+    """An unknown flag, said by the subcommand it was given to (its usage,
+    and the flag it most likely meant), exit 2."""
+    import difflib
+
+    known = [o for a in parser._actions for o in a.option_strings]
+    guess = difflib.get_close_matches(extra[0].split("=")[0], known, n=1)
+    parser.error(f"unrecognized arguments: {' '.join(extra)}" + (f" (did you mean {guess[0]}?)" if guess else ""))
+
+
+def _failed(args, exc: BaseException) -> int:
+    """The one error path: a person's mistake is one line and an exit code;
+    a bug in a console says so (its traceback with --log-level debug); a
+    service's bug keeps its traceback, for its log."""
+    if isinstance(exc, KeyboardInterrupt):
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C while closing: no traceback either
+    try:
+        return _say(args, exc)
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+def _say(args, exc: BaseException) -> int:
+    import traceback
+
+    from wander.consoles.failures import FAILED
+
+    said = explain(exc)
+    debug = "debug" in (getattr(args, "log_level", None), os.environ.get("WANDER_LOG_LEVEL"))
+    if said is None and args.fn in (cmd_run, cmd_up):
+        raise exc
+    if debug:
+        traceback.print_exception(exc)
+    if said is None:
+        print(f"wander {args.command}: internal error ({type(exc).__name__}: {exc}); please report it (for its "
+              "traceback run it again with WANDER_LOG_LEVEL=debug)", file=sys.stderr)
+        return FAILED
+    line, code = said
+    if isinstance(exc, UsageError):
+        args.command_parser.error(line)  # the subcommand's usage, then the line; exit 2
+    if not (isinstance(exc, KeyboardInterrupt) and args.fn is cmd_run):  # a service stopped while starting: quiet
+        print(line, file=sys.stderr)
+    return code
 
 
 if __name__ == "__main__":

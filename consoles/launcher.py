@@ -54,9 +54,10 @@ def up(cfg: WanderConfig, args) -> int:
             return 2
         router_listen, port = secured
         cfg = robot_tuned(cfg)
-    console_url = _browser_console(cfg) if "console" in services else None
+    notes: list[str] = []  # said once the stack is up: if it does not start, nothing of it uses any port
+    console_url = _browser_console(cfg, notes) if "console" in services else None
     if "foxglove" in services:
-        _foxglove_port(cfg)
+        _foxglove_port(cfg, notes)
     # Outside the lab profile, --connect names routers ours connects to (on the robot, the ROS side's).
     router_connect = [] if remote else list(cfg.zenoh.connect)
     stack = LocalStack(cfg, port, services, router_listen=router_listen, remote=remote,
@@ -69,14 +70,17 @@ def up(cfg: WanderConfig, args) -> int:
     except PortTaken as exc:
         stack.stop()
         print(f"wander up: port {exc.port} is taken, by {exc.holder or 'a process this user cannot see'}; "
-              "nothing was started. If it is the ROS side's router (zenoh-bridge-ros2dds and rmw_zenohd listen on "
-              "7447 by default), run ours beside it on other ports and connect the two (README, \"Wiring beside "
-              "the ROS side's router\"); otherwise stop it or choose other ports.", file=sys.stderr)
+              "nothing was started. Use --port N (--port 0: one the system chooses, said at start), or stop what "
+              "holds it. If it is the ROS side's router (zenoh-bridge-ros2dds and rmw_zenohd listen on 7447 by "
+              "default), run ours beside it and connect the two (README, \"Wiring beside the ROS side's router\").",
+              file=sys.stderr)
         return 1
     except (TimeoutError, StartFailed) as exc:
         print(f"wander up: the router did not start: {exc}", file=sys.stderr)
         stack.stop()
         return 1
+    for note in notes:
+        print(note, file=sys.stderr)
     if console_url is not None:
         console_url = _bound_url(stack, "console", cfg.console, console_url)
     if "foxglove" in services:
@@ -101,6 +105,12 @@ def up(cfg: WanderConfig, args) -> int:
     if console_url:
         print(f"Browser console (operator): {console_url}\n  read-only for anyone without the token; a tablet on the "
               "lab network: --set console.host=0.0.0.0 (README, \"The browser console\").\n", flush=True)
+    up_s, missing = _wait_up(stack, stop)
+    up = len(stack.procs) - len(missing)
+    print((f"All {up} processes up" if not missing else f"{up} of {len(stack.procs)} processes up "
+           f"({', '.join(missing)} did not say so)") + f" in {up_s:.1f} s"
+          + (f"; --duration {args.duration:g} s counts from now" if args.duration is not None else "") + ".",
+          flush=True)
     monitor = None if (args.quiet or args.tune or args.profile == "lab") else _Monitor(stack)
     tuning = _start_tuning(stack, args, stop) if args.tune else None
     started = time.monotonic()
@@ -139,7 +149,7 @@ def up(cfg: WanderConfig, args) -> int:
     return 1 if failed else 0
 
 
-def _browser_console(cfg: WanderConfig) -> str:
+def _browser_console(cfg: WanderConfig, notes: list[str]) -> str:
     """The console's token fixed here, so that its URL can be said; its port
     a free one when the configured one is taken (another stack's console)."""
     import secrets
@@ -150,24 +160,52 @@ def _browser_console(cfg: WanderConfig) -> str:
     if cc.token is None:
         cc.token = secrets.token_urlsafe(12)
     if cc.port and not port_free(cc.port):
-        print(f"wander up: the browser console's port {cc.port} is taken "
-              f"({port_holder(cc.port) or 'by a process this user cannot see'}); it uses one the system chooses "
-              "(said below)", file=sys.stderr)
+        notes.append(f"wander up: the browser console's port {cc.port} is taken "
+                     f"({port_holder(cc.port) or 'by a process this user cannot see'}); it uses one the system "
+                     "chooses (said below)")
         cc.port = 0
     host = "localhost" if cc.host in ("127.0.0.1", "0.0.0.0", "::", "localhost") else cc.host
     return f"http://{host}:{cc.port}/?token={cc.token}"
 
 
-def _foxglove_port(cfg: WanderConfig) -> None:
+def _foxglove_port(cfg: WanderConfig, notes: list[str]) -> None:
     """The Foxglove bridge's port: a free one when the configured one is taken (another stack's bridge)."""
     from wander.processes import port_free, port_holder
 
     fc = cfg.foxglove
     if fc.port and not port_free(fc.port):
-        print(f"wander up: the Foxglove bridge's port {fc.port} is taken "
-              f"({port_holder(fc.port) or 'by a process this user cannot see'}); it uses one the system chooses "
-              "(said below)", file=sys.stderr)
+        notes.append(f"wander up: the Foxglove bridge's port {fc.port} is taken "
+                     f"({port_holder(fc.port) or 'by a process this user cannot see'}); it uses one the system "
+                     "chooses (said below)")
         fc.port = 0
+
+
+# How long wander up waits for all its services to say they are alive.
+UP_WITHIN_S = 60.0
+
+
+def _wait_up(stack: LocalStack, stop: threading.Event) -> tuple[float, list[str]]:
+    """Seconds until every started service said it is alive (a Ctrl-C ends
+    the wait at once), and the ones that did not: each is said here, and the
+    supervision below restarts or reports it."""
+    t0 = time.monotonic()
+    missing = []
+    for name in stack.procs:
+        if name == "router":
+            continue  # LocalStack.start waited for it
+        while True:
+            if stop.is_set():
+                missing.append(name)
+                break
+            try:
+                stack.ready(name, timeout_s=0.5)
+                break
+            except StartFailed as exc:
+                if exc.returncode is not None or time.monotonic() - t0 > UP_WITHIN_S:
+                    missing.append(name)
+                    print(f"wander up: {exc}", file=sys.stderr)
+                    break
+    return time.monotonic() - t0, missing
 
 
 def _bound_url(stack: LocalStack, name: str, section, url: str) -> str:

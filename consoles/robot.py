@@ -18,6 +18,7 @@ from wander.bus.errors import RequestRejected
 from wander.bus.keys import Keys
 from wander.bus.messages import BaseState, EStop, EStopRelease, SafetyState
 from wander.bus.session import CONTROL, Unreachable, alive_services, request
+from wander.consoles.failures import START_THE_STACK
 
 # The e-stop's stated deadline: engaged (or released) and confirmed by both
 # latches within this long, or the console says it failed.
@@ -59,12 +60,30 @@ class Outcome:
     def ok(self) -> bool:
         return not self.missing
 
-    def describe(self) -> str:
+    def describe(self, from_start_s: float | None = None) -> str:
+        """``from_start_s``: the time since the command was started (Enter),
+        said first where known; the time on the bus follows it."""
+        took = (f"{from_start_s:.2f} s after Enter ({self.waited_s:.2f} s on the bus)" if from_start_s is not None
+                else f"{self.waited_s:.2f} s")
         if self.ok:
-            return f"{self.action} confirmed by {' and '.join(self.confirmed)} in {self.waited_s:.2f} s"
+            return f"{self.action} confirmed by {' and '.join(self.confirmed)} in {took}"
         got = f"; confirmed by {', '.join(self.confirmed)} only" if self.confirmed else ""
-        return (f"{self.action} NOT CONFIRMED by {', '.join(self.missing)} within {self.waited_s:.2f} s{got}. "
+        return (f"{self.action} NOT CONFIRMED by {', '.join(self.missing)} within {took}{got}. "
                 "Check the robot: use its hardware e-stop if it may move.")
+
+
+def process_age_s() -> float | None:
+    """Seconds since this process started (Linux: its start time in
+    /proc/self/stat against the boot clock, to 10 ms); None elsewhere."""
+    import os
+
+    try:
+        with open("/proc/self/stat") as fh:
+            fields = fh.read().rsplit(")", 1)[1].split()
+        started = int(fields[19]) / os.sysconf("SC_CLK_TCK")  # field 22, starttime; fields[0] is field 3
+        return max(0.0, time.clock_gettime(time.CLOCK_BOOTTIME) - started)
+    except (OSError, ValueError, IndexError, AttributeError):
+        return None
 
 
 def read_latches(session: zenoh.Session, keys: Keys, timeout_s: float = CONFIRM_QUERY_S) -> Latches:
@@ -123,6 +142,8 @@ def wait_for_services(session: zenoh.Session, keys: Keys, names, timeout_s: floa
         if want <= seen:
             return
         if elapsed >= timeout_s:
+            hint = (START_THE_STACK if not seen else
+                    f"is --robot-id right ({keys.robot_id!r}), and does the profile running there include it?")
             raise Unreachable(f"{', '.join(sorted(want - seen))} not alive after {elapsed:.2f} s "
-                              f"(alive: {', '.join(sorted(seen)) or 'none'}; is the stack running, is --connect right?)")
+                              f"(alive: {', '.join(sorted(seen)) or 'none'}); {hint}")
         time.sleep(0.05)

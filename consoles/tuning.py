@@ -17,6 +17,7 @@ taken only once both sets of the comparison ran ``optimizer.min_trial_s``
 
 from __future__ import annotations
 
+import os
 import select
 import sys
 import termios
@@ -145,13 +146,25 @@ class TuningConsole:
                                       f"{st.max_comparisons} answered): resume it with wander tune --subject "
                                       f"{st.subject}, or close it without a result with wander tune --abandon")
             self.out(f"resuming session {st.session_id} for {subject}: {st.iteration} of {st.max_comparisons} answered"
-                     "; the open comparison's sets are walked again")
+                     f"; {self._resumed(st)}")
             return st
         req = SessionStart(subject=subject, body_mass_kg=mass, height_m=height, max_evals=max_evals, seed=seed,
                            use_prior=use_prior, request_id=uuid.uuid4().hex)
         st = self._q(self.keys.session_start, req, SessionState)
         self.out(f"session {st.session_id} started for {subject}: {st.max_comparisons} comparisons")
         return st
+
+    def _resumed(self, st: SessionState) -> str:
+        """What happens to the open comparison of a resumed session, as the
+        scripted console and the optimizer will do it."""
+        if st.iteration >= st.max_comparisons:
+            return "every comparison is answered: it can be finished"
+        need = self._needs(st)
+        if not need:
+            return f"comparison {st.iteration + 1}'s trials are kept: it is answered without walking them again"
+        sets = " and ".join(need)
+        return (f"comparison {st.iteration + 1} needs a trial of set{'s' if len(need) > 1 else ''} {sets} "
+                f"(of at least {st.min_trial_s:g} s; none is kept) before its answer")
 
     def apply(self, which: str) -> SessionState:
         return self._q(self.keys.session_apply, ApplySet(which=which), SessionState)
@@ -282,8 +295,13 @@ class TuningConsole:
         tty.setcbreak(fd)
         last_line = ""
         prompted = False
+        shown = None  # the comparison whose sets were last said
         try:
             while True:
+                if st.b is not None and st.iteration < st.max_comparisons and shown != (st.iteration, st.a, st.b):
+                    shown = (st.iteration, st.a, st.b)
+                    print(f"\n  {comparison_line(st)}")
+                    last_line = ""
                 if st.iteration >= st.max_comparisons and not st.finished and not prompted:
                     print(f"\n  all {st.max_comparisons} comparisons answered: press f to finish "
                           "(the result goes to the subject's profile)")
@@ -292,11 +310,11 @@ class TuningConsole:
                 if line != last_line:
                     print("\r" + line + " " * 4, end="", flush=True)
                     last_line = line
-                ready, _, _ = select.select([sys.stdin], [], [], 0.5)
+                ready, _, _ = select.select([fd], [], [], 0.5)
                 if not ready:
                     st = self.status()
                     continue
-                key = sys.stdin.read(1).lower()
+                key = read_key(fd)
                 try:
                     st = self._key(key, st)
                 except (RequestRejected, Unreachable) as exc:
@@ -309,7 +327,7 @@ class TuningConsole:
 
     def _confirm(self, question: str) -> bool:
         print(f"\n  {question} [y/N] ", end="", flush=True)
-        return sys.stdin.read(1).lower() == "y"
+        return read_key(sys.stdin.fileno()) == "y"
 
     def _key(self, key: str, st: SessionState) -> SessionState:
         if key in ("a", "b"):
@@ -318,11 +336,10 @@ class TuningConsole:
             # the optimizer decides (it knows the trials); its refusal says what is missing
             st = self.answer(st, ANSWER_KEYS[key])
             last = st.answers[-1] if st.answers else None
-            print(f"\n  answered comparison {st.iteration}; best {fmt(st.a)}"
-                  + (f"\n  the optimizer {last.doubt}" if last is not None and last.doubt else "")
-                  + (f"\n  next: A {fmt(st.a)} | B {fmt(st.b)}"
-                     f"{' (a re-test of a set already tried)' if st.retest else ''}" if st.b is not None else ""))
-            return st
+            if last is not None:
+                print(f"\n  answered comparison {last.iteration} ({ANSWER_WORD[last.pi]}); best {fmt(st.a)}"
+                      + (f"\n  the optimizer {last.doubt}" if last.doubt else ""))
+            return st  # the loop says the next comparison's sets
         if key == "u":
             st = self.undo()
             print(f"\n  undone; comparison {st.iteration + 1} is open again")
@@ -361,6 +378,19 @@ class TuningConsole:
             on = "on robot: unknown (no confirmation from the controller)"
         ran = {w: max((t.ran_s(time.time()) for t in st.trials if t.which == w), default=0.0) for w in ("A", "B")}
         return f"{head}{on}  | ran A {ran['A']:.0f} s, B {ran['B']:.0f} s of {st.min_trial_s:g} s | answered {st.iteration}"
+
+
+def read_key(fd: int) -> str:
+    """One key from the terminal, read from its descriptor: sys.stdin's
+    buffer would take two keys typed together and leave the second where
+    select() does not see it (until a third key)."""
+    return os.read(fd, 1).decode(errors="replace").lower()
+
+
+def comparison_line(st: SessionState) -> str:
+    """The open comparison's two sets, with their units, as the page shows them."""
+    retest = " (B is a re-test of a set already tried)" if st.retest else ""
+    return f"comparison {st.iteration + 1}/{st.max_comparisons}: A {fmt(st.a)} | B {fmt(st.b)}{retest}"
 
 
 def kept_message(st: SessionState, subject: str) -> str:

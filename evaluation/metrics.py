@@ -105,6 +105,21 @@ def compute(
     )
 
 
+def empty_because(m: Metrics) -> str:
+    """Why a metric is empty, in words ("" when none is): what a table says
+    beside its dashes."""
+    if m.samples == 0 and m.duration_s == 0.0:
+        return "too short: under 2 wrench or 3 odometry samples in the span"
+    why = []
+    if m.E_L is None:
+        why.append(f"E_L: no translation (moved {m.distance_m:.3f} m)")
+    if m.E_A is None:
+        why.append(f"E_A: no rotation (turned {m.angle_rad:.3f} rad)")
+    if m.J_mean is None:
+        why.append("J_mean: too few odometry samples")
+    return "; ".join(why)
+
+
 def bias_from_rest(wrench_t, wrench6, odom_t, speed, rest_speed: float = 1e-4) -> np.ndarray:
     """The mean raw wrench while the robot stood still at the recording's
     start (before it first moved); zeros if it never stood still."""

@@ -197,11 +197,13 @@ def spawn_service(name: str, cfg: WanderConfig, output: IO | None = None,
 
 
 def stop_processes(procs: list[subprocess.Popen], grace_s: float = STOP_GRACE_S) -> None:
-    """SIGINT to all, then SIGKILL whatever is still running after the grace."""
+    """SIGTERM to all, then SIGKILL whatever is still running after the grace.
+    A service stops on either signal the same way once it runs; one still
+    importing dies quietly of SIGTERM, where SIGINT printed a traceback."""
     for p in procs:
         if p.poll() is None:
             try:
-                p.send_signal(signal.SIGINT)
+                p.send_signal(signal.SIGTERM)
             except ProcessLookupError:
                 pass
     deadline = time.monotonic() + grace_s

@@ -99,3 +99,14 @@ def test_dropped_counts_the_gaps_of_the_recording_not_of_the_streams_before_it(m
     assert st.dropped == 2, st
     seqs = [json.loads(msg.data)["seq"] for t, msg in read_all(st.files[0]) if t == bus.keys.odom]
     assert seqs == [100, 101, 102, 105, 106]
+    # A second recording says its own gaps (none), not the 2 of the first;
+    # the service's statistics keep the total.
+    st = request(bus.session, bus.keys.record_start, RecordStart(name="after"), RecordStatus)
+    assert st.recording and st.dropped == 0, st
+    time.sleep(0.3)
+    for seq in (107, 108, 109):
+        pub.put(odom(seq))
+        time.sleep(0.01)
+    time.sleep(0.5)
+    st = request(bus.session, bus.keys.record_stop, None, RecordStatus)
+    assert st.dropped == 0 and st.messages >= 3, st

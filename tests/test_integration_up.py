@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -147,3 +148,38 @@ def test_robot_and_lab_profiles_meet_through_the_robot_router(up_process, consol
     finally:
         lab.send_signal(signal.SIGINT)
         lab.wait(5)
+
+
+def _processes_in(folder) -> list[int]:
+    """Processes whose working directory is ``folder`` (what a stack started there left running)."""
+    pids = []
+    for proc in Path("/proc").iterdir():
+        try:
+            if proc.name.isdigit() and Path(os.readlink(proc / "cwd")) == Path(folder):
+                pids.append(int(proc.name))
+        except OSError:
+            pass
+    return pids
+
+
+@pytest.mark.parametrize("after_s", [1.0, 3.5])
+def test_ctrl_c_while_the_stack_starts_stops_it_without_a_traceback(tmp_path, after_s):
+    out = open(tmp_path / "up.log", "w+")
+    p = subprocess.Popen([sys.executable, "-m", "wander.consoles.cli", "up", "--port", "0", "--quiet"], stdout=out,
+                         stderr=subprocess.STDOUT, start_new_session=True, cwd=tmp_path)
+    try:
+        time.sleep(after_s)
+        os.killpg(p.pid, signal.SIGINT)  # a terminal's Ctrl-C: the launcher's group (each service has its own)
+        p.wait(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+        out.close()
+    text = (tmp_path / "up.log").read_text()
+    assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
+    assert p.returncode in (0, 130), (p.returncode, text)
+    deadline = time.monotonic() + 10
+    while _processes_in(tmp_path) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not _processes_in(tmp_path), text

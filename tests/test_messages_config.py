@@ -111,7 +111,7 @@ def test_a_console_says_so_and_works_whatever_is_exported():
     lines = r.stderr.splitlines()
     assert lines[0] == ("wander: unknown environment variable WANDER_BASE_DRIVER (did you mean "
                         "WANDER_BASE_BRIDGE__DRIVER?); ignored by this console")
-    assert r.returncode == 1 and lines[1].startswith("unreachable: cannot open a Zenoh client session")
+    assert r.returncode == 1 and lines[1].startswith("unreachable: no Zenoh router answers at tcp/127.0.0.1:1")
 
 
 def _subcommands(parser, prefix=()):

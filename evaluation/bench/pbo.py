@@ -28,6 +28,7 @@ from wander.evaluation.workers import worker_pool
 
 import numpy as np
 
+from wander.evaluation.bench.oracle_names import CALIBRATED
 from wander.evaluation.bench.pbo_problems import PROBLEMS, reference_levels
 from wander.optimizer.preference_optimizer import PreferenceOptimizer
 
@@ -36,10 +37,6 @@ from wander.optimizer.preference_optimizer import PreferenceOptimizer
 FLIP_SCALE = 0.05
 SAME_BELOW = 0.005
 
-# Calibrated oracles: name -> (share of wrong answers on random pairs, ties?).
-WRONG_RATES = (10, 20, 30)
-CALIBRATED = {f"wrong{p}{t}": (p / 100, bool(t)) for p in WRONG_RATES for t in ("", "-ties")}
-ORACLES = ("exact", "noisy", *CALIBRATED)
 TIE_WIDTH = 0.5  # a felt difference below 0.5 s is "comparable"
 CALIBRATION_PAIRS = 4000
 

@@ -73,7 +73,7 @@ def _throughput(cfg: WanderConfig, seconds_per_rate: float, progress: bool) -> d
             sent_s = time.perf_counter() - t0
             time.sleep(1.0)
             st = request(session, keys.record_stop, None, RecordStatus, timeout_s=10.0)
-            dropped = st.dropped - sum(r["dropped"] for r in results)
+            dropped = st.dropped  # this recording's (one recording per rate)
             results.append({"rate": rate, "sent": n, "achieved_rate": round(n / sent_s), "written": st.messages,
                             "dropped": dropped})
             if progress:

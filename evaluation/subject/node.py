@@ -158,5 +158,10 @@ class SimulatedSubjectNode(Service):
             with self.lock:
                 self.answered.add(key)
             self.log.info("comparison %d answered %+d", st.iteration + 1, pi)
-        except (RequestRejected, Unreachable) as exc:
+        except Unreachable as exc:
+            # It may have been taken with its reply lost or late: the same id
+            # goes again while the session still waits, and counts once.
+            self.log.warning("no reply yet to the answer to comparison %d (%s); sent again, with the same id, while "
+                             "the session waits for it", st.iteration + 1, exc)
+        except RequestRejected as exc:
             self.log.warning("answer to comparison %d not taken: %s", st.iteration + 1, exc)

@@ -50,7 +50,8 @@ class RecorderNode(Service):
         self.lock = threading.Lock()
         self.log_file: McapLog | None = None
         self.last_seq: dict[str, int] = {}
-        self.dropped = 0
+        self.dropped = 0  # since the service started (its statistics)
+        self.recording_dropped = 0  # in the open (or the last) recording: what RecordStatus says
         self.received = 0
         self._answers_seen: dict[str, int] = {}
         self._max_bytes: dict[str, int] = {}
@@ -94,6 +95,7 @@ class RecorderNode(Service):
         } | req.metadata
         rc = self.cfg.recorder
         self.last_seq.clear()  # the streams' seq before this recording are no gap in it
+        self.recording_dropped = 0
         self.log_file = McapLog(self.folder, name, self.keys.prefix, meta, rc.compression, rc.chunk_size,
                                 int(rc.rotate_mb * 1e6) if rc.rotate_mb else None, rc.rotate_s)
         self.log.info("recording to %s", self.log_file.files[0])
@@ -103,7 +105,8 @@ class RecorderNode(Service):
             f = self.log_file
             return RecordStatus(recording=f is not None, name=None if f is None else f.name,
                                 files=[] if f is None else [str(p) for p in f.files],
-                                messages=0 if f is None else f.messages, dropped=self.dropped)
+                                messages=0 if f is None else f.messages,
+                                dropped=0 if f is None else self.recording_dropped)
 
     # ----- input --------------------------------------------------------------------
     def _drain(self, channel) -> None:
@@ -165,6 +168,7 @@ class RecorderNode(Service):
         last = self.last_seq.get(key)
         if last is not None and seq > last + 1:
             self.dropped += seq - last - 1
+            self.recording_dropped += seq - last - 1
         if last is None or seq > last:
             self.last_seq[key] = seq
 
@@ -190,7 +194,8 @@ class RecorderNode(Service):
             messages, name = self.log_file.messages, self.log_file.name
             self.log_file = None
         self.log.info("recording stopped: %s", ", ".join(files))
-        return RecordStatus(recording=False, name=name, files=files, messages=messages, dropped=self.dropped)
+        return RecordStatus(recording=False, name=name, files=files, messages=messages,
+                            dropped=self.recording_dropped)
 
     def on_mark(self, mark: Mark) -> RecordStatus:
         with self.lock:

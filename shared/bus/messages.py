@@ -413,7 +413,8 @@ class RecordStatus(Message):
     name: str | None = _text("its name", None)
     files: list[str] = _text("its files", default_factory=list)
     messages: int = _text("messages written", 0)
-    dropped: int = _text("samples lost on the bus (gaps in seq)", 0)
+    dropped: int = _text("samples this recording lost on the bus (gaps in seq); the service's total is in its "
+                         "diagnostics", 0)
 
 
 class ProfileResult(Message):

@@ -31,6 +31,7 @@ from wander.config.optimizer import OptimizerConfig
 from wander.config.recorder import RecorderConfig
 from wander.config.section import Section, validate_robot_id
 from wander.config.sensor_bridge import SensorBridgeConfig
+from wander.defaults import DEFAULT_ROUTER_PORT
 from wander.ready import READY_FILE_ENV
 
 ENV_PREFIX = "WANDER_"
@@ -69,8 +70,6 @@ class SecurityConfig(Section):
                                           description="the robot's own services connect here; they are trusted")
 
 
-# Zenoh's port for a router (ours listens on loopback unless configured).
-DEFAULT_ROUTER_PORT = 7447
 
 
 class ZenohConfig(Section):

@@ -8,11 +8,7 @@ from pydantic import Field, model_validator
 
 from wander import params as paper
 from wander.config.section import Section
-
-# One lap of the tuning walk (sensor_bridge/paths/tuning.json; a test checks
-# the two agree): a trial of this length walks the whole lap whatever the
-# phase it starts at, so sets A and B are judged on the same walk.
-TUNING_LAP_S = 16.8
+from wander.defaults import TUNING_LAP_S
 
 
 class OptimizerConfig(Section):
