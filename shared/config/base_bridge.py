@@ -9,7 +9,6 @@ from pydantic import Field
 from wander.config.section import Section
 
 
-
 class BaseModelConfig(Section):
     # SUMMIT-XL STEEL-like: velocity tracking with a ~50 ms first-order lag.
     lag_s: float = Field(0.05, gt=0.0, le=1.0)
@@ -31,6 +30,44 @@ class Ros2Config(Section):
     rate_hz: float = Field(100.0, ge=10.0, le=1000.0, description="commands are decimated to the base's rate")
 
 
+class StandstillConfig(Section):
+    """What the base bridge checks of the base's odometry: that a stop is
+    obeyed, that a stopped base stays put, and that the odometry is fresh,
+    possible and follows the command (services/base_bridge/standstill.py).
+    The stop profile itself is the bridge's own ramp (accel_xy_max,
+    accel_w_max): these are the tolerances around it."""
+
+    still_xy: float = Field(0.02, gt=0.0, le=0.5,
+                            description="m/s; slower than this the base counts as standing (odometry noise is below)")
+    still_w: float = Field(0.05, gt=0.0, le=1.0, description="rad/s; the same for the yaw rate")
+    lag_s: float = Field(0.15, ge=0.0, le=2.0,
+                         description="s; how far the measured speed may trail the ramp (the base's own velocity "
+                                     "loop and the odometry's delay); the allowed excess is the ramp's rate times it")
+    stop_margin_s: float = Field(0.3, ge=0.0, le=5.0,
+                                 description="s; beyond the ramp's time to zero (and lag_s) before standstill is due")
+    drift_xy_m: float = Field(0.02, gt=0.0, le=1.0,
+                              description="m; a stopped base further than this from where it stopped has moved")
+    drift_yaw_rad: float = Field(0.035, gt=0.0, le=1.0, description="rad (2 degrees); the same for the heading")
+    max_odom_age_ms: float = Field(80.0, ge=5.0, le=2000.0,
+                                   description="ms; while the base moves or is commanded to, odometry older than "
+                                               "this is stale (200 Hz odometry comes every 5 ms)")
+    follow_xy: float = Field(0.15, gt=0.0, le=2.0,
+                             description="m/s; a moving base further than this from the command is not following it")
+    follow_w: float = Field(0.3, gt=0.0, le=5.0, description="rad/s; the same for the yaw rate")
+    follow_s: float = Field(0.5, gt=0.0, le=10.0, description="s; for longer than this")
+    jump_margin_m: float = Field(0.05, ge=0.0, le=1.0,
+                                 description="m; a pose step beyond the base's top speed times the interval plus "
+                                             "this is impossible")
+    jump_margin_rad: float = Field(0.05, ge=0.0, le=1.0,
+                                   description="rad; the same for the heading, beyond the top yaw rate")
+    accel_margin: float = Field(2.0, ge=1.0, le=20.0,
+                                description="a velocity step beyond the base's hardware acceleration (model) times "
+                                            "the interval, times this, plus still_xy, is impossible")
+    release_rest_s: float = Field(1.0, ge=0.0, le=60.0,
+                                  description="s; the base at standstill for this long before a standstill fault "
+                                              "may be released")
+
+
 class BaseBridgeConfig(Section):
     driver: Literal["mock", "ros2"] = Field("mock", description="mock: the simulated base; ros2: a ROS 2 base")
     ros2: Ros2Config = Field(default_factory=Ros2Config)
@@ -49,4 +86,5 @@ class BaseBridgeConfig(Section):
         description="a stamp may run ahead of the last one by the receiver's elapsed time plus this (above the "
                     "age bound)")
     model: BaseModelConfig = Field(default_factory=BaseModelConfig)
+    standstill: StandstillConfig = Field(default_factory=StandstillConfig)
     latency_log: str | None = Field(None, description="write command latencies here at exit (benchmarks)")

@@ -1,0 +1,256 @@
+"""Standstill monitoring: the base bridge checks, from the base's odometry,
+that the base does what it is asked, above all that a stop is obeyed.
+
+Every stop of this stack is commanded (the watchdog's ramp on silence, zero
+at once on the e-stop, the controller's ramp on its faults). This object
+verifies the effect, the way a category-1 or -2 stop with standstill
+monitoring does (IEC 60204-1 9.2.2, ISO 13482 6.2.2.2):
+
+- ``base_not_stopping``: while a stop is in force, the measured speed stays
+  at or below the bridge's own ramp from where the stop began (the base may
+  trail it by ``lag_s``), and is below standstill by the ramp's time to zero
+  plus ``lag_s`` and ``stop_margin_s``;
+- ``base_moved_while_stopped``: once at standstill with zero commanded, the
+  base stays within ``drift_xy_m`` and ``drift_yaw_rad`` of where it stopped;
+- ``odometry_stale``: while the base moves or is asked to, odometry is never
+  older than ``max_odom_age_ms``;
+- ``odometry_implausible``: stamps only go forward, and no pose or velocity
+  step is beyond what the base's top speed and hardware acceleration allow;
+- ``base_not_following``: while moving, the measured velocity is within
+  ``follow_xy``/``follow_w`` of the command, or not for longer than ``follow_s``.
+
+A fault latches here until ``release``, which the base at rest for
+``release_rest_s`` must allow. No I/O and no clock of its own: every call is
+given ``now``, a monotonic time in seconds, like ``BaseWatchdog``.
+
+This is a software monitor. It is not a safety-rated one, and does not
+replace the robot's hardware stop chain.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+from wander.config.base_bridge import BaseBridgeConfig
+
+
+class StandstillFault(str, enum.Enum):
+    BASE_NOT_STOPPING = "base_not_stopping"
+    BASE_MOVED_WHILE_STOPPED = "base_moved_while_stopped"
+    ODOMETRY_STALE = "odometry_stale"
+    ODOMETRY_IMPLAUSIBLE = "odometry_implausible"
+    BASE_NOT_FOLLOWING = "base_not_following"
+
+
+@dataclass(frozen=True)
+class OdomSample:
+    """One odometry reading: its stamp [s], when it was received (``now``'s
+    clock) [s], the pose [m, m, rad] and the body-frame velocity [m/s, m/s, rad/s]."""
+
+    stamp: float
+    received: float
+    x: float
+    y: float
+    yaw: float
+    vx: float
+    vy: float
+    wz: float
+
+    @property
+    def speed_xy(self) -> float:
+        return math.hypot(self.vx, self.vy)
+
+
+@dataclass(frozen=True)
+class Detected:
+    """A check that failed: which, when, and the figures that failed it."""
+
+    fault: StandstillFault
+    at: float
+    detail: str
+
+
+@dataclass
+class _Stop:
+    """A stop in force: when it began and the speeds it began from."""
+
+    since: float
+    v_xy: float
+    v_w: float
+
+
+@dataclass
+class _Rest:
+    """Where the base came to standstill with zero commanded, and since when."""
+
+    since: float
+    x: float
+    y: float
+    yaw: float
+
+
+# A command below this [m/s, rad/s] is zero: the admittance's decay gets there
+# within seconds, and what the base travels after is under a millimetre per
+# second of the decay's time constant.
+ZERO = 1e-3
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@dataclass
+class StandstillMonitor:
+    cfg: BaseBridgeConfig
+    latched: Detected | None = None
+    last: OdomSample | None = None
+    _stop: _Stop | None = None
+    _rest: _Rest | None = None
+    _off_since: float | None = None  # since when the base is off the command beyond the band
+    _asked_since: float | None = None  # since when motion is asked (the odometry's age counts from here at most)
+
+    # ----- input ---------------------------------------------------------------------
+    def observe(self, odom: OdomSample) -> Detected | None:
+        """Take an odometry reading: a stamp that does not go forward, or a
+        pose or velocity step the base cannot make, is ``odometry_implausible``
+        (the reading is not taken as the latest)."""
+        prev, c, model = self.last, self.cfg.standstill, self.cfg.model
+        if prev is not None:
+            dt = odom.stamp - prev.stamp
+            if dt <= 0.0:
+                return self._raise(StandstillFault.ODOMETRY_IMPLAUSIBLE, odom.received,
+                                   f"odometry stamp went from {prev.stamp:.3f} to {odom.stamp:.3f} s (not forward)")
+            moved = math.hypot(odom.x - prev.x, odom.y - prev.y)
+            reach = model.v_xy_max * dt + c.jump_margin_m
+            if moved > reach:
+                return self._raise(StandstillFault.ODOMETRY_IMPLAUSIBLE, odom.received,
+                                   f"the pose jumped {moved:.3f} m in {dt * 1e3:.0f} ms (at most {reach:.3f} m)")
+            turned = abs(_wrap(odom.yaw - prev.yaw))
+            reach_w = model.w_max * dt + c.jump_margin_rad
+            if turned > reach_w:
+                return self._raise(StandstillFault.ODOMETRY_IMPLAUSIBLE, odom.received,
+                                   f"the heading jumped {turned:.3f} rad in {dt * 1e3:.0f} ms (at most {reach_w:.3f})")
+            dv = math.hypot(odom.vx - prev.vx, odom.vy - prev.vy)
+            dv_max = model.a_xy_max * dt * c.accel_margin + c.still_xy
+            dw = abs(odom.wz - prev.wz)
+            dw_max = model.alpha_max * dt * c.accel_margin + c.still_w
+            if dv > dv_max or dw > dw_max:
+                return self._raise(StandstillFault.ODOMETRY_IMPLAUSIBLE, odom.received,
+                                   f"the velocity stepped {dv:.3f} m/s, {dw:.3f} rad/s in {dt * 1e3:.0f} ms "
+                                   f"(at most {dv_max:.3f} m/s, {dw_max:.3f} rad/s)")
+        self.last = odom
+        return None
+
+    # ----- the step --------------------------------------------------------------------
+    def step(self, now: float, target: tuple[float, float, float], stopping: bool) -> Detected | None:
+        """Check the latest odometry against ``target`` (the velocity the
+        bridge asks of the base now) and ``stopping`` (a stop is in force:
+        the e-stop or silence). Returns a fault the moment it is detected
+        (once; it stays in ``latched``)."""
+        c = self.cfg.standstill
+        asked = any(abs(v) > ZERO for v in target)
+        odom = self.last
+        moving = odom is not None and (odom.speed_xy > c.still_xy or abs(odom.wz) > c.still_w)
+        if not asked:
+            self._asked_since = None
+        elif self._asked_since is None:
+            self._asked_since = now
+        if asked or moving:
+            heard = max(t for t in (self._asked_since, None if odom is None else odom.received) if t is not None)
+            if now - heard > c.max_odom_age_ms * 1e-3:
+                return self._raise(StandstillFault.ODOMETRY_STALE, now,
+                                   f"no odometry for {(now - heard) * 1e3:.0f} ms while the base "
+                                   f"{'is asked to move' if asked else 'moves'} (at most {c.max_odom_age_ms:g} ms)")
+        if odom is None:
+            return None
+        return self._stopping(now, odom, stopping) or self._resting(now, odom, asked, stopping) or \
+            self._following(now, odom, target, stopping)
+
+    def _stopping(self, now: float, odom: OdomSample, stopping: bool) -> Detected | None:
+        if not stopping:
+            self._stop = None
+            return None
+        if self._stop is None:
+            self._stop = _Stop(now, odom.speed_xy, abs(odom.wz))
+        c, bb, s = self.cfg.standstill, self.cfg, self._stop
+        t = now - s.since
+        # The bridge's own ramp from where the stop began, which the base may trail by lag_s.
+        allowed_xy = max(0.0, s.v_xy - bb.accel_xy_max * max(0.0, t - c.lag_s)) + c.still_xy
+        allowed_w = max(0.0, s.v_w - bb.accel_w_max * max(0.0, t - c.lag_s)) + c.still_w
+        due = max(s.v_xy / bb.accel_xy_max, s.v_w / bb.accel_w_max) + c.lag_s + c.stop_margin_s
+        if odom.speed_xy > allowed_xy or abs(odom.wz) > allowed_w:
+            late = " and standstill was due" if t > due else ""
+            return self._raise(StandstillFault.BASE_NOT_STOPPING, now,
+                               f"{t:.2f} s into the stop the base runs {odom.speed_xy:.3f} m/s, "
+                               f"{abs(odom.wz):.3f} rad/s (the stop allows {allowed_xy:.3f} m/s, "
+                               f"{allowed_w:.3f} rad/s{late})")
+        return None
+
+    def _resting(self, now: float, odom: OdomSample, asked: bool, stopping: bool) -> Detected | None:
+        c = self.cfg.standstill
+        still = odom.speed_xy <= c.still_xy and abs(odom.wz) <= c.still_w
+        if asked and not stopping:
+            self._rest = None
+            return None
+        if self._rest is None:
+            if still:
+                self._rest = _Rest(now, odom.x, odom.y, odom.yaw)
+            return None
+        r = self._rest
+        drift, turn = math.hypot(odom.x - r.x, odom.y - r.y), abs(_wrap(odom.yaw - r.yaw))
+        if drift > c.drift_xy_m or turn > c.drift_yaw_rad:
+            return self._raise(StandstillFault.BASE_MOVED_WHILE_STOPPED, now,
+                               f"stopped at ({r.x:.3f}, {r.y:.3f}) m, {r.yaw:.3f} rad; now {drift:.3f} m and "
+                               f"{turn:.3f} rad from there (at most {c.drift_xy_m:g} m, {c.drift_yaw_rad:g} rad)")
+        return None
+
+    def _following(self, now: float, odom: OdomSample, target, stopping: bool) -> Detected | None:
+        c = self.cfg.standstill
+        if stopping:
+            self._off_since = None
+            return None
+        off_xy = math.hypot(odom.vx - target[0], odom.vy - target[1])
+        off_w = abs(odom.wz - target[2])
+        if off_xy <= c.follow_xy and off_w <= c.follow_w:
+            self._off_since = None
+            return None
+        if self._off_since is None:
+            self._off_since = now
+        if now - self._off_since > c.follow_s:
+            return self._raise(StandstillFault.BASE_NOT_FOLLOWING, now,
+                               f"the base runs ({odom.vx:.3f}, {odom.vy:.3f}) m/s, {odom.wz:.3f} rad/s against the "
+                               f"command ({target[0]:.3f}, {target[1]:.3f}) m/s, {target[2]:.3f} rad/s for "
+                               f"{now - self._off_since:.2f} s (at most {c.follow_xy:g} m/s, {c.follow_w:g} rad/s "
+                               f"off for {c.follow_s:g} s)")
+        return None
+
+    # ----- the latch -----------------------------------------------------------------
+    def _raise(self, fault: StandstillFault, at: float, detail: str) -> Detected | None:
+        if self.latched is not None:
+            return None  # one fault latched at a time: the first says what went wrong
+        self.latched = Detected(fault, at, detail)
+        return self.latched
+
+    def can_release(self, now: float) -> tuple[bool, str]:
+        """Whether a latched fault may be released now, and what was checked:
+        fresh odometry, at standstill for ``release_rest_s``."""
+        if self.latched is None:
+            return True, "no standstill fault latched"
+        c, odom = self.cfg.standstill, self.last
+        if odom is None or now - odom.received > c.max_odom_age_ms * 1e-3:
+            return False, "no fresh odometry: the base's state is unknown"
+        rest = self._rest
+        rested = 0.0 if rest is None else now - rest.since
+        if rested < c.release_rest_s:
+            return False, (f"the base has stood still for {rested:.2f} s of the {c.release_rest_s:g} s a release "
+                           "needs")
+        return True, f"fresh odometry, standstill for {rested:.2f} s"
+
+    def release(self, now: float) -> tuple[bool, str]:
+        ok, why = self.can_release(now)
+        if ok:
+            self.latched = None
+            self._off_since = None
+        return ok, why

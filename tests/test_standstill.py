@@ -1,0 +1,146 @@
+"""The base bridge's standstill monitor, a pure core: each check at its
+boundary, just inside and just outside its threshold, with a given clock
+(issue 29, point 1). No Zenoh, no processes."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from wander.base_bridge.standstill import OdomSample, StandstillFault, StandstillMonitor
+from wander.config.base_bridge import BaseBridgeConfig
+
+CFG = BaseBridgeConfig()  # ramp 1 m/s^2 and 2 rad/s^2; standstill 0.02 m/s; drift 2 cm; odometry 80 ms
+C = CFG.standstill
+DT = 0.005  # 200 Hz odometry
+
+
+class Base:
+    """A base on a line along x, and the monitor watching it."""
+
+    def __init__(self, v=0.0):
+        self.monitor = StandstillMonitor(CFG)
+        self.t, self.x, self.v = 0.0, 0.0, v
+        self.faults = []
+
+    def run(self, seconds, target, stopping=False, speed=None, every=DT, x_offset=0.0):
+        """``speed(t, v)`` gives the base's next speed; the odometry comes every ``every`` s."""
+        next_odom = self.t
+        for _ in range(round(seconds / DT)):
+            self.t += DT
+            if speed is not None:
+                self.v = speed(self.t, self.v)
+            self.x += self.v * DT
+            if self.t >= next_odom - 1e-9:
+                next_odom += every
+                got = self.monitor.observe(OdomSample(self.t, self.t, self.x + x_offset, 0.0, 0.0, self.v, 0.0, 0.0))
+                if got:
+                    self.faults.append(got)
+            got = self.monitor.step(self.t, target(self.t) if callable(target) else target, stopping)
+            if got:
+                self.faults.append(got)
+        return self
+
+    def fault(self):
+        return self.faults[0].fault if self.faults else None
+
+
+def decelerating(a):
+    return lambda t, v: max(0.0, v - a * DT)
+
+
+def test_a_base_that_stops_at_its_full_deceleration_passes_and_stays_put():
+    # the target as the watchdog ramps it (1 m/s^2), the base on it
+    b = Base().run(1.0, lambda t: (min(1.0, t), 0.0, 0.0), speed=lambda t, v: min(1.0, v + 1.0 * DT))
+    b.run(2.0, (0.0, 0.0, 0.0), stopping=True, speed=decelerating(2.0))  # an e-stop: zero at once
+    b.run(10.0, (0.0, 0.0, 0.0), stopping=True)
+    assert b.faults == [] and b.v == 0.0
+
+
+def test_a_base_that_trails_the_ramp_by_less_than_lag_passes_by_more_fails():
+    for trail_s, fails in ((C.lag_s - 0.02, False), (C.lag_s + 0.1, True)):
+        b = Base(v=1.0)
+        start = b.t
+        # the bridge's own ramp (1 m/s^2), trailed by trail_s
+        b.run(3.0, (0.0, 0.0, 0.0), stopping=True,
+              speed=lambda t, v, s=start, d=trail_s: max(0.0, 1.0 - CFG.accel_xy_max * max(0.0, t - s - d)))
+        assert (b.fault() is StandstillFault.BASE_NOT_STOPPING) is fails, (trail_s, b.faults)
+
+
+def test_a_base_that_keeps_its_speed_under_a_stop_is_caught_within_half_a_second():
+    b = Base(v=0.5).run(1.0, (0.0, 0.0, 0.0), stopping=True)  # ignores the stop
+    assert b.fault() is StandstillFault.BASE_NOT_STOPPING
+    assert b.faults[0].at <= 0.5 and "0.500 m/s" in b.faults[0].detail
+
+
+def test_a_stopped_base_may_drift_under_two_centimetres_not_over():
+    for drift, fails in ((C.drift_xy_m - 0.001, False), (C.drift_xy_m + 0.001, True)):
+        b = Base().run(0.5, (0.0, 0.0, 0.0), stopping=True)
+        b.run(1.0, (0.0, 0.0, 0.0), stopping=True, x_offset=drift)  # pushed (odometry noise below still_xy)
+        assert (b.fault() is StandstillFault.BASE_MOVED_WHILE_STOPPED) is fails, (drift, b.faults)
+
+
+def test_a_base_creeping_below_the_standstill_speed_is_caught_by_its_drift():
+    b = Base(v=C.still_xy * 0.9).run(3.0, (0.0, 0.0, 0.0), stopping=True)
+    assert b.fault() is StandstillFault.BASE_MOVED_WHILE_STOPPED
+
+
+def test_odometry_may_be_75_ms_apart_while_moving_not_100():
+    for every, fails in ((0.075, False), (0.100, True)):
+        b = Base(v=0.5).run(2.0, (0.5, 0.0, 0.0), every=every)
+        assert (b.fault() is StandstillFault.ODOMETRY_STALE) is fails, (every, b.faults)
+
+
+def test_no_odometry_is_no_fault_until_motion_is_asked():
+    b = Base()
+    b.monitor.step(0.0, (0.0, 0.0, 0.0), True)
+    for k in range(1, 2000):  # 10 s at rest, nothing heard, nothing asked
+        assert b.monitor.step(k * DT, (0.0, 0.0, 0.0), bool(k % 2)) is None
+    t = 10.0
+    assert b.monitor.step(t, (0.2, 0.0, 0.0), False) is None
+    assert b.monitor.step(t + C.max_odom_age_ms * 1e-3 - 0.005, (0.2, 0.0, 0.0), False) is None
+    got = b.monitor.step(t + C.max_odom_age_ms * 1e-3 + 0.005, (0.2, 0.0, 0.0), False)
+    assert got is not None and got.fault is StandstillFault.ODOMETRY_STALE
+
+
+@pytest.mark.parametrize("second, fails", [
+    ((0.010, 0.06, 0.0, 0.0, 0.5), False),  # 6 cm in 10 ms: inside 3 m/s x 10 ms + 5 cm
+    ((0.010, 0.09, 0.0, 0.0, 0.5), True),  # 9 cm: beyond
+    ((0.010, 0.005, 0.0, 0.0, 0.5 + 0.055), False),  # 0.055 m/s in 10 ms: inside 2 m/s^2 x 10 ms x 2 + 0.02
+    ((0.010, 0.005, 0.0, 0.0, 0.5 + 0.07), True),
+    ((0.010, 0.005, 0.0, 0.05 + 0.03 + 0.01, 0.5), True),  # heading: beyond 3 rad/s x 10 ms + 0.05
+    ((0.010, 0.005, 0.0, 0.05 + 0.03 - 0.01, 0.5), False),
+    ((-0.001, 0.0, 0.0, 0.0, 0.5), True),  # a stamp going backwards
+])
+def test_odometry_steps_the_base_cannot_make_are_implausible(second, fails):
+    m = StandstillMonitor(CFG)
+    assert m.observe(OdomSample(1.0, 1.0, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0)) is None
+    dt, x, y, yaw, vx = second
+    got = m.observe(OdomSample(1.0 + dt, 1.0 + abs(dt), x, y, yaw, vx, 0.0, 0.0))
+    assert (got is not None and got.fault is StandstillFault.ODOMETRY_IMPLAUSIBLE) is fails, got
+    assert (m.last.stamp == 1.0) is fails  # an implausible reading is not taken as the latest
+
+
+def test_a_base_off_its_command_for_longer_than_half_a_second_is_not_following():
+    for off, seconds, fails in ((C.follow_xy - 0.01, 2.0, False), (C.follow_xy + 0.01, C.follow_s - 0.05, False),
+                                (C.follow_xy + 0.01, C.follow_s + 0.05, True)):
+        b = Base(v=0.5 - off).run(seconds, (0.5, 0.0, 0.0))
+        assert (b.fault() is StandstillFault.BASE_NOT_FOLLOWING) is fails, (off, seconds, b.faults)
+
+
+def test_a_base_that_ignores_zero_is_not_following_outside_a_stop():
+    b = Base(v=0.5).run(1.0, (0.0, 0.0, 0.0))  # the controller asks zero, the base keeps its speed
+    assert b.fault() is StandstillFault.BASE_NOT_FOLLOWING and b.faults[0].at <= C.follow_s + 0.01
+
+
+def test_a_fault_is_released_only_after_the_base_stood_still_long_enough():
+    b = Base(v=0.5).run(1.0, (0.0, 0.0, 0.0), stopping=True)
+    assert b.monitor.latched is not None
+    b.run(0.3, (0.0, 0.0, 0.0), stopping=True, speed=decelerating(2.0))  # late, but it stops
+    ok, why = b.monitor.release(b.t)
+    assert not ok and "stood still for" in why
+    b.run(C.release_rest_s, (0.0, 0.0, 0.0), stopping=True)
+    ok, why = b.monitor.release(b.t)
+    assert ok and b.monitor.latched is None, why
+    assert math.isclose(b.v, 0.0)
