@@ -8,7 +8,8 @@ import math
 
 import pytest
 
-from wander.base_bridge.standstill import OdomSample, StandstillFault, StandstillMonitor
+from wander.base_bridge.standstill import StandstillFault, StandstillMonitor
+from wander.bus.messages import Odometry
 from wander.config.base_bridge import BaseBridgeConfig
 
 CFG = BaseBridgeConfig()  # ramp 1 m/s^2 and 2 rad/s^2; standstill 0.02 m/s; drift 2 cm; odometry 80 ms
@@ -34,7 +35,7 @@ class Base:
             self.x += self.v * DT
             if self.t >= next_odom - 1e-9:
                 next_odom += every
-                got = self.monitor.observe(OdomSample(self.t, self.t, self.x + x_offset, 0.0, 0.0, self.v, 0.0, 0.0))
+                got = self.monitor.observe(odometry(self.t, self.x + x_offset, vx=self.v), self.t)
                 if got:
                     self.faults.append(got)
             got = self.monitor.step(self.t, target(self.t) if callable(target) else target, stopping)
@@ -44,6 +45,10 @@ class Base:
 
     def fault(self):
         return self.faults[0].fault if self.faults else None
+
+
+def odometry(stamp, x, y=0.0, yaw=0.0, vx=0.0):
+    return Odometry(stamp=stamp, seq=round(stamp * 1e3), x=x, y=y, yaw=yaw, vx=vx, vy=0.0, wz=0.0)
 
 
 def decelerating(a):
@@ -115,9 +120,9 @@ def test_no_odometry_is_no_fault_until_motion_is_asked():
 ])
 def test_odometry_steps_the_base_cannot_make_are_implausible(second, fails):
     m = StandstillMonitor(CFG)
-    assert m.observe(OdomSample(1.0, 1.0, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0)) is None
+    assert m.observe(odometry(1.0, 0.0, vx=0.5), 1.0) is None
     dt, x, y, yaw, vx = second
-    got = m.observe(OdomSample(1.0 + dt, 1.0 + abs(dt), x, y, yaw, vx, 0.0, 0.0))
+    got = m.observe(odometry(1.0 + dt, x, y, yaw, vx), 1.0 + abs(dt))
     assert (got is not None and got.fault is StandstillFault.ODOMETRY_IMPLAUSIBLE) is fails, got
     assert (m.last.stamp == 1.0) is fails  # an implausible reading is not taken as the latest
 

@@ -33,6 +33,7 @@ import enum
 import math
 from dataclasses import dataclass
 
+from wander.bus.messages import Odometry
 from wander.config.base_bridge import BaseBridgeConfig
 
 
@@ -42,25 +43,6 @@ class StandstillFault(str, enum.Enum):
     ODOMETRY_STALE = "odometry_stale"
     ODOMETRY_IMPLAUSIBLE = "odometry_implausible"
     BASE_NOT_FOLLOWING = "base_not_following"
-
-
-@dataclass(frozen=True)
-class OdomSample:
-    """One odometry reading: its stamp [s], when it was received (``now``'s
-    clock) [s], the pose [m, m, rad] and the body-frame velocity [m/s, m/s, rad/s]."""
-
-    stamp: float
-    received: float
-    x: float
-    y: float
-    yaw: float
-    vx: float
-    vy: float
-    wz: float
-
-    @property
-    def speed_xy(self) -> float:
-        return math.hypot(self.vx, self.vy)
 
 
 @dataclass(frozen=True)
@@ -97,6 +79,10 @@ class _Rest:
 ZERO = 1e-3
 
 
+def _speed_xy(odom: Odometry) -> float:
+    return math.hypot(odom.vx, odom.vy)
+
+
 def _wrap(angle: float) -> float:
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
@@ -105,42 +91,44 @@ def _wrap(angle: float) -> float:
 class StandstillMonitor:
     cfg: BaseBridgeConfig
     latched: Detected | None = None
-    last: OdomSample | None = None
+    last: Odometry | None = None  # the latest plausible reading
+    last_received: float | None = None  # when it came
     _stop: _Stop | None = None
     _rest: _Rest | None = None
     _off_since: float | None = None  # since when the base is off the command beyond the band
     _asked_since: float | None = None  # since when motion is asked (the odometry's age counts from here at most)
 
     # ----- input ---------------------------------------------------------------------
-    def observe(self, odom: OdomSample) -> Detected | None:
-        """Take an odometry reading: a stamp that does not go forward, or a
-        pose or velocity step the base cannot make, is ``odometry_implausible``
-        (the reading is not taken as the latest)."""
+    def observe(self, odom: Odometry, received: float) -> Detected | None:
+        """Take an odometry reading received at ``received`` (``now``'s clock):
+        a stamp that does not go forward, or a pose or velocity step the base
+        cannot make, is ``odometry_implausible`` (the reading is not taken as
+        the latest)."""
         prev, c, model = self.last, self.cfg.standstill, self.cfg.model
         if prev is not None:
             dt = odom.stamp - prev.stamp
             if dt <= 0.0:
-                return self._raise(StandstillFault.ODOMETRY_IMPLAUSIBLE, odom.received,
+                return self._raise(StandstillFault.ODOMETRY_IMPLAUSIBLE, received,
                                    f"odometry stamp went from {prev.stamp:.3f} to {odom.stamp:.3f} s (not forward)")
             moved = math.hypot(odom.x - prev.x, odom.y - prev.y)
             reach = model.v_xy_max * dt + c.jump_margin_m
             if moved > reach:
-                return self._raise(StandstillFault.ODOMETRY_IMPLAUSIBLE, odom.received,
+                return self._raise(StandstillFault.ODOMETRY_IMPLAUSIBLE, received,
                                    f"the pose jumped {moved:.3f} m in {dt * 1e3:.0f} ms (at most {reach:.3f} m)")
             turned = abs(_wrap(odom.yaw - prev.yaw))
             reach_w = model.w_max * dt + c.jump_margin_rad
             if turned > reach_w:
-                return self._raise(StandstillFault.ODOMETRY_IMPLAUSIBLE, odom.received,
+                return self._raise(StandstillFault.ODOMETRY_IMPLAUSIBLE, received,
                                    f"the heading jumped {turned:.3f} rad in {dt * 1e3:.0f} ms (at most {reach_w:.3f})")
             dv = math.hypot(odom.vx - prev.vx, odom.vy - prev.vy)
             dv_max = model.a_xy_max * dt * c.accel_margin + c.still_xy
             dw = abs(odom.wz - prev.wz)
             dw_max = model.alpha_max * dt * c.accel_margin + c.still_w
             if dv > dv_max or dw > dw_max:
-                return self._raise(StandstillFault.ODOMETRY_IMPLAUSIBLE, odom.received,
+                return self._raise(StandstillFault.ODOMETRY_IMPLAUSIBLE, received,
                                    f"the velocity stepped {dv:.3f} m/s, {dw:.3f} rad/s in {dt * 1e3:.0f} ms "
                                    f"(at most {dv_max:.3f} m/s, {dw_max:.3f} rad/s)")
-        self.last = odom
+        self.last, self.last_received = odom, received
         return None
 
     # ----- the step --------------------------------------------------------------------
@@ -152,13 +140,13 @@ class StandstillMonitor:
         c = self.cfg.standstill
         asked = any(abs(v) > ZERO for v in target)
         odom = self.last
-        moving = odom is not None and (odom.speed_xy > c.still_xy or abs(odom.wz) > c.still_w)
+        moving = odom is not None and (_speed_xy(odom) > c.still_xy or abs(odom.wz) > c.still_w)
         if not asked:
             self._asked_since = None
         elif self._asked_since is None:
             self._asked_since = now
         if asked or moving:
-            heard = max(t for t in (self._asked_since, None if odom is None else odom.received) if t is not None)
+            heard = max(t for t in (self._asked_since, self.last_received) if t is not None)
             if now - heard > c.max_odom_age_ms * 1e-3:
                 return self._raise(StandstillFault.ODOMETRY_STALE, now,
                                    f"no odometry for {(now - heard) * 1e3:.0f} ms while the base "
@@ -168,29 +156,29 @@ class StandstillMonitor:
         return self._stopping(now, odom, stopping) or self._resting(now, odom, asked, stopping) or \
             self._following(now, odom, target, stopping)
 
-    def _stopping(self, now: float, odom: OdomSample, stopping: bool) -> Detected | None:
+    def _stopping(self, now: float, odom: Odometry, stopping: bool) -> Detected | None:
         if not stopping:
             self._stop = None
             return None
         if self._stop is None:
-            self._stop = _Stop(now, odom.speed_xy, abs(odom.wz))
+            self._stop = _Stop(now, _speed_xy(odom), abs(odom.wz))
         c, bb, s = self.cfg.standstill, self.cfg, self._stop
         t = now - s.since
         # The bridge's own ramp from where the stop began, which the base may trail by lag_s.
         allowed_xy = max(0.0, s.v_xy - bb.accel_xy_max * max(0.0, t - c.lag_s)) + c.still_xy
         allowed_w = max(0.0, s.v_w - bb.accel_w_max * max(0.0, t - c.lag_s)) + c.still_w
         due = max(s.v_xy / bb.accel_xy_max, s.v_w / bb.accel_w_max) + c.lag_s + c.stop_margin_s
-        if odom.speed_xy > allowed_xy or abs(odom.wz) > allowed_w:
+        if _speed_xy(odom) > allowed_xy or abs(odom.wz) > allowed_w:
             late = " and standstill was due" if t > due else ""
             return self._raise(StandstillFault.BASE_NOT_STOPPING, now,
-                               f"{t:.2f} s into the stop the base runs {odom.speed_xy:.3f} m/s, "
+                               f"{t:.2f} s into the stop the base runs {_speed_xy(odom):.3f} m/s, "
                                f"{abs(odom.wz):.3f} rad/s (the stop allows {allowed_xy:.3f} m/s, "
                                f"{allowed_w:.3f} rad/s{late})")
         return None
 
-    def _resting(self, now: float, odom: OdomSample, asked: bool, stopping: bool) -> Detected | None:
+    def _resting(self, now: float, odom: Odometry, asked: bool, stopping: bool) -> Detected | None:
         c = self.cfg.standstill
-        still = odom.speed_xy <= c.still_xy and abs(odom.wz) <= c.still_w
+        still = _speed_xy(odom) <= c.still_xy and abs(odom.wz) <= c.still_w
         if asked and not stopping:
             self._rest = None
             return None
@@ -206,7 +194,7 @@ class StandstillMonitor:
                                f"{turn:.3f} rad from there (at most {c.drift_xy_m:g} m, {c.drift_yaw_rad:g} rad)")
         return None
 
-    def _following(self, now: float, odom: OdomSample, target, stopping: bool) -> Detected | None:
+    def _following(self, now: float, odom: Odometry, target, stopping: bool) -> Detected | None:
         c = self.cfg.standstill
         if stopping:
             self._off_since = None
@@ -239,7 +227,7 @@ class StandstillMonitor:
         if self.latched is None:
             return True, "no standstill fault latched"
         c, odom = self.cfg.standstill, self.last
-        if odom is None or now - odom.received > c.max_odom_age_ms * 1e-3:
+        if odom is None or now - self.last_received > c.max_odom_age_ms * 1e-3:
             return False, "no fresh odometry: the base's state is unknown"
         rest = self._rest
         rested = 0.0 if rest is None else now - rest.since
