@@ -138,6 +138,12 @@ def test_a_taken_port_names_the_flag(tmp_path):
     assert lines[0].startswith(f"wander up: port {port} is taken") and "Use --port N" in lines[0]
 
 
+def as_in_a_terminal() -> None:
+    """Ctrl-C as a terminal delivers it: a suite run as a background job
+    (CI, nohup) hands its children SIGINT ignored, and Python keeps it so."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.fixture(scope="module")
 def lone_router(tmp_path_factory):
     """A router with no service behind it: a console waits there for the ones it needs."""
@@ -149,25 +155,26 @@ def lone_router(tmp_path_factory):
     log.close()
 
 
-# From 0.4 s: before that a busy machine may still be starting the interpreter,
+# From 0.6 s: before that a busy machine may still be starting the interpreter,
 # where no program of Python's can say anything but its own traceback.
-@pytest.mark.parametrize("after_s", [0.4, 1.0, 2.0])
+@pytest.mark.parametrize("after_s", [0.6, 1.2, 2.0])
 def test_ctrl_c_at_any_moment_is_one_line_and_exit_130(after_s, lone_router):
     # The tuning console waits up to 3 s for the optimizer, which is nowhere:
     # a Ctrl-C lands while it starts, connects or waits.
     p = subprocess.Popen([*CLI, "tune", "--subject", "s01", "--simulated", "--connect", lone_router],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=as_in_a_terminal)
     time.sleep(after_s)
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=30)
-    if p.returncode == 1:  # the wait had already ended before the Ctrl-C arrived (a busy machine's start is slower)
-        assert "optimizer not alive" in err and "Traceback" not in err, err
-        return
-    assert p.returncode == 130, (p.returncode, err)
+    assert p.returncode == 130, (p.returncode, err)  # the wait (3 s) begins only once it has started
     assert "Traceback" not in err and err.strip().splitlines() == ["interrupted"], err
 
 
 def test_importing_the_command_line_leaves_ctrl_c_to_the_importer():
-    import wander.consoles.cli  # noqa: F401 (the import is the test)
-
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    # In a process of its own: this one may have imported it already, or
+    # been started with SIGINT ignored (a background job).
+    code = ("import signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
+            "import wander.consoles.cli; "
+            "assert signal.getsignal(signal.SIGINT) is signal.default_int_handler, signal.getsignal(signal.SIGINT)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr

@@ -166,7 +166,8 @@ def _processes_in(folder) -> list[int]:
 def test_ctrl_c_while_the_stack_starts_stops_it_without_a_traceback(tmp_path, after_s):
     out = open(tmp_path / "up.log", "w+")
     p = subprocess.Popen([sys.executable, "-m", "wander.consoles.cli", "up", "--port", "0", "--quiet"], stdout=out,
-                         stderr=subprocess.STDOUT, start_new_session=True, cwd=tmp_path)
+                         stderr=subprocess.STDOUT, start_new_session=True, cwd=tmp_path,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # as from a terminal
     try:
         time.sleep(after_s)
         os.killpg(p.pid, signal.SIGINT)  # a terminal's Ctrl-C: the launcher's group (each service has its own)
