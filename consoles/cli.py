@@ -250,6 +250,12 @@ def cmd_status(args, session, keys) -> int:
     print(f"safety: {safety.state}" + (f" - {safety.reason}" if safety.reason else ""))
     print(f"e-stop latches: controller {'ENGAGED' if safety.estop_latched else 'released'}, "
           f"base bridge {'ENGAGED' if base.estop_latched else 'released'}")
+    if base.standstill_fault:
+        print(f"!!! standstill check failed: {base.standstill_fault} - {base.standstill_detail}; hard stop "
+              f"{'engaged' if base.hard_stop else 'released'}. Check the base; release (wander estop --release) "
+              "once it stands still !!!", file=sys.stderr)
+    if base.release_check:
+        print(f"last release after a standstill fault: {base.release_check}")
     if safety.estop_latched != base.estop_latched:
         print("!!! the two latches disagree: run wander estop (to stop) or wander estop --release (to "
               "release both) !!!", file=sys.stderr)
@@ -396,21 +402,30 @@ def cmd_profiles(args, session, keys) -> int:
 
 
 def cmd_bench_faults(args) -> int:
-    from wander.evaluation.bench.faults import FAULTS, bench_faults, table
+    import tempfile
 
-    unknown = [f for f in args.only or [] if f not in FAULTS and f != "lab flood"]
+    from wander.evaluation.bench.faults import FAULTS, bench_faults, table
+    from wander.evaluation.bench.standstill import bench_standstill, row_names
+    from wander.evaluation.bench.standstill import table as standstill_table
+
+    standstill_names = row_names()
+    unknown = [f for f in args.only or [] if f not in FAULTS and f not in standstill_names and f != "lab flood"]
     if unknown:
-        print(f"wander bench faults: unknown fault {unknown[0]!r}; known: {', '.join(FAULTS)}", file=sys.stderr)
+        print(f"wander bench faults: unknown fault {unknown[0]!r}; known: "
+              f"{', '.join([*FAULTS, *standstill_names, 'lab flood'])}", file=sys.stderr)
         return 2
     from wander.consoles.lab_flood import LAB_FLOOD, bench_lab_flood
     from wander.consoles.lab_flood import table as flood_table
 
     cfg = config_from_args(args)
-    only = [f for f in args.only or [] if f != LAB_FLOOD]
+    only = [f for f in args.only or [] if f in FAULTS]
     rows = bench_faults(cfg, only, progress=True) if (only or not args.only) else []
+    only_standstill = [f for f in args.only or [] if f in standstill_names]
+    standstill = (bench_standstill(cfg, only_standstill, Path(tempfile.mkdtemp(prefix="wander-standstill-")))
+                  if (only_standstill or not args.only) else [])
     flood = None
     if not args.only or LAB_FLOOD in args.only:
-        if rows:
+        if rows or standstill:
             # After a dozen stacks opened and closed in this process its
             # flood check has twice missed a service's liveliness token that
             # a fresh process sees: the flood runs in one of its own.
@@ -424,9 +439,10 @@ def cmd_bench_faults(args) -> int:
         else:
             flood = bench_lab_flood(cfg, progress=True)
     if args.json:
-        print(json.dumps({"faults": rows, "lab_flood": flood}))
+        print(json.dumps({"faults": rows, "standstill": standstill, "lab_flood": flood}))
     else:
-        print("\n\n".join(t for t in (rows and table(rows), flood and flood_table(flood)) if t))
+        print("\n\n".join(t for t in (rows and table(rows), standstill and standstill_table(standstill),
+                                        flood and flood_table(flood)) if t))
     return 0
 
 
@@ -972,7 +988,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.set_defaults(fn=cmd_bench_pbo)
 
-    b = bsub.add_parser("faults", help="the fault table on the simulated stack: standstill, steps, drops, recovery")
+    b = bsub.add_parser("faults", help="the fault table on the simulated stack: standstill, steps, drops, recovery; "
+                                       "a base that does not obey, or whose odometry lies")
     b.add_argument("--only", action="append", metavar="FAULT", help="run only this fault (repeatable)")
     b.add_argument("--json", action="store_true", help="every row as JSON")
     add_common(b)

@@ -66,9 +66,15 @@ class Outcome:
         took = (f"{from_start_s:.2f} s after Enter ({self.waited_s:.2f} s on the bus)" if from_start_s is not None
                 else f"{self.waited_s:.2f} s")
         if self.ok:
-            return f"{self.action} confirmed by {' and '.join(self.confirmed)} in {took}"
+            base = self.latches.base if self.latches is not None else None
+            checked = (f"; the base bridge {base.release_check}" if base is not None and base.release_check
+                       and self.action == "e-stop released" else "")
+            return f"{self.action} confirmed by {' and '.join(self.confirmed)} in {took}{checked}"
         got = f"; confirmed by {', '.join(self.confirmed)} only" if self.confirmed else ""
-        return (f"{self.action} NOT CONFIRMED by {', '.join(self.missing)} within {took}{got}. "
+        base = self.latches.base if self.latches is not None else None
+        why = (f" The base bridge: {base.release_check}." if base is not None and base.release_check
+               and self.action == "e-stop released" and BASE in self.missing else "")
+        return (f"{self.action} NOT CONFIRMED by {', '.join(self.missing)} within {took}{got}.{why} "
                 "Check the robot: use its hardware e-stop if it may move.")
 
 

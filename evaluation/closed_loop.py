@@ -1,8 +1,11 @@
 """The closed loop composed in-process from the same cores the services use:
-simulated person -> FT sensor model -> admittance pipeline -> simulated
+simulated person -> FT sensor model -> admittance pipeline -> the base
+bridge's safety line (its watchdog and standstill monitor) -> simulated
 base, on a simulated clock (faster than real time, deterministic for a seed).
 
-The services run this same loop over Zenoh, one core per process.
+The services run this same loop over Zenoh, one core per process; a
+standstill fault here does what the base bridge does with one: both latches,
+the base's brakes (``faults`` lists each).
 """
 
 from __future__ import annotations
@@ -12,7 +15,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from wander.admittance.pipeline import AdmittancePipeline
+from wander.base_bridge.base_faults import FaultyBase
 from wander.base_bridge.base_model import OmniBase
+from wander.base_bridge.standstill import Detected, StandstillMonitor
+from wander.base_bridge.watchdog import BaseMode, BaseWatchdog
 from wander.config import WanderConfig
 from wander.bus.messages import Wrench
 from wander.sensor_bridge.ft_sensor import FTSensorModel
@@ -46,6 +52,10 @@ class ClosedLoop:
         self.sensor = FTSensorModel(sb.sensor, sb.person.mass_kg, sb.person.body_weight_support, sb.person.seed)
         self.pipeline = AdmittancePipeline(cfg.admittance)
         self.base = OmniBase(cfg.base_bridge.model)
+        self.faulty = FaultyBase(cfg.base_bridge.model, self.base)
+        self.watchdog = BaseWatchdog(cfg.base_bridge)
+        self.monitor = StandstillMonitor(cfg.base_bridge)
+        self.faults: list[Detected] = []
         self.dt = 1.0 / sb.rate_hz
         self.odom_every = max(1, round(sb.rate_hz / cfg.base_bridge.rate_hz))
         self.t = 0.0
@@ -68,14 +78,31 @@ class ClosedLoop:
         reading, saturated = self.sensor.measure(planar, self.seen_pose[2])
         w = Wrench.of(self.epoch + self.t, self.k, reading, saturated=saturated)
         self.last_wrench = w
-        cmd = self.pipeline.on_wrench(w, rx=self.t, wall=self.epoch + self.t)
+        wall = self.epoch + self.t
+        cmd = self.pipeline.on_wrench(w, rx=self.t, wall=wall)
         self.cmd = np.array([cmd.vx, cmd.vy, cmd.wz])
-        self.base.step(self.cmd, self.dt)
+        # The base bridge's line, as its node runs it: watchdog, base, monitor.
+        self.watchdog.accept(cmd, self.t, wall)
+        out = self.watchdog.step(self.t)
+        self.faulty.step(out.target, self.dt)
         self.odom_due = self.k % self.odom_every == 0
         if self.odom_due:
             self.seen_pose = self.base.pose.copy()
             self.seen_vel = self.base.world_velocity()
+            reported = self.faulty.report(self.base.odometry(wall, self.k))
+            if reported is not None:
+                self._escalate(self.monitor.observe(reported, self.t), wall)
+            stopping = out.mode is not BaseMode.OK or cmd.stopping
+            self._escalate(self.monitor.step(self.t, out.target, stopping), wall)
         return reading, self.pipeline.safety_key()[0]
+
+    def _escalate(self, found: Detected | None, wall: float) -> None:
+        if found is None:
+            return
+        self.faults.append(found)
+        self.watchdog.engage()
+        self.pipeline.engage_estop(wall, "base_bridge", f"{found.fault.value}: {found.detail}")
+        self.base.braked = True
 
     def odometry(self):
         """The base's state as the base bridge would publish it now."""

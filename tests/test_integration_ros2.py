@@ -34,6 +34,8 @@ def test_person_pushes_and_the_ros2_base_follows(mapping, distro, make_stack, ma
         rc = Ros2Config(mapping=mapping, distro=distro)
         assert d.values["graph"].split("; ") == [
             f"MP /{rc.cmd_topic} {ros2.dds_type_name(ros2.TWIST)} {ros2.type_hash(ros2.TWIST, distro)} wander_base_bridge",
+            f"MP /{rc.hard_stop_topic} {ros2.dds_type_name(ros2.BOOL)} {ros2.type_hash(ros2.BOOL, distro)} "
+            "wander_base_bridge",
             f"MS /{rc.odom_topic} {ros2.dds_type_name(ros2.ODOMETRY)} {ros2.type_hash(ros2.ODOMETRY, distro)} "
             "wander_base_bridge",
         ]

@@ -30,6 +30,26 @@ def test_twist_bytes_match_a_ros2_node():
     assert ros2.decode_twist(TWIST_FIXTURE) == (0.5, -0.25, 0.1)
 
 
+# The hard-stop output, a std_msgs/msg/Bool: the same encapsulation header,
+# then one octet, 1 for true and 0 for false (CDR's boolean: "encoded as single
+# octets, where TRUE is the value 1, and FALSE as 0", CORBA 3.0 section 15.3.1.5,
+# the encoding DDS and so ROS 2 use).
+BOOL_TRUE, BOOL_FALSE = bytes.fromhex("0001000001"), bytes.fromhex("0001000000")
+# Its Jazzy type hash as ROS 2's own rosidl writes it: the type table that
+# Pico-ROS-software generated from /opt/ros/jazzy/share/std_msgs
+# (generated_types.h, ros_Bool), and the same in several other rmw_zenoh-speaking
+# projects' tables.
+BOOL_HASH_JAZZY = "RIHS01_feb91e995ff9ebd09c0cb3d2aed18b11077585839fb5db80193b62d74528f6c9"
+
+
+def test_hard_stop_bool_bytes_and_hash_match_ros2():
+    assert ros2.encode_bool(True) == BOOL_TRUE and ros2.encode_bool(False) == BOOL_FALSE
+    assert ros2.decode_bool(BOOL_TRUE) is True and ros2.decode_bool(BOOL_FALSE) is False
+    assert ros2.type_hash(ros2.BOOL, "jazzy") == BOOL_HASH_JAZZY
+    key = ros2.key_for("robot/wander/hard_stop", ros2.BOOL, rc())
+    assert key == f"0/robot/wander/hard_stop/std_msgs::msg::dds_::Bool_/{BOOL_HASH_JAZZY}"
+
+
 def test_odometry_round_trip_and_layout():
     o = ros2.OdomSample(1_700_000_000.25, 1.5, -2.0, 2.9, 0.3, -0.1, 0.4)
     data = ros2.encode_odometry(o, frame="odom", child="base_footprint")

@@ -102,11 +102,28 @@ def test_no_odometry_is_no_fault_until_motion_is_asked():
     b.monitor.step(0.0, (0.0, 0.0, 0.0), True)
     for k in range(1, 2000):  # 10 s at rest, nothing heard, nothing asked
         assert b.monitor.step(k * DT, (0.0, 0.0, 0.0), bool(k % 2)) is None
-    t = 10.0
-    assert b.monitor.step(t, (0.2, 0.0, 0.0), False) is None
-    assert b.monitor.step(t + C.max_odom_age_ms * 1e-3 - 0.005, (0.2, 0.0, 0.0), False) is None
-    got = b.monitor.step(t + C.max_odom_age_ms * 1e-3 + 0.005, (0.2, 0.0, 0.0), False)
+    t, asked, got = 10.0, 10.0, None
+    while got is None and t < 11.0:
+        got = b.monitor.step(t, (0.2, 0.0, 0.0), False)
+        t += DT
+    # the age counts from when motion was first asked: stale just past the bound
     assert got is not None and got.fault is StandstillFault.ODOMETRY_STALE
+    assert C.max_odom_age_ms * 1e-3 < got.at - asked <= C.max_odom_age_ms * 1e-3 + DT + 1e-9
+
+
+def test_a_stall_of_the_monitor_itself_is_not_stale_odometry():
+    """Its own process descheduled for 200 ms: the samples wait in its queue; a
+    stall is not silence of the odometry's, and the age counts again after it."""
+    b = Base(v=0.5)
+    b.run(1.0, (0.5, 0.0, 0.0))
+    t = b.t + 0.2  # nothing ran for 200 ms
+    assert b.monitor.step(t, (0.5, 0.0, 0.0), False) is None
+    got = None
+    while got is None and t < b.t + 1.0:
+        t += DT
+        got = b.monitor.step(t, (0.5, 0.0, 0.0), False)
+    assert got is not None and got.fault is StandstillFault.ODOMETRY_STALE
+    assert got.at - (b.t + 0.2) == pytest.approx(C.max_odom_age_ms * 1e-3, abs=DT + 1e-9)
 
 
 @pytest.mark.parametrize("second, fails", [
@@ -124,7 +141,11 @@ def test_odometry_steps_the_base_cannot_make_are_implausible(second, fails):
     dt, x, y, yaw, vx = second
     got = m.observe(odometry(1.0 + dt, x, y, yaw, vx), 1.0 + abs(dt))
     assert (got is not None and got.fault is StandstillFault.ODOMETRY_IMPLAUSIBLE) is fails, got
-    assert (m.last.stamp == 1.0) is fails  # an implausible reading is not taken as the latest
+    # judged, the reading is the latest either way: the next is judged against it
+    assert m.last.stamp == 1.0 + dt
+    if fails:  # one jump or one step back is one fault: what follows it on its own terms is plausible
+        m.latched = None
+        assert m.observe(odometry(1.0 + dt + 0.005, x + 0.0025, y, yaw, vx), 1.0 + abs(dt) + 0.005) is None
 
 
 def test_a_base_off_its_command_for_longer_than_half_a_second_is_not_following():

@@ -362,8 +362,9 @@ def bench_faults(cfg: WanderConfig, faults: list[str] | None = None, progress: b
     return rows
 
 
-def _measure(row: Row, fault: Fault, cfg: WanderConfig, tmp: Path) -> None:
-    """One row on a fresh stack: walk, inject at the robot's peak speed, watch."""
+def walking_config(cfg: WanderConfig, tmp: Path) -> WanderConfig:
+    """A copy of ``cfg`` whose person walks the bench's WALK (written into
+    the new folder ``tmp``), the loop under the robot's real-time priority."""
     tmp.mkdir(parents=True)
     path = tmp / "walk.json"
     path.write_text(json.dumps(WALK))
@@ -373,6 +374,12 @@ def _measure(row: Row, fault: Fault, cfg: WanderConfig, tmp: Path) -> None:
         # The loop as the robot runs it: a busy machine then measures the
         # protections, not the scheduler's delays (normal scheduling without root).
         c.realtime_priority = ROBOT_RT_PRIORITY
+    return c
+
+
+def _measure(row: Row, fault: Fault, cfg: WanderConfig, tmp: Path) -> None:
+    """One row on a fresh stack: walk, inject at the robot's peak speed, watch."""
+    c = walking_config(cfg, tmp)
     port = free_port()
     lab = stack = obs = None
     try:

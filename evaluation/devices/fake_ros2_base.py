@@ -1,7 +1,9 @@
 """A fake ROS 2 base for tests and demos: it speaks the same Zenoh keys as
 a real one (Twist in, nav_msgs/Odometry out, CDR, either key mapping),
 integrates the simulated base, and stops on its own after 0.5 s without a
-Twist, as the SUMMIT-XL's twist_mux does.
+Twist, as the SUMMIT-XL's twist_mux does. A std_msgs/Bool true on the
+hard-stop topic brakes it (false releases); it fails as
+``base_bridge.model.fault`` says, as the mock driver does (``base_faults.py``).
 
 In rmw_zenoh mode it behaves as an rmw_zenoh node of the configured
 distribution would: it subscribes to the exact key (another distribution's
@@ -18,7 +20,9 @@ import numpy as np
 import zenoh
 
 from wander.base_bridge.drivers import ros2_wire as ros2
+from wander.base_bridge.base_faults import FaultyBase
 from wander.base_bridge.base_model import OmniBase
+from wander.bus.messages import Odometry
 from wander.bus.errors import InputRejected, RejectKind
 from wander.bus.runtime import Service
 from wander.bus.session import STATE
@@ -33,6 +37,10 @@ class FakeRos2BaseNode(Service):
     def setup(self) -> None:
         rc = self.cfg.base_bridge.ros2
         self.base = OmniBase(self.cfg.base_bridge.model)
+        self.faulty = FaultyBase(self.cfg.base_bridge.model, self.base)
+        self.hard_stops = 0
+        self.travelled = 0.0
+        self.fault_began = 0.0  # wall clock; 0: not begun
         self.lock = threading.Lock()
         self.target = np.zeros(3)
         self.last_twist: float | None = None
@@ -53,6 +61,9 @@ class FakeRos2BaseNode(Service):
             return twist
 
         self.subscribe(ros2.key_for(rc.cmd_topic, ros2.TWIST, rc), "twist", parse, self.on_twist)
+        if rc.hard_stop_topic:
+            self.subscribe(ros2.key_for(rc.hard_stop_topic, ros2.BOOL, rc), "hard_stop",
+                           lambda payload, attachment: ros2.decode_bool(payload), self.on_hard_stop)
         zid = str(self.session.info.zid())
         for key in ros2.graph_tokens(rc, zid, GRAPH_NODE, publishes=((rc.odom_topic, ros2.ODOMETRY),),
                                      subscribes=((rc.cmd_topic, ros2.TWIST),)):
@@ -78,6 +89,12 @@ class FakeRos2BaseNode(Service):
             self.last_twist = time.monotonic()
             self.twists += 1
 
+    def on_hard_stop(self, engaged: bool) -> None:
+        with self.lock:
+            if engaged and not self.base.braked:
+                self.hard_stops += 1
+            self.base.braked = engaged
+
     def step(self) -> None:
         mono = time.monotonic()
         dt = 0.0 if self.last_step is None else min(mono - self.last_step, 0.05)
@@ -85,10 +102,17 @@ class FakeRos2BaseNode(Service):
         with self.lock:
             fresh = self.last_twist is not None and mono - self.last_twist <= MUX_TIMEOUT_S
             target = self.target.copy() if fresh else np.zeros(3)
-        self.base.step(target, dt)
+        with self.lock:
+            self.faulty.step(target, dt)
+        if self.faulty.active and not self.fault_began:
+            self.fault_began = time.time()
+        self.travelled += dt * float(np.hypot(*self.base.vel[:2]))
         x, y, yaw = self.base.pose
         vx, vy, wz = self.base.vel
-        data = ros2.encode_odometry(ros2.OdomSample(time.time(), x, y, yaw, vx, vy, wz))
+        sent = self.faulty.report(Odometry(stamp=time.time(), seq=0, x=x, y=y, yaw=yaw, vx=vx, vy=vy, wz=wz))
+        if sent is None:
+            return
+        data = ros2.encode_odometry(ros2.OdomSample(sent.stamp, sent.x, sent.y, sent.yaw, sent.vx, sent.vy, sent.wz))
         if self.attachment is not None:
             self.odom_pub.put_bytes(data, self.attachment.next())
         else:
@@ -119,4 +143,6 @@ class FakeRos2BaseNode(Service):
 
     def values(self) -> dict:
         return {"twists": self.twists, "attachments_ok": self.attachments_ok, "x": float(self.base.pose[0]),
+                "y": float(self.base.pose[1]), "speed": float(np.hypot(*self.base.vel[:2])), "travelled": self.travelled, "hard_stops": self.hard_stops,
+                "braked": self.base.braked, "fault_began": self.fault_began,
                 "graph": self.read_graph() if self.attachment is not None else ""}

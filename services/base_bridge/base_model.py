@@ -3,7 +3,8 @@
 Body-frame velocity tracks the command through a first-order lag (exact for
 a held command: v += (1 - e^{-dt/lag}) (cmd - v)), then the base's own
 acceleration limits; the pose integrates the world-frame velocity at the
-mid-step heading.
+mid-step heading. A hard stop brakes at ``brake_xy``/``brake_w``, whatever
+is commanded.
 """
 
 from __future__ import annotations
@@ -22,11 +23,15 @@ class OmniBase:
         self.pose = np.array(pose, dtype=float)
         self.vel = np.zeros(3)  # body frame (vx, vy, wz)
         self.acc = np.zeros(3)
+        self.braked = False  # the base's own hard stop (BaseDriver.hard_stop)
 
     def step(self, target, dt: float) -> None:
         """Track ``target`` (body frame) for dt seconds, within the base's
-        acceleration limits."""
+        acceleration limits; on a hard stop, brake whatever the target."""
         if dt <= 0:
+            return
+        if self.braked:
+            self.slow_down(dt, self.cfg.brake_xy, self.cfg.brake_w)
             return
         c = self.cfg
         # scalar arithmetic, the same steps as on arrays: this runs at the base rate
@@ -39,6 +44,24 @@ class OmniBase:
         if n > a_xy:
             d0, d1 = d0 * (a_xy / n), d1 * (a_xy / n)
         d2 = min(max(d2, -alpha), alpha)
+        self._advance((d0, d1, d2), dt)
+
+    def slow_down(self, dt: float, decel_xy: float, decel_w: float) -> None:
+        """Slow toward rest at these decelerations, commands unheard (brakes,
+        or friction alone on a base whose drives are off)."""
+        if dt <= 0:
+            return
+        v0, v1, v2 = (float(v) for v in self.vel)
+        n, cut = math.hypot(v0, v1), decel_xy * dt
+        scale = 1.0 if n <= cut else cut / n
+        d2 = min(max(-v2, -decel_w * dt), decel_w * dt)
+        self._advance((-v0 * scale, -v1 * scale, d2), dt)
+
+    def _advance(self, d, dt: float) -> None:
+        """Change the body velocity by ``d`` over ``dt``; the pose integrates
+        the mean velocity at the mid-step heading."""
+        v0, v1, v2 = (float(v) for v in self.vel)
+        d0, d1, d2 = d
         n0, n1, n2 = v0 + d0, v1 + d1, v2 + d2
         x, y, yaw = (float(v) for v in self.pose)
         yaw_mid = yaw + 0.5 * dt * (v2 + n2) / 2.0

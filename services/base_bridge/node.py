@@ -3,8 +3,13 @@
 Its watchdog (``watchdog.py``) is the second safety line, independent of the
 controller's: no valid command for ``cmd_timeout_ms`` ramps the base to zero;
 an e-stop stops it at the base's full deceleration and latches until the
-supervisor announces the release. The driver (``drivers/``: the simulated
-base or a ROS 2 base) only moves the base and reports where it is.
+supervisor announces the release. Its standstill monitor
+(``standstill.py``) checks from the odometry that the base obeys; a failed
+check latches both latches (this one, and the controller's through the
+e-stop key), keeps commanding zero and asks the driver for the base's own
+hard stop; its release needs the base at rest and the operator's release.
+The driver (``drivers/``: the simulated base or a ROS 2 base) only moves the
+base and reports where it is.
 """
 
 from __future__ import annotations
@@ -17,7 +22,8 @@ import time
 from wander.base_bridge.drivers import BaseDriver, WireSample
 from wander.base_bridge.drivers.ros2 import Ros2Base
 from wander.base_bridge.drivers.simulated import SimulatedBase
-from wander.base_bridge.watchdog import BaseWatchdog, WatchdogStep
+from wander.base_bridge.standstill import Detected, StandstillMonitor
+from wander.base_bridge.watchdog import BaseMode, BaseWatchdog, WatchdogStep
 from wander.bus.errors import InputRejected, RejectKind
 from wander.bus.messages import BaseBridgeValues, BaseState, EStop, FaultEvent, Odometry, VelocityCommand
 from wander.bus.runtime import Service
@@ -25,6 +31,9 @@ from wander.bus.session import CONTROL, STATE
 from wander.config.base_bridge import BaseBridgeConfig
 
 DRIVERS: dict[str, type] = {"mock": SimulatedBase, "ros2": Ros2Base}
+# While a standstill fault is latched, the hard stop is sent again this often
+# (a lost sample).
+ESCALATION_REPEAT_S = 0.5
 
 
 def make_driver(cfg: BaseBridgeConfig) -> BaseDriver:
@@ -38,18 +47,26 @@ class BaseBridgeNode(Service):
     def setup(self) -> None:
         bb = self.cfg.base_bridge
         self.watchdog = BaseWatchdog(bb)
+        self.monitor = StandstillMonitor(bb)
         self.driver = make_driver(bb)
-        self.lock = threading.Lock()  # the watchdog is shared by the input threads and the step
+        self.lock = threading.Lock()  # the watchdog and the monitor are shared by the input threads and the step
+        self.hard_stopped = False
+        self.release_check = ""
+        self._escalated_at: float | None = None
+        self._hard_stop_sent = 0.0
         self.latencies: list[tuple[int, float]] = []
         self.odom_pub = self.publisher(self.keys.odom, "odom", STATE)
         self.fault_pub = self.publisher(self.keys.fault, "fault", STATE)
         self.wire_pub = self.publisher(self.driver.command_key, "twist", CONTROL) if self.driver.command_key else None
+        self.hard_stop_pub = (self.publisher(self.driver.hard_stop_key, "hard_stop", CONTROL)
+                              if self.driver.hard_stop_key else None)
+        self.estop_pub = self.publisher(self.keys.estop, "estop", CONTROL)
         self.subscribe(self.keys.cmd_vel, "cmd_vel", VelocityCommand, self.on_cmd, with_receipt=True)
         self.subscribe(self.keys.estop, "estop", EStop, self.on_estop)
         self.subscribe(self.keys.estop_released, "estop_released", EStop, self.on_released)
         self.serve(self.keys.base_state_get, "base_state_get", self.base_state)
         if self.driver.feedback_key:
-            self.subscribe(self.driver.feedback_key, "robot_odom", self.driver.feedback, self.odom_pub.put)
+            self.subscribe(self.driver.feedback_key, "robot_odom", self.driver.feedback, self.on_robot_odom)
         for key in self.driver.graph_tokens(str(self.session.info.zid())):
             self.token(key)
         self.every(1.0 / self.driver.rate_hz, self.step, "base")
@@ -75,26 +92,95 @@ class BaseBridgeNode(Service):
         if msg.engaged:
             raise InputRejected(RejectKind.INVALID, "an engage on the release announcement key")
         with self.lock:
+            fault = self.monitor.latched
+            if fault is not None:
+                ok, checked = self.monitor.release(time.monotonic())
+                self.release_check = f"{'released' if ok else 'refused'} after {fault.fault.value}: {checked}"
+                if not ok:
+                    self.log.warning("release by %s refused: %s", msg.source, self.release_check)
+                    self._escalated_at = None  # the controller is latched again at the next step
+                    return
+                self._hard_stop(False)
+            else:
+                self.release_check = ""  # a release with no standstill fault: nothing to say of one
             changed = self.watchdog.release()
+        if fault is not None:
+            self.fault_pub.put(FaultEvent(stamp=time.time(), source=self.name, code=fault.fault.value,
+                                          detail=self.release_check, active=False))
         if changed:
-            self.log.warning("e-stop released (by %s, announced by the controller)", msg.source)
+            self.log.warning("e-stop released (by %s, announced by the controller)%s", msg.source,
+                             f"; {self.release_check}" if fault is not None else "")
+
+    def on_robot_odom(self, odom: Odometry) -> None:
+        """The base's own odometry (a ROS 2 base): checked, then passed on;
+        a reading the monitor finds impossible is not passed on."""
+        with self.lock:
+            found = self.monitor.observe(odom, time.monotonic())
+            if found is None or found.fault.value != "odometry_implausible":
+                self.odom_pub.put(odom)
+            if found is not None:
+                self._escalate(found)
 
     def base_state(self) -> BaseState:
         with self.lock:
-            wd = self.watchdog
+            wd, fault = self.watchdog, self.monitor.latched
             mode = "estop" if wd.estop else "silent" if wd.timed_out or wd.last_cmd_at is None else "ok"
-            return BaseState(stamp=time.time(), estop_latched=wd.estop, mode=mode, cmd_timeout=wd.timed_out)
+            return BaseState(stamp=time.time(), estop_latched=wd.estop, mode=mode, cmd_timeout=wd.timed_out,
+                             standstill_fault="" if fault is None else fault.fault.value,
+                             standstill_detail="" if fault is None else fault.detail,
+                             hard_stop=self.hard_stopped, release_check=self.release_check)
 
-    # ----- the step: watchdog, driver, publish --------------------------------------------
+    # ----- the step: watchdog, driver, monitor, publish -------------------------------------
     def step(self) -> None:
         with self.lock:
-            out = self.watchdog.step(time.monotonic())
+            now = time.monotonic()
+            out = self.watchdog.step(now)
+            stopping = out.mode is not BaseMode.OK or (self.watchdog.last_cmd is not None
+                                                       and self.watchdog.last_cmd.stopping)
         self._report(out)
         sent = self.driver.drive(out.target, out.dt, time.time())
         if isinstance(sent, WireSample):
             self.wire_pub.put_bytes(sent.payload, sent.attachment)
-        elif isinstance(sent, Odometry):
-            self.odom_pub.put(sent)
+        with self.lock:
+            if isinstance(sent, Odometry):
+                found = self.monitor.observe(sent, now)
+                if found is None:
+                    self.odom_pub.put(sent)
+                else:
+                    self._escalate(found)
+            found = self.monitor.step(now, out.target, stopping)
+            if found is not None:
+                self._escalate(found)
+            elif self.monitor.latched is not None:
+                if self._escalated_at is None:  # a release refused here: latch the controller again
+                    self._tell_the_controller(self.monitor.latched, now)
+                if now - self._hard_stop_sent >= ESCALATION_REPEAT_S:  # a lost sample is sent again
+                    self._hard_stop(True)
+
+    # ----- escalation -------------------------------------------------------------------------
+    def _escalate(self, found: Detected) -> None:
+        """A standstill check failed (lock held): latch here, latch the
+        controller, hard-stop the base, and say which check with its figures."""
+        self.watchdog.engage()
+        self._hard_stop(True)
+        wall = time.time()
+        self.fault_pub.put(FaultEvent(stamp=wall, source=self.name, code=found.fault.value, detail=found.detail,
+                                      active=True))
+        self._tell_the_controller(found, time.monotonic())
+        self.log.error("standstill check failed, %s: %s; both latches engaged, hard stop %s", found.fault.value,
+                       found.detail, "engaged" if self.driver.hard_stop_key or isinstance(self.driver, SimulatedBase)
+                       else "NOT AVAILABLE (no ros2.hard_stop_topic configured)")
+
+    def _tell_the_controller(self, found: Detected, now: float) -> None:
+        self._escalated_at = now
+        self.estop_pub.put(EStop(stamp=time.time(), engaged=True, source=self.name,
+                                 reason=f"{found.fault.value}: {found.detail}"))
+
+    def _hard_stop(self, engaged: bool) -> None:
+        self.hard_stopped, self._hard_stop_sent = engaged, time.monotonic()
+        sent = self.driver.hard_stop(engaged)
+        if sent is not None and self.hard_stop_pub is not None:
+            self.hard_stop_pub.put_bytes(sent.payload, sent.attachment)
 
     def _report(self, out: WatchdogStep) -> None:
         if out.timeout_changed is None:
@@ -111,8 +197,12 @@ class BaseBridgeNode(Service):
     def values(self) -> BaseBridgeValues:
         p = self.driver.pose()  # None before the base's first odometry: it stands at its origin
         x, y, yaw, speed = (0.0, 0.0, 0.0, 0.0) if p is None else (p.x, p.y, p.yaw, math.hypot(p.vx, p.vy))
+        fault = self.monitor.latched
         return BaseBridgeValues(x=x, y=y, yaw=yaw, speed=speed,
-                                estop=self.watchdog.estop, cmd_timeout=self.watchdog.timed_out)
+                                estop=self.watchdog.estop, cmd_timeout=self.watchdog.timed_out,
+                                standstill_fault="" if fault is None else fault.fault.value,
+                                travelled=getattr(self.driver, "travelled", 0.0),
+                                fault_began=getattr(self.driver, "fault_began", 0.0))
 
     def teardown(self) -> None:
         path = self.cfg.base_bridge.latency_log

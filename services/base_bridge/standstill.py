@@ -97,13 +97,22 @@ class StandstillMonitor:
     _rest: _Rest | None = None
     _off_since: float | None = None  # since when the base is off the command beyond the band
     _asked_since: float | None = None  # since when motion is asked (the odometry's age counts from here at most)
+    _last_step: float | None = None
+    _still_since: float | None = None  # since when the base is below the standstill speeds (a release needs it)
+    _resumed: float | None = None  # the end of this monitor's own last stall (its age counts from here at most)
 
     # ----- input ---------------------------------------------------------------------
     def observe(self, odom: Odometry, received: float) -> Detected | None:
         """Take an odometry reading received at ``received`` (``now``'s clock):
         a stamp that does not go forward, or a pose or velocity step the base
-        cannot make, is ``odometry_implausible`` (the reading is not taken as
-        the latest)."""
+        cannot make, is ``odometry_implausible``. The reading is then the
+        latest all the same: the next is judged against it (one jump or one
+        step back is one fault, and a release can see the base at rest)."""
+        found = self._implausible(odom, received)
+        self.last, self.last_received = odom, received
+        return found
+
+    def _implausible(self, odom: Odometry, received: float) -> Detected | None:
         prev, c, model = self.last, self.cfg.standstill, self.cfg.model
         if prev is not None:
             dt = odom.stamp - prev.stamp
@@ -128,7 +137,6 @@ class StandstillMonitor:
                 return self._raise(StandstillFault.ODOMETRY_IMPLAUSIBLE, received,
                                    f"the velocity stepped {dv:.3f} m/s, {dw:.3f} rad/s in {dt * 1e3:.0f} ms "
                                    f"(at most {dv_max:.3f} m/s, {dw_max:.3f} rad/s)")
-        self.last, self.last_received = odom, received
         return None
 
     # ----- the step --------------------------------------------------------------------
@@ -138,15 +146,24 @@ class StandstillMonitor:
         the e-stop or silence). Returns a fault the moment it is detected
         (once; it stays in ``latched``)."""
         c = self.cfg.standstill
+        # A stall of this monitor's own process (descheduled, a pause) is no
+        # silence of the odometry's: samples may wait in its queue.
+        if self._last_step is not None and now - self._last_step > 0.5 * c.max_odom_age_ms * 1e-3:
+            self._resumed = now
+        self._last_step = now
         asked = any(abs(v) > ZERO for v in target)
         odom = self.last
         moving = odom is not None and (_speed_xy(odom) > c.still_xy or abs(odom.wz) > c.still_w)
+        if odom is None or moving:
+            self._still_since = None
+        elif self._still_since is None:
+            self._still_since = now
         if not asked:
             self._asked_since = None
         elif self._asked_since is None:
             self._asked_since = now
         if asked or moving:
-            heard = max(t for t in (self._asked_since, self.last_received) if t is not None)
+            heard = max(t for t in (self._asked_since, self.last_received, self._resumed) if t is not None)
             if now - heard > c.max_odom_age_ms * 1e-3:
                 return self._raise(StandstillFault.ODOMETRY_STALE, now,
                                    f"no odometry for {(now - heard) * 1e3:.0f} ms while the base "
@@ -229,8 +246,7 @@ class StandstillMonitor:
         c, odom = self.cfg.standstill, self.last
         if odom is None or now - self.last_received > c.max_odom_age_ms * 1e-3:
             return False, "no fresh odometry: the base's state is unknown"
-        rest = self._rest
-        rested = 0.0 if rest is None else now - rest.since
+        rested = 0.0 if self._still_since is None else now - self._still_since
         if rested < c.release_rest_s:
             return False, (f"the base has stood still for {rested:.2f} s of the {c.release_rest_s:g} s a release "
                            "needs")

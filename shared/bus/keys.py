@@ -58,7 +58,7 @@ class Keys:
     safety = KeySpec("safety/state", "pub", "SafetyState", "admittance", "supervisor state, on change and at 1 Hz")
     safety_get = KeySpec("safety/state/get", "query", "-> SafetyState", "admittance", "supervisor state on request")
     fault = KeySpec("safety/fault", "pub", "FaultEvent", "any service", "a fault raised or cleared")
-    estop = KeySpec("estop", "pub", "EStop", "any console; supervisor", "engage (engaged=true); an engaged=false here is ignored and counted")
+    estop = KeySpec("estop", "pub", "EStop", "any console; supervisor; base bridge (a failed standstill check)", "engage (engaged=true); an engaged=false here is ignored and counted")
     estop_released = KeySpec("estop/released", "pub", "EStop", "admittance", "the release, announced by the controller after an explicit release; the base bridge's latch follows it")
     base_state_get = KeySpec("base/state/get", "query", "-> BaseState", "base_bridge", "the base bridge's latch and watchdog")
     estop_release = KeySpec("estop/release", "query", "EStopRelease -> SafetyState", "admittance", "explicit release of the latched e-stop")

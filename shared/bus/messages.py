@@ -189,6 +189,11 @@ class BaseState(Message):
     estop_latched: bool = _text("the base bridge's e-stop latch is engaged")
     mode: Literal["ok", "silent", "estop"] = _text("the base bridge's watchdog state")
     cmd_timeout: bool = _text("no valid command for base_bridge.cmd_timeout_ms")
+    standstill_fault: str = _text("the standstill check that failed and latched (base_bridge.standstill), or empty",
+                                  "")
+    standstill_detail: str = _text("its figures, in words", "")
+    hard_stop: bool = _text("the base's own hard stop is engaged (BaseDriver.hard_stop)", False)
+    release_check: str = _text("what the last release after a standstill fault checked, and its outcome", "")
 
 
 class EStopRelease(Message):
@@ -245,6 +250,11 @@ class BaseBridgeValues(ServiceValues):
     speed: float = Field(description="planar speed [m/s]")
     estop: bool = _text("the base bridge's e-stop latch is engaged")
     cmd_timeout: bool = _text("no valid command for base_bridge.cmd_timeout_ms")
+    standstill_fault: str = _text("the standstill check latched, or empty", "")
+    travelled: float = Field(0.0, description="the base's path length as its driver knows it [m] (the simulated "
+                                              "base: its true path, whatever its odometry says; else 0)")
+    fault_began: float = Field(0.0, description="when the simulated base's fault began (wall clock [s]; "
+                                                 "base_bridge.model.fault), or 0")
 
 
 class Diagnostics(Message):

@@ -9,6 +9,14 @@ from pydantic import Field
 from wander.config.section import Section
 
 
+# Simulated failures of the base (issue 29): its controller ignores zero
+# commands, or sticks to the velocity it had, or its drives fault and it
+# coasts; its odometry stops, jumps 0.5 m, runs its stamps back, or comes at
+# 10 Hz instead of the base's rate.
+BaseFault = Literal["none", "ignores_zero", "keeps_last", "coasts", "odometry_freezes", "odometry_jumps",
+                    "odometry_backwards", "odometry_10hz"]
+
+
 class BaseModelConfig(Section):
     # SUMMIT-XL STEEL-like: velocity tracking with a ~50 ms first-order lag.
     lag_s: float = Field(0.05, gt=0.0, le=1.0)
@@ -16,6 +24,16 @@ class BaseModelConfig(Section):
     alpha_max: float = Field(4.0, gt=0.0, le=20.0)
     v_xy_max: float = Field(3.0, gt=0.0, le=10.0, description="hardware speed; faster commands are invalid")
     w_max: float = Field(3.0, gt=0.0, le=10.0)
+    # The base's own hard stop (BaseDriver.hard_stop): brakes that act
+    # whatever its velocity controller does, faster than the bridge's ramp.
+    brake_xy: float = Field(2.5, gt=0.0, le=20.0, description="m/s^2; the simulated base's braking on a hard stop")
+    brake_w: float = Field(5.0, gt=0.0, le=40.0, description="rad/s^2; the same for the yaw rate")
+    fault: BaseFault = Field("none", description="a simulated failure of the base, for the fault bench and tests "
+                                                 "(services/base_bridge/base_faults.py)")
+    fault_after_s: float = Field(3.0, ge=0.0, le=3600.0,
+                                 description="s of commanded motion before the fault begins")
+    coast_decel: float = Field(0.1, gt=0.0, le=5.0,
+                               description="m/s^2, rad/s^2; how a coasting base (fault coasts) slows by friction alone")
 
 
 class Ros2Config(Section):
@@ -28,6 +46,10 @@ class Ros2Config(Section):
     cmd_topic: str = "robot/robotnik_base_controller/cmd_vel"
     odom_topic: str = "robot/robotnik_base_controller/odom"
     rate_hz: float = Field(100.0, ge=10.0, le=1000.0, description="commands are decimated to the base's rate")
+    hard_stop_topic: str | None = Field(
+        "robot/wander/hard_stop",
+        description="std_msgs/Bool the base bridge publishes true on when a standstill check fails (and false on "
+                    "its release), for the integrator to wire to the drives' stop; None: no hard-stop output")
 
 
 class StandstillConfig(Section):

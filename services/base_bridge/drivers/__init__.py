@@ -28,6 +28,8 @@ class BaseDriver(Protocol):
     # from, as Zenoh keys; None where the driver has none.
     command_key: str | None
     feedback_key: str | None
+    # Where hard_stop()'s WireSample goes (None: the driver stops the base itself, or has no output).
+    hard_stop_key: str | None
 
     def graph_tokens(self, zid: str) -> list[str]:
         """Liveliness tokens that announce the driver's endpoints to the base's
@@ -36,12 +38,18 @@ class BaseDriver(Protocol):
 
     def drive(self, target: tuple[float, float, float], dt: float, wall: float) -> Odometry | WireSample | None:
         """Move toward ``target`` (body frame) for ``dt`` seconds: the base's
-        odometry when the driver knows it at once (a simulated base), or the
-        sample to send to the base."""
+        odometry when the driver knows it at once (a simulated base; None when
+        its odometry sends nothing this step), or the sample to send to the base."""
 
     def feedback(self, payload: bytes, attachment: bytes | None) -> Odometry:
         """The base's own report, decoded; raises InputRejected (or any
         exception: an undecodable sample) when it must be dropped."""
+
+    def hard_stop(self, engaged: bool) -> WireSample | None:
+        """Engage (True) or release the base's own stop, beyond a zero command:
+        its brakes, or an output the integrator wires to the drives' stop.
+        The base bridge asks it when a standstill check fails, and releases
+        it with the operator's release. The sample to send, if any."""
 
     def pose(self) -> Odometry | None:
         """The latest known pose and velocity (None before the first), for diagnostics."""

@@ -1,4 +1,4 @@
-"""ROS 2 on Zenoh: Twist out, Odometry in, as CDR, with the two key mappings.
+"""ROS 2 on Zenoh: Twist and the hard stop's Bool out, Odometry in, as CDR, with the two key mappings.
 
 - CDR (little-endian, the 4-byte encapsulation header 00 01 00 00; a Twist
   is 52 bytes) and the RIHS01 type hashes come from the ``rosbags`` type
@@ -48,6 +48,7 @@ from wander.config.base_bridge import Ros2Config
 
 TWIST = "geometry_msgs/msg/Twist"
 ODOMETRY = "nav_msgs/msg/Odometry"
+BOOL = "std_msgs/msg/Bool"  # the hard-stop output
 GID_SIZE = 16
 # Humble's rosidl has no type hashes; rmw_zenoh humble puts this constant in their place.
 HUMBLE_TYPE_HASH = "TypeHashNotSupported"
@@ -94,6 +95,14 @@ def encode_twist(vx: float, vy: float, wz: float) -> bytes:
 def decode_twist(data: bytes) -> tuple[float, float, float]:
     msg = _CDR.deserialize_cdr(data, TWIST)
     return msg.linear.x, msg.linear.y, msg.angular.z
+
+
+def encode_bool(value: bool) -> bytes:
+    return bytes(_CDR.serialize_cdr(_CDR.types[BOOL](data=bool(value)), BOOL))
+
+
+def decode_bool(data: bytes) -> bool:
+    return bool(_CDR.deserialize_cdr(data, BOOL).data)
 
 
 @dataclass
