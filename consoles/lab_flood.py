@@ -30,7 +30,7 @@ from wander.config import SecurityConfig, TlsConfig, WanderConfig, ZenohConfig
 from wander.consoles.certs import make_certs
 from wander.consoles.robot import engage_estop, release_estop
 from wander.evaluation.bench.faults import WALK
-from wander.processes import LocalStack, robot_tuned
+from wander.processes import LocalStack, robot_tuned, with_zenoh
 
 LAB_FLOOD = "lab flood"  # its name for wander bench faults --only
 FLOOD_S = 5.0
@@ -104,8 +104,17 @@ def bench_lab_flood(cfg: WanderConfig, seconds: float = FLOOD_S, rate_hz: float 
     robot = console = None
     try:
         stack.start()
+        # Alive as the router knows it: a Zenoh client asks only the router,
+        # which holds every token. (A peer's liveliness query here has missed
+        # a service's token for the whole 30 s, on this code and before it,
+        # 1 to 2 runs in 3.)
+        watcher = open_session(with_zenoh(stack.cfg, mode="client", connect=[stack.endpoint], listen=[],
+                                          multicast_scouting=False).zenoh)
+        try:
+            wait_alive(watcher, keys.alive(), stack.services, 30.0)
+        finally:
+            watcher.close()
         robot = open_session(stack.peer_config().zenoh)
-        wait_alive(robot, keys.alive(), stack.services, 30.0)
         console = open_session(_lab_zenoh(certs, "lab2", pw["lab2"], stack.router_listen[1]))
         received: list[tuple[float, float | None]] = []
         lock = threading.Lock()

@@ -170,3 +170,14 @@ def test_a_fault_is_released_only_after_the_base_stood_still_long_enough():
     ok, why = b.monitor.release(b.t)
     assert ok and b.monitor.latched is None, why
     assert math.isclose(b.v, 0.0)
+
+
+def test_every_threshold_is_a_described_setting_and_in_readme():
+    from pathlib import Path
+
+    from wander.config.base_bridge import StandstillConfig
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    for name, field in StandstillConfig.model_fields.items():
+        assert field.description and len(field.description) > 20, name  # its unit and its reason
+        assert f"`{name}`" in readme, f"README's standstill table does not name {name}"

@@ -220,12 +220,22 @@ def _judge(row: StandstillRow, watch: _Watch, t_ref: float, base: BaseState) -> 
         elif hard:
             row.hard_stop_s = hard[0] - t_ref
     with watch.lock:
-        speeds = [(m.stamp, math.hypot(m.vx, m.vy)) for _, m in watch.odom if m.stamp >= t_ref - 0.05]
-    for i, (s0, v0) in enumerate(speeds):
-        j = next((j for j in range(i, len(speeds)) if speeds[j][0] - s0 >= WINDOW_S), None)
-        if j is None:
-            break
-        row.max_accel = max(row.max_accel, abs(speeds[j][1] - v0) / (speeds[j][0] - s0))
+        odom = [m for t, m in watch.odom if t >= t_ref - 0.05]
+    # Windows within runs of forward stamps: where the stamps stepped back
+    # (odometry_backwards) they are offset, and a window across it is no time.
+    runs, run = [], []
+    for m in odom:
+        if run and m.stamp <= run[-1][0]:
+            runs.append(run)
+            run = []
+        run.append((m.stamp, math.hypot(m.vx, m.vy)))
+    runs.append(run)
+    for speeds in runs:
+        for i, (s0, v0) in enumerate(speeds):
+            j = next((j for j in range(i, len(speeds)) if speeds[j][0] - s0 >= WINDOW_S), None)
+            if j is None:
+                break
+            row.max_accel = max(row.max_accel, abs(speeds[j][1] - v0) / (speeds[j][0] - s0))
     final = watch.latest("base_bridge" if row.driver == "sim" else "fake_ros2_base")
     still = final is not None and float(final.values.get("speed", 1.0)) < 0.02
     row.latched_at_rest = bool(base.standstill_fault) and base.estop_latched and base.hard_stop and still
