@@ -251,9 +251,10 @@ def cmd_status(args, session, keys) -> int:
     print(f"e-stop latches: controller {'ENGAGED' if safety.estop_latched else 'released'}, "
           f"base bridge {'ENGAGED' if base.estop_latched else 'released'}")
     if base.standstill_fault:
+        hard = ("engaged" if base.hard_stop else "released" if base.hard_stop_available else
+                "NOT AVAILABLE (configure base_bridge.ros2.hard_stop_topic)")
         print(f"!!! standstill check failed: {base.standstill_fault} - {base.standstill_detail}; hard stop "
-              f"{'engaged' if base.hard_stop else 'released'}. Check the base; release (wander estop --release) "
-              "once it stands still !!!", file=sys.stderr)
+              f"{hard}. Check the base; release (wander estop --release) once it stands still !!!", file=sys.stderr)
     if base.release_check:
         print(f"last release after a standstill fault: {base.release_check}")
     if safety.estop_latched != base.estop_latched:

@@ -110,6 +110,12 @@ def _run(loop: ClosedLoop, seconds: float, sink=None) -> tuple[np.ndarray, np.nd
                 sink(loop.last_wrench, loop.odometry())
         elif sink is not None:
             sink(loop.last_wrench, None)
+    if loop.faults:
+        # The base bridge's monitor stopped the simulated robot: the trial
+        # measured a braked base, not the person's walk. Never silently.
+        f = loop.faults[0]
+        raise RuntimeError(f"the simulated trial was stopped by the standstill monitor at t = {f.at:.2f} s: "
+                           f"{f.fault.value}: {f.detail}")
     return np.array(forces).reshape(-1, 2), np.array(accs).reshape(-1, 3)
 
 

@@ -10,7 +10,7 @@ from wander.base_bridge.drivers import BaseDriver, WireSample
 from wander.base_bridge.drivers import ros2_wire
 from wander.base_bridge.drivers.ros2 import Ros2Base
 from wander.base_bridge.drivers.simulated import SimulatedBase
-from wander.bus.errors import InputRejected, RejectKind
+from wander.bus.errors import InputRejected
 from wander.bus.messages import Odometry
 from wander.config.base_bridge import BaseBridgeConfig, Ros2Config
 from wander.config.sensor_bridge import NetFTConfig, SensorBridgeConfig
@@ -47,10 +47,11 @@ def test_the_ros2_base_sends_twists_and_turns_ros_odometry_into_ours(mapping):
     first, second = drv.feedback(o1, None), drv.feedback(o2, None)
     assert (first.x, first.y, first.yaw) == pytest.approx((1.0, 2.0, 0.5))
     assert second.ax == pytest.approx(1.0) and second.seq == first.seq + 1
-    with pytest.raises(InputRejected) as stale:
-        drv.feedback(o1, None)
-    assert stale.value.kind is RejectKind.STALE
-    assert drv.pose().vx == pytest.approx(0.3)
+    # A stamp that goes back is passed on, with no acceleration made up from
+    # it: the base bridge's standstill monitor judges it (odometry_implausible).
+    back = drv.feedback(o1, None)
+    assert back.stamp == pytest.approx(100.0) and (back.ax, back.ay, back.alpha) == (0.0, 0.0, 0.0)
+    assert drv.pose() == back
 
 
 # ----- wrench sources ---------------------------------------------------------------------------

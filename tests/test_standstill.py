@@ -181,3 +181,85 @@ def test_every_threshold_is_a_described_setting_and_in_readme():
     for name, field in StandstillConfig.model_fields.items():
         assert field.description and len(field.description) > 20, name  # its unit and its reason
         assert f"`{name}`" in readme, f"README's standstill table does not name {name}"
+
+
+def test_the_stop_margin_lets_a_base_slower_than_the_ramp_finish_not_one_slower_still():
+    # from 1 m/s the ramp (1 m/s^2) takes 1 s; begun lag_s late, the base may take stop_margin_s more
+    due = C.lag_s + 1.0 / CFG.accel_xy_max + C.stop_margin_s
+    for zero_at, fails in ((due - 0.05, False), (due + 0.1, True)):
+        b = Base(v=1.0)
+        start = b.t
+        slope = 1.0 / (zero_at - C.lag_s)
+        b.run(3.0, (0.0, 0.0, 0.0), stopping=True,
+              speed=lambda t, v, s=start, k=slope: max(0.0, 1.0 - k * max(0.0, t - s - C.lag_s)))
+        assert (b.fault() is StandstillFault.BASE_NOT_STOPPING) is fails, (zero_at, b.faults)
+
+
+@pytest.mark.parametrize("delay_steps", [0, 4, 6])  # odometry 0, 20 and 30 ms late
+@pytest.mark.parametrize("stop", ["silence", "estop"])
+def test_a_healthy_base_stopped_while_it_speeds_up_is_no_fault(delay_steps, stop):
+    """The watchdog's own ramp and the simulated base (its 50 ms lag): a stop
+    in the middle of an acceleration, the odometry arriving late."""
+    from wander.base_bridge.base_model import OmniBase
+    from wander.base_bridge.watchdog import BaseWatchdog
+    from wander.bus.messages import VelocityCommand
+
+    wd, base, m = BaseWatchdog(CFG), OmniBase(CFG.model), StandstillMonitor(CFG)
+    history, faults, t = [], [], 100.0
+    for k in range(800):  # 4 s at 200 Hz
+        t += DT
+        if k < 120:  # commanding 1 m/s for 0.6 s: the ramp has reached 0.6 m/s, the base trails it
+            wd.accept(VelocityCommand(stamp=1.7e9 + t, seq=k + 1, vx=1.0, vy=0.0, wz=0.0), t, 1.7e9 + t)
+        if k == 120 and stop == "estop":
+            wd.engage()
+        out = wd.step(t)
+        base.step(out.target, DT)
+        history.append(base.odometry(t, k))
+        if len(history) > delay_steps:
+            faults.append(m.observe(history[-1 - delay_steps], t))
+        faults.append(m.step(t, out.target, out.mode.value != "ok"))
+    assert not any(faults), [f for f in faults if f]
+
+
+def test_a_release_after_a_drift_takes_where_the_base_stands_now():
+    b = Base().run(0.5, (0.0, 0.0, 0.0), stopping=True)
+    b.run(0.1, (0.0, 0.0, 0.0), stopping=True, x_offset=C.drift_xy_m + 0.01)  # pushed 3 cm
+    assert b.fault() is StandstillFault.BASE_MOVED_WHILE_STOPPED
+    b.run(C.release_rest_s + 0.1, (0.0, 0.0, 0.0), stopping=True, x_offset=C.drift_xy_m + 0.01)
+    ok, why = b.monitor.release(b.t)
+    assert ok, why
+    b.faults.clear()
+    b.run(2.0, (0.0, 0.0, 0.0), stopping=True, x_offset=C.drift_xy_m + 0.01)  # standing where it was pushed
+    assert b.faults == []
+
+
+def test_only_a_rest_since_the_fault_counts_and_a_creep_is_no_rest():
+    b = Base().run(3.0, (0.0, 0.0, 0.0), stopping=True)  # standing 3 s before the fault
+    b.run(0.05, (0.0, 0.0, 0.0), stopping=True, x_offset=0.05)  # a 5 cm jump: a fault now
+    assert b.fault() is StandstillFault.BASE_MOVED_WHILE_STOPPED
+    ok, why = b.monitor.release(b.t)
+    assert not ok and "stood still for 0.0" in why  # not the 3 s before the fault
+    # creeping at 90 % of the standstill speed: under the speed, but 3 cm in 1.7 s is no rest
+    b.v = C.still_xy * 0.9
+    b.run(C.release_rest_s + 1.0, (0.0, 0.0, 0.0), stopping=True, x_offset=0.05)
+    ok, why = b.monitor.release(b.t)
+    assert not ok, why
+
+
+def test_the_same_reading_twice_is_a_duplicate_not_a_fault():
+    m = StandstillMonitor(CFG)
+    o = odometry(1.0, 0.2, vx=0.5)
+    assert m.observe(o, 1.0) is None and m.observe(o.model_copy(update={"seq": o.seq + 1}), 1.001) is None
+    assert m.last_received == 1.0  # nothing new heard: its age runs on
+    got = m.observe(odometry(1.0, 0.25, vx=0.5), 1.002)  # the same stamp, another reading
+    assert got is not None and got.fault is StandstillFault.ODOMETRY_IMPLAUSIBLE
+
+
+def test_at_a_low_base_rate_a_step_gap_is_no_stall_and_stale_odometry_is_caught():
+    m = StandstillMonitor(CFG, period_s=0.045)  # a 22 Hz base: every gap longer than half the age bound
+    assert m.observe(odometry(1.0, 0.0, vx=0.5), 1.0) is None
+    t, got = 1.0, None
+    while got is None and t < 2.0:
+        t += 0.045
+        got = m.step(t, (0.5, 0.0, 0.0), False)
+    assert got is not None and got.fault is StandstillFault.ODOMETRY_STALE and got.at - 1.0 < 0.2

@@ -265,6 +265,11 @@ class ConsoleNode(Service):
                                                   "estop": s.estop_latched, "tared": s.tared},
                 "latches": {"admittance": None if s is None else s.estop_latched,
                             "base_bridge": None if b is None else b.estop_latched},
+                # a failed standstill check, with its figures and the hard stop (base_bridge.standstill)
+                "standstill": None if b is None or not b.standstill_fault else {
+                    "fault": b.standstill_fault, "detail": b.standstill_detail, "hard_stop": b.hard_stop,
+                    "hard_stop_available": b.hard_stop_available},
+                "release_check": "" if b is None else b.release_check,
                 "params": core.params_view(self.params),
                 "session": core.session_view(self.session_state),
                 "estop_outcome": self.estop_outcome,

@@ -27,6 +27,7 @@ fake ROS 2 base both run it, so the two bases fail alike.
 from __future__ import annotations
 
 from wander.base_bridge.base_model import OmniBase
+from wander.base_bridge.standstill import ZERO
 from wander.bus.messages import Odometry
 from wander.config.base_bridge import BaseModelConfig
 
@@ -35,8 +36,8 @@ ODOMETRY_FAULTS = ("odometry_freezes", "odometry_jumps", "odometry_backwards", "
 JUMP_M = 0.5
 BACKWARDS_S = 0.2
 SLOW_ODOMETRY_S = 0.1  # 10 Hz
-# A command component above this [m/s, rad/s] is motion (the monitor's ZERO).
-MOVING = 1e-3
+# A command component above this [m/s, rad/s] is motion, as the monitor counts it.
+MOVING = ZERO
 
 
 class FaultyBase:

@@ -33,7 +33,7 @@ from wander.config.base_bridge import BaseBridgeConfig
 DRIVERS: dict[str, type] = {"mock": SimulatedBase, "ros2": Ros2Base}
 # While a standstill fault is latched, the hard stop is sent again this often
 # (a lost sample).
-ESCALATION_REPEAT_S = 0.5
+ESCALATION_REPEAT_S = 0.5  # and the hard stop's released state too
 
 
 def make_driver(cfg: BaseBridgeConfig) -> BaseDriver:
@@ -47,13 +47,13 @@ class BaseBridgeNode(Service):
     def setup(self) -> None:
         bb = self.cfg.base_bridge
         self.watchdog = BaseWatchdog(bb)
-        self.monitor = StandstillMonitor(bb)
         self.driver = make_driver(bb)
+        self.monitor = StandstillMonitor(bb, period_s=1.0 / self.driver.rate_hz)
         self.lock = threading.Lock()  # the watchdog and the monitor are shared by the input threads and the step
         self.hard_stopped = False
         self.release_check = ""
         self._escalated_at: float | None = None
-        self._hard_stop_sent = 0.0
+        self._hard_stop_sent = float("-inf")  # sent at the first step: a restarted bridge says "released"
         self.latencies: list[tuple[int, float]] = []
         self.odom_pub = self.publisher(self.keys.odom, "odom", STATE)
         self.fault_pub = self.publisher(self.keys.fault, "fault", STATE)
@@ -128,7 +128,8 @@ class BaseBridgeNode(Service):
             return BaseState(stamp=time.time(), estop_latched=wd.estop, mode=mode, cmd_timeout=wd.timed_out,
                              standstill_fault="" if fault is None else fault.fault.value,
                              standstill_detail="" if fault is None else fault.detail,
-                             hard_stop=self.hard_stopped, release_check=self.release_check)
+                             hard_stop=self.hard_stopped, hard_stop_available=self.driver.has_hard_stop,
+                             release_check=self.release_check)
 
     # ----- the step: watchdog, driver, monitor, publish -------------------------------------
     def step(self) -> None:
@@ -151,11 +152,12 @@ class BaseBridgeNode(Service):
             found = self.monitor.step(now, out.target, stopping)
             if found is not None:
                 self._escalate(found)
-            elif self.monitor.latched is not None:
-                if self._escalated_at is None:  # a release refused here: latch the controller again
-                    self._tell_the_controller(self.monitor.latched, now)
-                if now - self._hard_stop_sent >= ESCALATION_REPEAT_S:  # a lost sample is sent again
-                    self._hard_stop(True)
+            elif self.monitor.latched is not None and self._escalated_at is None:
+                self._tell_the_controller(self.monitor.latched, now)  # a release refused here: latch it again
+            if now - self._hard_stop_sent >= ESCALATION_REPEAT_S:
+                # The hard stop's state, again and again (a lost sample; a base
+                # that started after us, or a bridge that restarted, learns it).
+                self._hard_stop(self.monitor.latched is not None)
 
     # ----- escalation -------------------------------------------------------------------------
     def _escalate(self, found: Detected) -> None:
@@ -168,8 +170,8 @@ class BaseBridgeNode(Service):
                                       active=True))
         self._tell_the_controller(found, time.monotonic())
         self.log.error("standstill check failed, %s: %s; both latches engaged, hard stop %s", found.fault.value,
-                       found.detail, "engaged" if self.driver.hard_stop_key or isinstance(self.driver, SimulatedBase)
-                       else "NOT AVAILABLE (no ros2.hard_stop_topic configured)")
+                       found.detail, "engaged" if self.driver.has_hard_stop
+                       else "NOT AVAILABLE (no base_bridge.ros2.hard_stop_topic configured)")
 
     def _tell_the_controller(self, found: Detected, now: float) -> None:
         self._escalated_at = now
@@ -177,7 +179,7 @@ class BaseBridgeNode(Service):
                                  reason=f"{found.fault.value}: {found.detail}"))
 
     def _hard_stop(self, engaged: bool) -> None:
-        self.hard_stopped, self._hard_stop_sent = engaged, time.monotonic()
+        self.hard_stopped, self._hard_stop_sent = engaged and self.driver.has_hard_stop, time.monotonic()
         sent = self.driver.hard_stop(engaged)
         if sent is not None and self.hard_stop_pub is not None:
             self.hard_stop_pub.put_bytes(sent.payload, sent.attachment)

@@ -90,6 +90,7 @@ def _wrap(angle: float) -> float:
 @dataclass
 class StandstillMonitor:
     cfg: BaseBridgeConfig
+    period_s: float = 0.005  # how often step() is called (the node's base rate): a longer gap is a stall
     latched: Detected | None = None
     last: Odometry | None = None  # the latest plausible reading
     last_received: float | None = None  # when it came
@@ -98,7 +99,9 @@ class StandstillMonitor:
     _off_since: float | None = None  # since when the base is off the command beyond the band
     _asked_since: float | None = None  # since when motion is asked (the odometry's age counts from here at most)
     _last_step: float | None = None
-    _still_since: float | None = None  # since when the base is below the standstill speeds (a release needs it)
+    _still_since: float | None = None  # since when the base stands: below the standstill speeds, and not creeping
+    _still_at: tuple[float, float, float] | None = None  # where it stood then
+    _last_target: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the previous step's (a stop begins from it)
     _resumed: float | None = None  # the end of this monitor's own last stall (its age counts from here at most)
 
     # ----- input ---------------------------------------------------------------------
@@ -108,6 +111,10 @@ class StandstillMonitor:
         cannot make, is ``odometry_implausible``. The reading is then the
         latest all the same: the next is judged against it (one jump or one
         step back is one fault, and a release can see the base at rest)."""
+        prev = self.last
+        if prev is not None and odom.stamp == prev.stamp and odom.model_dump(exclude={"seq"}) == \
+                prev.model_dump(exclude={"seq"}):
+            return None  # the same reading again (a duplicate on the wire): nothing new, nothing wrong
         found = self._implausible(odom, received)
         self.last, self.last_received = odom, received
         return found
@@ -148,16 +155,14 @@ class StandstillMonitor:
         c = self.cfg.standstill
         # A stall of this monitor's own process (descheduled, a pause) is no
         # silence of the odometry's: samples may wait in its queue.
-        if self._last_step is not None and now - self._last_step > 0.5 * c.max_odom_age_ms * 1e-3:
+        if self._last_step is not None and now - self._last_step > max(2.0 * self.period_s,
+                                                                        0.5 * c.max_odom_age_ms * 1e-3):
             self._resumed = now
         self._last_step = now
         asked = any(abs(v) > ZERO for v in target)
         odom = self.last
         moving = odom is not None and (_speed_xy(odom) > c.still_xy or abs(odom.wz) > c.still_w)
-        if odom is None or moving:
-            self._still_since = None
-        elif self._still_since is None:
-            self._still_since = now
+        self._standing(now, odom, moving)
         if not asked:
             self._asked_since = None
         elif self._asked_since is None:
@@ -168,23 +173,49 @@ class StandstillMonitor:
                 return self._raise(StandstillFault.ODOMETRY_STALE, now,
                                    f"no odometry for {(now - heard) * 1e3:.0f} ms while the base "
                                    f"{'is asked to move' if asked else 'moves'} (at most {c.max_odom_age_ms:g} ms)")
+        last_target, self._last_target = self._last_target, tuple(target)
         if odom is None:
             return None
-        return self._stopping(now, odom, stopping) or self._resting(now, odom, asked, stopping) or \
+        return self._stopping(now, odom, stopping, last_target) or self._resting(now, odom, asked, stopping) or \
             self._following(now, odom, target, stopping)
 
-    def _stopping(self, now: float, odom: Odometry, stopping: bool) -> Detected | None:
+    def _standing(self, now: float, odom: Odometry | None, moving: bool) -> None:
+        """Since when the base stands: below the standstill speeds, and no
+        further than the drift from where it stood then (a creep below the
+        speeds is no rest)."""
+        c = self.cfg.standstill
+        if odom is None or moving:
+            self._still_since = self._still_at = None
+            return
+        if self._still_at is not None:
+            x, y, yaw = self._still_at
+            if math.hypot(odom.x - x, odom.y - y) > c.drift_xy_m or abs(_wrap(odom.yaw - yaw)) > c.drift_yaw_rad:
+                self._still_since = None
+        if self._still_since is None:
+            self._still_since, self._still_at = now, (odom.x, odom.y, odom.yaw)
+
+    def _stopping(self, now: float, odom: Odometry, stopping: bool, last_target) -> Detected | None:
         if not stopping:
             self._stop = None
             return None
         if self._stop is None:
-            self._stop = _Stop(now, _speed_xy(odom), abs(odom.wz))
+            # From the faster of what the base does and what it was asked to
+            # do: a base still speeding up toward its command (its own lag, or
+            # odometry that trails) may reach the command before it slows.
+            self._stop = _Stop(now, max(_speed_xy(odom), math.hypot(last_target[0], last_target[1])),
+                               max(abs(odom.wz), abs(last_target[2])))
         c, bb, s = self.cfg.standstill, self.cfg, self._stop
         t = now - s.since
-        # The bridge's own ramp from where the stop began, which the base may trail by lag_s.
-        allowed_xy = max(0.0, s.v_xy - bb.accel_xy_max * max(0.0, t - c.lag_s)) + c.still_xy
-        allowed_w = max(0.0, s.v_w - bb.accel_w_max * max(0.0, t - c.lag_s)) + c.still_w
-        due = max(s.v_xy / bb.accel_xy_max, s.v_w / bb.accel_w_max) + c.lag_s + c.stop_margin_s
+        # The bridge's own ramp from where the stop began, which the base may
+        # trail by lag_s and take stop_margin_s longer over: the allowed speed
+        # falls from the stop's start to zero at the ramp's time to zero plus
+        # the margin, lag_s after the stop began.
+        t_xy = s.v_xy / bb.accel_xy_max + c.stop_margin_s
+        t_w = s.v_w / bb.accel_w_max + c.stop_margin_s
+        late = max(0.0, t - c.lag_s)
+        allowed_xy = (s.v_xy * max(0.0, 1.0 - late / t_xy) if t_xy > 0 else 0.0) + c.still_xy
+        allowed_w = (s.v_w * max(0.0, 1.0 - late / t_w) if t_w > 0 else 0.0) + c.still_w
+        due = max(t_xy, t_w) + c.lag_s
         if _speed_xy(odom) > allowed_xy or abs(odom.wz) > allowed_w:
             late = " and standstill was due" if t > due else ""
             return self._raise(StandstillFault.BASE_NOT_STOPPING, now,
@@ -246,7 +277,8 @@ class StandstillMonitor:
         c, odom = self.cfg.standstill, self.last
         if odom is None or now - self.last_received > c.max_odom_age_ms * 1e-3:
             return False, "no fresh odometry: the base's state is unknown"
-        rested = 0.0 if self._still_since is None else now - self._still_since
+        # standing since the fault at the earliest: a rest before it says nothing of the base after it
+        rested = 0.0 if self._still_since is None else now - max(self._still_since, self.latched.at)
         if rested < c.release_rest_s:
             return False, (f"the base has stood still for {rested:.2f} s of the {c.release_rest_s:g} s a release "
                            "needs")
@@ -256,5 +288,7 @@ class StandstillMonitor:
         ok, why = self.can_release(now)
         if ok:
             self.latched = None
-            self._off_since = None
+            self._off_since = self._stop = None
+            odom = self.last  # where it stands now is where a stopped base must stay
+            self._rest = _Rest(now, odom.x, odom.y, odom.yaw)
         return ok, why

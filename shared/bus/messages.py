@@ -193,6 +193,8 @@ class BaseState(Message):
                                   "")
     standstill_detail: str = _text("its figures, in words", "")
     hard_stop: bool = _text("the base's own hard stop is engaged (BaseDriver.hard_stop)", False)
+    hard_stop_available: bool = _text("the driver has a hard stop (a ROS 2 base: base_bridge.ros2.hard_stop_topic)",
+                                      True)
     release_check: str = _text("what the last release after a standstill fault checked, and its outcome", "")
 
 

@@ -125,6 +125,10 @@
     ss.textContent = s ? s.state : "no answer from the controller";
     ss.className = "pill " + (!s ? "off" : s.state === "ok" ? "ok" : s.state === "waiting" ? "wait" : "bad");
     $("safety-reason").textContent = s ? (s.reason || (s.faults.length ? s.faults.join(", ") : "")) : "";
+    const st = state.standstill;
+    $("standstill").textContent = st ? "standstill check failed: " + st.fault + " - " + st.detail + "; hard stop " +
+      (st.hard_stop ? "engaged" : st.hard_stop_available ? "released" : "NOT AVAILABLE") +
+      ". Release once the base stands still." : (state.release_check || "");
     latch("latch-admittance", state.latches && state.latches.admittance);
     latch("latch-base_bridge", state.latches && state.latches.base_bridge);
     const o = state.estop_outcome;

@@ -30,6 +30,7 @@ class BaseDriver(Protocol):
     feedback_key: str | None
     # Where hard_stop()'s WireSample goes (None: the driver stops the base itself, or has no output).
     hard_stop_key: str | None
+    has_hard_stop: bool  # whether hard_stop() does anything (a ROS 2 base: only with a hard-stop topic)
 
     def graph_tokens(self, zid: str) -> list[str]:
         """Liveliness tokens that announce the driver's endpoints to the base's

@@ -21,6 +21,7 @@ class Ros2Base:
         self.feedback_key = wire.key_for(rc.odom_topic, wire.ODOMETRY, rc)
         self.attachment = wire.Attachment() if rc.mapping == "rmw_zenoh" else None
         self.hard_stop_key = wire.key_for(rc.hard_stop_topic, wire.BOOL, rc) if rc.hard_stop_topic else None
+        self.has_hard_stop = self.hard_stop_key is not None
         # a publisher of its own in rmw_zenoh's eyes: its own GID and sequence numbers
         self.hard_stop_attachment = wire.Attachment() if rc.mapping == "rmw_zenoh" else None
         self.last: wire.OdomSample | None = None

@@ -15,6 +15,7 @@ class SimulatedBase:
     command_key = None
     feedback_key = None
     hard_stop_key = None
+    has_hard_stop = True  # its brakes
 
     def __init__(self, cfg: BaseBridgeConfig):
         self.rate_hz = cfg.rate_hz
