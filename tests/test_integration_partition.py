@@ -61,6 +61,18 @@ def netns():
         yield {"robot": robot, "lab": lab, "robot_dev": robot_dev}
 
 
+def _answers_so_far(tmp_path) -> int:
+    """Answers in the optimizer's session log (the lab's data folder) so far."""
+    count = 0
+    for log in (tmp_path / "lab" / "sessions").glob("*.jsonl"):
+        for line in log.read_text().splitlines():
+            try:
+                count += json.loads(line).get("type") == "answer"
+            except ValueError:  # a line being written
+                pass
+    return count
+
+
 def test_partition_during_a_tuning_session(netns, tmp_path):
     port = 7447
     base = load_config(env={}, overrides={
@@ -92,7 +104,13 @@ def test_partition_during_a_tuning_session(netns, tmp_path):
                                     "--png", str(tmp_path / "s.png")], stdout=subprocess.PIPE,
                                    stderr=subprocess.STDOUT, text=True, env=env)
         procs.append(console)
-        time.sleep(4.0)
+        # Cut once the session is under way (its first answer recorded), not
+        # after a fixed sleep: on a busy machine the console took longer than
+        # 4 s to start, met the link already down, and rightly said so.
+        first_answer = time.monotonic() + 60.0
+        while not _answers_so_far(tmp_path) and console.poll() is None and time.monotonic() < first_answer:
+            time.sleep(0.1)
+        assert _answers_so_far(tmp_path), "the tuning session never got its first answer"
         t_cut = time.time()
         sh("ip", "-n", netns["robot"], "link", "set", netns["robot_dev"], "down")
         time.sleep(10.0)
