@@ -18,7 +18,7 @@ from wander.admittance.pipeline import AdmittancePipeline
 from wander.base_bridge.base_faults import FaultyBase
 from wander.base_bridge.base_model import OmniBase
 from wander.base_bridge.standstill import Detected, StandstillMonitor
-from wander.base_bridge.watchdog import BaseMode, BaseWatchdog
+from wander.base_bridge.watchdog import BaseWatchdog
 from wander.config import WanderConfig
 from wander.bus.messages import Wrench
 from wander.sensor_bridge.ft_sensor import FTSensorModel
@@ -92,8 +92,7 @@ class ClosedLoop:
             reported = self.faulty.report(self.base.odometry(wall, self.k))
             if reported is not None:
                 self._escalate(self.monitor.observe(reported, self.t), wall)
-            stopping = out.mode is not BaseMode.OK or cmd.stopping
-            self._escalate(self.monitor.step(self.t, out.target, stopping), wall)
+            self._escalate(self.monitor.step(self.t, out.target, out.stopping), wall)
         return reading, self.pipeline.safety_key()[0]
 
     def _escalate(self, found: Detected | None, wall: float) -> None:

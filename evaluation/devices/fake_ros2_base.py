@@ -39,8 +39,6 @@ class FakeRos2BaseNode(Service):
         self.base = OmniBase(self.cfg.base_bridge.model)
         self.faulty = FaultyBase(self.cfg.base_bridge.model, self.base)
         self.hard_stops = 0
-        self.travelled = 0.0
-        self.fault_began = 0.0  # wall clock; 0: not begun
         self.lock = threading.Lock()
         self.target = np.zeros(3)
         self.last_twist: float | None = None
@@ -103,10 +101,7 @@ class FakeRos2BaseNode(Service):
             fresh = self.last_twist is not None and mono - self.last_twist <= MUX_TIMEOUT_S
             target = self.target.copy() if fresh else np.zeros(3)
         with self.lock:
-            self.faulty.step(target, dt)
-        if self.faulty.active and not self.fault_began:
-            self.fault_began = time.time()
-        self.travelled += dt * float(np.hypot(*self.base.vel[:2]))
+            self.faulty.step(target, dt, time.time())
         x, y, yaw = self.base.pose
         vx, vy, wz = self.base.vel
         sent = self.faulty.report(Odometry(stamp=time.time(), seq=0, x=x, y=y, yaw=yaw, vx=vx, vy=vy, wz=wz))
@@ -143,6 +138,6 @@ class FakeRos2BaseNode(Service):
 
     def values(self) -> dict:
         return {"twists": self.twists, "attachments_ok": self.attachments_ok, "x": float(self.base.pose[0]),
-                "y": float(self.base.pose[1]), "speed": float(np.hypot(*self.base.vel[:2])), "travelled": self.travelled, "hard_stops": self.hard_stops,
-                "braked": self.base.braked, "fault_began": self.fault_began,
+                "y": float(self.base.pose[1]), "speed": float(np.hypot(*self.base.vel[:2])), "travelled": self.faulty.travelled, "hard_stops": self.hard_stops,
+                "braked": self.base.braked, "fault_began": self.faulty.began_wall,
                 "graph": self.read_graph() if self.attachment is not None else ""}

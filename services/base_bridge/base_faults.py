@@ -26,6 +26,8 @@ fake ROS 2 base both run it, so the two bases fail alike.
 
 from __future__ import annotations
 
+import math
+
 from wander.base_bridge.base_model import OmniBase
 from wander.base_bridge.standstill import ZERO
 from wander.bus.messages import Odometry
@@ -36,8 +38,6 @@ ODOMETRY_FAULTS = ("odometry_freezes", "odometry_jumps", "odometry_backwards", "
 JUMP_M = 0.5
 BACKWARDS_S = 0.2
 SLOW_ODOMETRY_S = 0.1  # 10 Hz
-# A command component above this [m/s, rad/s] is motion, as the monitor counts it.
-MOVING = ZERO
 
 
 class FaultyBase:
@@ -47,6 +47,8 @@ class FaultyBase:
         self.cfg = cfg
         self.base = base or OmniBase(cfg)
         self.moving_s = 0.0  # commanded motion so far
+        self.travelled = 0.0  # m, the true path length (the fault bench's ground truth, whatever the odometry says)
+        self.began_wall: float = 0.0  # the wall clock at which the fault began; 0: not begun
         self.active_since: float | None = None  # the base's time at which the fault began
         self.t = 0.0
         self._last_nonzero = (0.0, 0.0, 0.0)
@@ -57,27 +59,30 @@ class FaultyBase:
     def active(self) -> bool:
         return self.active_since is not None
 
-    def step(self, target, dt: float) -> None:
-        """One step of the base toward ``target``, failing as configured."""
+    def step(self, target, dt: float, wall: float = 0.0) -> None:
+        """One step of the base toward ``target``, failing as configured
+        (``wall``: the wall clock now, kept as ``began_wall`` when the fault begins)."""
         if dt <= 0:
             return
         self.t += dt
         target = tuple(float(v) for v in target)
-        if any(abs(v) > MOVING for v in target):
+        commanded = any(abs(v) > ZERO for v in target)
+        if commanded:
             self.moving_s += dt
             self._last_nonzero = target
         if self.cfg.fault != "none" and not self.active and self.moving_s >= self.cfg.fault_after_s:
-            self.active_since = self.t
+            self.active_since, self.began_wall = self.t, wall
             self._stuck = tuple(float(v) for v in self.base.vel)
         fault = self.cfg.fault if self.active else "none"
         if fault == "coasts" and not self.base.braked:
             self.base.slow_down(dt, self.cfg.coast_decel, self.cfg.coast_decel)
-            return
-        if fault == "ignores_zero" and not any(abs(v) > MOVING for v in target):
-            target = self._last_nonzero
-        elif fault == "keeps_last":
-            target = self._stuck
-        self.base.step(target, dt)
+        else:
+            if fault == "ignores_zero" and not commanded:
+                target = self._last_nonzero
+            elif fault == "keeps_last":
+                target = self._stuck
+            self.base.step(target, dt)
+        self.travelled += dt * math.hypot(float(self.base.vel[0]), float(self.base.vel[1]))
 
     def report(self, odom: Odometry) -> Odometry | None:
         """The odometry the base sends for its true state ``odom``: as it

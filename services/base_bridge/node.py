@@ -23,7 +23,7 @@ from wander.base_bridge.drivers import BaseDriver, WireSample
 from wander.base_bridge.drivers.ros2 import Ros2Base
 from wander.base_bridge.drivers.simulated import SimulatedBase
 from wander.base_bridge.standstill import Detected, StandstillMonitor
-from wander.base_bridge.watchdog import BaseMode, BaseWatchdog, WatchdogStep
+from wander.base_bridge.watchdog import BaseWatchdog, WatchdogStep
 from wander.bus.errors import InputRejected, RejectKind
 from wander.bus.messages import BaseBridgeValues, BaseState, EStop, FaultEvent, Odometry, VelocityCommand
 from wander.bus.runtime import Service
@@ -31,9 +31,9 @@ from wander.bus.session import CONTROL, STATE
 from wander.config.base_bridge import BaseBridgeConfig
 
 DRIVERS: dict[str, type] = {"mock": SimulatedBase, "ros2": Ros2Base}
-# While a standstill fault is latched, the hard stop is sent again this often
-# (a lost sample).
-ESCALATION_REPEAT_S = 0.5  # and the hard stop's released state too
+# The hard stop's state (engaged or released) is sent again this often: a
+# lost sample, a base that starts later, a bridge that restarted.
+HARD_STOP_REPEAT_S = 0.5
 
 
 def make_driver(cfg: BaseBridgeConfig) -> BaseDriver:
@@ -136,8 +136,6 @@ class BaseBridgeNode(Service):
         with self.lock:
             now = time.monotonic()
             out = self.watchdog.step(now)
-            stopping = out.mode is not BaseMode.OK or (self.watchdog.last_cmd is not None
-                                                       and self.watchdog.last_cmd.stopping)
         self._report(out)
         sent = self.driver.drive(out.target, out.dt, time.time())
         if isinstance(sent, WireSample):
@@ -149,12 +147,12 @@ class BaseBridgeNode(Service):
                     self.odom_pub.put(sent)
                 else:
                     self._escalate(found)
-            found = self.monitor.step(now, out.target, stopping)
+            found = self.monitor.step(now, out.target, out.stopping)
             if found is not None:
                 self._escalate(found)
             elif self.monitor.latched is not None and self._escalated_at is None:
                 self._tell_the_controller(self.monitor.latched, now)  # a release refused here: latch it again
-            if now - self._hard_stop_sent >= ESCALATION_REPEAT_S:
+            if now - self._hard_stop_sent >= HARD_STOP_REPEAT_S:
                 # The hard stop's state, again and again (a lost sample; a base
                 # that started after us, or a bridge that restarted, learns it).
                 self._hard_stop(self.monitor.latched is not None)

@@ -65,9 +65,8 @@ class _Stop:
 
 @dataclass
 class _Rest:
-    """Where the base came to standstill with zero commanded, and since when."""
+    """Where the base came to standstill with zero commanded."""
 
-    since: float
     x: float
     y: float
     yaw: float
@@ -232,7 +231,7 @@ class StandstillMonitor:
             return None
         if self._rest is None:
             if still:
-                self._rest = _Rest(now, odom.x, odom.y, odom.yaw)
+                self._rest = _Rest(odom.x, odom.y, odom.yaw)
             return None
         r = self._rest
         drift, turn = math.hypot(odom.x - r.x, odom.y - r.y), abs(_wrap(odom.yaw - r.yaw))
@@ -290,5 +289,5 @@ class StandstillMonitor:
             self.latched = None
             self._off_since = self._stop = None
             odom = self.last  # where it stands now is where a stopped base must stay
-            self._rest = _Rest(now, odom.x, odom.y, odom.yaw)
+            self._rest = _Rest(odom.x, odom.y, odom.yaw)
         return ok, why

@@ -43,6 +43,7 @@ class WatchdogStep:
     mode: BaseMode
     dt: float
     timeout_changed: bool | None = None
+    stopping: bool = False  # a stop in force: the e-stop, silence, or the controller's own stopping command
 
 
 class BaseWatchdog:
@@ -101,4 +102,5 @@ class BaseWatchdog:
             self.timed_out = silent
             changed = silent
         mode = BaseMode.ESTOP if self.estop else BaseMode.SILENT if silent else BaseMode.OK
-        return WatchdogStep(self.target, mode, dt, changed)
+        stopping = mode is not BaseMode.OK or (self.last_cmd is not None and self.last_cmd.stopping)
+        return WatchdogStep(self.target, mode, dt, changed, stopping)

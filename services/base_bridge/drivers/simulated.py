@@ -3,8 +3,6 @@ failing as ``base_bridge.model.fault`` says (``base_faults.py``)."""
 
 from __future__ import annotations
 
-import math
-
 from wander.base_bridge.base_faults import FaultyBase
 from wander.base_bridge.base_model import OmniBase
 from wander.bus.messages import Odometry
@@ -22,17 +20,12 @@ class SimulatedBase:
         self.base = OmniBase(cfg.model)
         self.faulty = FaultyBase(cfg.model, self.base)
         self.last: Odometry | None = None  # the base's true state (diagnostics), whatever its odometry says
-        self.travelled = 0.0  # m, the true path length (the fault bench's ground truth)
-        self.fault_began = 0.0  # wall clock; 0: not begun
 
     def graph_tokens(self, zid: str) -> list[str]:
         return []
 
     def drive(self, target, dt: float, wall: float) -> Odometry | None:
-        self.faulty.step(target, dt)
-        if self.faulty.active and not self.fault_began:
-            self.fault_began = wall
-        self.travelled += dt * math.hypot(*self.base.vel[:2])
+        self.faulty.step(target, dt, wall)
         self.last = self.base.odometry(wall, 1 if self.last is None else self.last.seq + 1)
         return self.faulty.report(self.last)
 
@@ -41,6 +34,14 @@ class SimulatedBase:
 
     def hard_stop(self, engaged: bool) -> None:
         self.base.braked = engaged  # the base's brakes: they act whatever its controller does
+
+    @property
+    def travelled(self) -> float:
+        return self.faulty.travelled
+
+    @property
+    def fault_began(self) -> float:
+        return self.faulty.began_wall
 
     def pose(self) -> Odometry | None:
         return self.last
