@@ -624,16 +624,21 @@ def cmd_replay(args) -> int:
     import zenoh
 
     from wander.bus.keys import Keys
-    from wander.bus.session import STATE, alive_services, open_session
+    from wander.bus.session import STATE, open_session
+    from wander.config.section import is_replay_id
     from wander.consoles.failures import check_recording, no_session, reading_recording
-    from wander.consoles.replay import CONTROL_SERVICES, DEFAULT_REPLAY_ID, replay
+    from wander.consoles.replay import DEFAULT_REPLAY_ID, ControlWatch, replay
 
     path = Path(args.file)
     if not args.rate > 0:
         raise UsageError(f"--rate {args.rate:g}: must be positive (1.0: as recorded)")
+    target = Keys(args.robot_id or DEFAULT_REPLAY_ID)
+    if not is_replay_id(target.robot_id):
+        raise UsageError(f"--robot-id {target.robot_id!r}: a replay publishes only under a replay id, one starting "
+                         f"with {DEFAULT_REPLAY_ID!r} (e.g. {DEFAULT_REPLAY_ID!r} or {DEFAULT_REPLAY_ID + '-2'!r}), "
+                         "which no robot may use")
     check_recording(path)
     cfg = console_config(args)
-    target = Keys(args.robot_id or DEFAULT_REPLAY_ID)
     try:
         session = open_session(cfg.zenoh)
     except zenoh.ZError as exc:
@@ -642,11 +647,10 @@ def cmd_replay(args) -> int:
     signal.signal(signal.SIGINT, lambda *_: stop.update(now=True))
     signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
     publishers: dict = {}
+    watch = ControlWatch(session, target)
     try:
-        live = set(alive_services(session, target.alive())) & set(CONTROL_SERVICES)
-        if live:
-            print(f"wander replay: refused: {', '.join(sorted(live))} run under robot id {target.robot_id!r}; a replay "
-                  f"there would act on them. Replay under another id (default {DEFAULT_REPLAY_ID!r}).", file=sys.stderr)
+        if watch.live():
+            print(f"wander replay: refused: {watch.describe()}", file=sys.stderr)
             return 1
 
         def publish(key: str, payload: bytes) -> None:
@@ -658,11 +662,18 @@ def cmd_replay(args) -> int:
         print(f"replaying {path} onto {target.prefix}/ at rate {args.rate:g}" + (", looping" if args.loop else "")
               + "; Ctrl-C stops", flush=True)
         with reading_recording(path):
-            counts = replay(path, publish, target, args.rate, args.loop, stop=lambda: stop["now"])
+            counts = replay(path, publish, target, args.rate, args.loop,
+                            stop=lambda: stop["now"] or bool(watch.live()))
+        if watch.live():
+            print(f"wander replay: stopped after {counts['published']} messages: {watch.describe()}",
+                  file=sys.stderr)
+            return 1
         print(f"replayed {counts['published']} messages in {counts['seconds']:.1f} s ({counts['passes']} pass"
-              f"{'es' if counts['passes'] != 1 else ''}; {counts['skipped']} not replayed: /events and keys not ours)")
+              f"{'es' if counts['passes'] != 1 else ''}; {counts['skipped']} not replayed: /events, commands, "
+              "parameters, the safety state and the e-stop's keys, keys not ours)")
         return 0
     finally:
+        watch.close()
         for pub in publishers.values():
             pub.undeclare()
         session.close()
@@ -809,6 +820,16 @@ def cmd_keys(args) -> int:
     return 0
 
 
+def subject_arg(value: str) -> str:
+    """A subject id flag, checked by the one rule (it names files)."""
+    from wander.names import check_subject
+
+    try:
+        return check_subject(value)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="wander", description="WANDER control stack: services, consoles and benchmarks.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -830,7 +851,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no live status line")
     p.add_argument("--foxglove", action="store_true",
                    help="also run the Foxglove live bridge (ws://127.0.0.1:8765; the lab profile runs it anyway)")
-    p.add_argument("--tune", metavar="SUBJECT", help="also run the optimizer and the simulated subject, and tune SUBJECT "
+    p.add_argument("--tune", metavar="SUBJECT", type=subject_arg, help="also run the optimizer and the simulated subject, and tune SUBJECT "
                    "in a 15-comparison session; stops when it is done")
     add_common(p)
     p.set_defaults(fn=cmd_up)
@@ -864,7 +885,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(fn=cmd_status)
 
     p = sub.add_parser("tune", help="the tuning console: a preference-based session for one subject")
-    p.add_argument("--subject", help="subject id (letters, digits, _ . -)")
+    p.add_argument("--subject", type=subject_arg, help="subject id (letters, digits, _ . -)")
     p.add_argument("--mass", type=float, help="body mass in kg (default: the simulated person's)")
     p.add_argument("--height", type=float, help="height in m")
     p.add_argument("--max-evals", type=int, default=16, help="sets compared (16 = 15 comparisons, the paper's H_max)")
@@ -880,14 +901,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(fn=cmd_tune)
 
     p = sub.add_parser("profiles", help="list subject profiles, or --apply SUBJECT's parameters to the robot")
-    p.add_argument("--apply", metavar="SUBJECT")
+    p.add_argument("--apply", metavar="SUBJECT", type=subject_arg)
     add_common(p)
     p.set_defaults(fn=cmd_profiles)
 
     p = sub.add_parser("record", help="drive the recorder: start, stop, mark an event, status")
     p.add_argument("action", choices=["start", "stop", "mark", "status"])
     p.add_argument("--name", help="file name stem (start)")
-    p.add_argument("--subject", help="subject id (start)")
+    p.add_argument("--subject", type=subject_arg, help="subject id (start)")
     p.add_argument("--condition", help="condition, e.g. LT1 (start)")
     p.add_argument("--kind", help="event kind (mark), e.g. condition_start")
     p.add_argument("--note", help="free text (mark)")
@@ -929,7 +950,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(fn=cmd_export)
 
     p = sub.add_parser("protocol", help="the evaluation protocol on the robot: LT1, LT2, PBO, recordings, NASA-TLX")
-    p.add_argument("--subject", required=True)
+    p.add_argument("--subject", type=subject_arg, required=True)
     p.add_argument("--mass", type=float, required=True, help="body mass [kg]")
     p.add_argument("--height", type=float, required=True, help="height [m]")
     p.add_argument("--pbo", type=float, nargs=2, metavar=("M", "D"), help="default: the subject's stored profile")

@@ -90,7 +90,7 @@ def bench_lab_flood(cfg: WanderConfig, seconds: float = FLOOD_S, rate_hz: float 
                           tls=TlsConfig(root_ca=str(certs / "ca.pem"), cert=str(certs / "robot.pem"),
                                         key=str(certs / "robot.key")),
                           security=SecurityConfig(enabled=True, robot=["robot"], control=["lab1", "lab2"],
-                                                  users_file=str(tmp / "users.txt"), trusted_interfaces=[]))
+                                                  users_file=str(tmp / "users.txt")))
     # The robot profile's real-time settings, as on the robot: the flooder
     # shares this computer's two cores, where a workstation would have its own.
     c = robot_tuned(c)

@@ -245,6 +245,13 @@ def _robot_router(cfg: WanderConfig, args) -> tuple[list[str] | None, int] | Non
         print("wander up --profile robot: a secured router listens where zenoh.listen says; set the ports there, "
               "not with --port", file=sys.stderr)
         return None
+    if cfg.zenoh.connect and cfg.base_bridge.driver == "ros2":
+        # The ROS side's router links in with no credentials: the base's ROS
+        # 2 topics are all that link may carry (README, "Wiring beside the ROS
+        # side's router").
+        from wander.base_bridge.drivers.ros2_wire import ros_side_keys
+
+        cfg.zenoh.security.ros_side_keys = ros_side_keys(cfg.base_bridge.ros2)
     inner = loopback_endpoint(cfg.zenoh.listen)
     return list(cfg.zenoh.listen), endpoint_port(inner)
 

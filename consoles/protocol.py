@@ -29,6 +29,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
+from wander.names import check_subject
 from wander.bus.errors import RequestRejected
 from wander.bus.messages import AdmittanceParams, Mark, ParamsRequest, ProfileList, RecordStart, RecordStatus
 from wander.bus.session import request
@@ -90,6 +91,7 @@ def _take_recorder(session, keys, write: Callable[[str], None]) -> None:
 def run_protocol(session, keys, subject: str, body_mass_kg: float, height_m: float, pbo: tuple[float, float],
                  folder: Path, order_index: int | None, trial: Callable[[str], None],
                  tlx: Callable[[str], dict[str, int]], write: Callable[[str], None] = print) -> Path:
+    check_subject(subject)  # it names the protocol's log file
     folder.mkdir(parents=True, exist_ok=True)
     index = next_order_index(folder) if order_index is None else order_index
     order = ORDERS[index % len(ORDERS)]

@@ -2,15 +2,19 @@
 it ran, so that every live tool (the Foxglove bridge, a console, a recorder)
 sees it as it saw the session.
 
-It is published under another robot id (``replay`` by default), so it can
-never drive a robot: no controller or base listens there, and the replay
-refuses to start where one does (a control-loop service alive under the
-target id). Each message goes out at its receipt time in the recording,
+It is published under a replay robot id (``replay`` by default; any id
+starting with ``replay``), which no control-loop service starts under, so it
+can never drive a robot; the replay refuses any other id, and checks all
+along that no control-loop service is alive under its target (one that
+appears mid-replay stops it). Only telemetry is replayed (``REPLAYED``:
+wrench, odometry, faults, the session's state), never the keys that command
+a robot or that only its services announce (commands, parameters, the
+safety state, the e-stop and its release). Each message goes out at its receipt time in the recording,
 scaled by ``--rate``; its stamps (``stamp``, ``wrench_stamp``) are moved by
 the same mapping, so they are fresh for the receivers, which bound stamps
 against their clock, and at rate 1 every difference between stamps (what the
-metrics are computed from) is the recording's. Only the bus's published keys
-are replayed; /events and foreign keys are not (counted).
+metrics are computed from) is the recording's. /events, foreign keys and the
+keys not replayed are counted as skipped.
 """
 
 from __future__ import annotations
@@ -24,20 +28,21 @@ from typing import Callable, Iterator
 
 from mcap.reader import make_reader
 
-from wander.bus.keys import Keys
-from wander.bus.schemas import model_for_suffix
+from wander.bus.keys import REPLAYED, Keys
+from wander.config.section import REPLAY_ID_PREFIX
 
-DEFAULT_REPLAY_ID = "replay"
-# A replay is refused where any of these runs under the target id: they would act on it.
+DEFAULT_REPLAY_ID = REPLAY_ID_PREFIX
+# A replay stops where any of these is alive under the target id: they would act on it.
 CONTROL_SERVICES = ("admittance", "base_bridge", "sensor_bridge")
+_REPLAYED_SUFFIXES = frozenset(getattr(Keys, n).suffix for n in REPLAYED)
 SHIFTED_FIELDS = ("stamp", "wrench_stamp")
 _TOPIC = re.compile(r"^wander/([A-Za-z0-9_-]{1,64})/(.+)$")
 
 
 def retarget(topic: str, target: Keys) -> str | None:
-    """The topic under the target robot's prefix, for a published key of ours; None otherwise."""
+    """The topic under the target robot's prefix, for a replayed key of ours; None otherwise."""
     m = _TOPIC.match(topic)
-    if m is None or model_for_suffix(m.group(2)) is None:
+    if m is None or m.group(2) not in _REPLAYED_SUFFIXES:
         return None
     return f"{target.prefix}/{m.group(2)}"
 
@@ -101,3 +106,38 @@ def replay(path: Path, publish: Callable[[str, bytes], None], target: Keys, rate
             break
     counts["seconds"] = clock() - started
     return counts
+
+
+class ControlWatch:
+    """Whether a control-loop service is alive under the replay's target id,
+    checked all along: a liveliness subscriber (a token that appears is seen
+    at once) and a query at start (tokens declared before it). The callback
+    only sets a field: nothing blocks in it."""
+
+    def __init__(self, session, target: Keys):
+        self.target = target
+        self._seen: set[str] = set()
+        self._sub = session.liveliness().declare_subscriber(target.alive("*"), self._on_token, history=True)
+        for reply in session.liveliness().get(target.alive("*"), timeout=1.0):
+            if reply.ok is not None:
+                self._note(str(reply.ok.key_expr), True)
+
+    def _on_token(self, sample) -> None:
+        import zenoh
+
+        self._note(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+
+    def _note(self, key: str, alive: bool) -> None:
+        name = key.rsplit("/", 1)[-1]
+        if name in CONTROL_SERVICES:
+            self._seen = self._seen | {name} if alive else self._seen - {name}
+
+    def live(self) -> set[str]:
+        return set(self._seen)
+
+    def describe(self) -> str:
+        return (f"{', '.join(sorted(self._seen))} alive under robot id {self.target.robot_id!r}; a replay there "
+                "would act on it. Replay under another replay id (--robot-id replay-2).")
+
+    def close(self) -> None:
+        self._sub.undeclare()

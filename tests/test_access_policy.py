@@ -74,12 +74,30 @@ def test_an_identity_is_its_certificate_and_its_username_together():
     acl = _acl()
     by_id = {s["id"]: s for s in acl["subjects"]}
     viewer = [by_id[i] for p in acl["policies"] if p["id"] == "viewer" for i in p["subjects"]]
-    assert viewer == [{"id": "viewer_0", "cert_common_names": ["viewer"], "usernames": ["viewer"]}]
-    # the robot's services: the loopback interface
+    # on TLS both; on a plain link (loopback tcp), which has no certificate, the username
+    assert viewer == [{"id": "viewer_0_tls", "cert_common_names": ["viewer"], "usernames": ["viewer"]},
+                      {"id": "viewer_0_user", "usernames": ["viewer"], "link_protocols": ["tcp", "unixsock-stream"]}]
     robot = [by_id[i] for p in acl["policies"] if p["id"] == "robot" for i in p["subjects"]]
-    assert robot == [{"id": "robot_if", "interfaces": ["lo"]}]
+    assert [s["id"] for s in robot] == ["robot_0_tls", "robot_0_user"]
     with pytest.raises(ValueError):
-        _acl(trusted_interfaces=[], robot=[])
+        _acl(robot=[])
+
+
+def test_no_subject_names_an_interface_or_an_address():
+    """Issue 32: a role comes from an identity only. The one subject without a
+    username, the ROS side's link, may carry only the ROS keys it is given."""
+    acl = _acl(replay=["replayer"], ros_side_keys=["0/robot/cmd_vel/**"])
+    for subject in acl["subjects"]:
+        assert "interfaces" not in subject, subject
+        assert "usernames" in subject or "cert_common_names" in subject or subject["id"] == "ros_side", subject
+    rules = {r["id"]: r for r in acl["rules"]}
+    ros = [rules[r] for p in acl["policies"] if p["id"] == "ros_side" for r in p["rules"]]
+    assert [e for r in ros for e in r["key_exprs"]] == ["0/robot/cmd_vel/**"]
+    replay = [rules[r] for p in acl["policies"] if p["id"] == "replay" for r in p["rules"]]
+    exprs = {e for r in replay for e in r["key_exprs"]}
+    assert exprs and all(e.startswith("wander/replay$*/") or e == "wander/*/alive/*" for e in exprs), exprs
+    puts = {e for r in replay if "put" in r["messages"] and r["flows"] == ["ingress"] for e in r["key_exprs"]}
+    assert not any(k in e for e in puts for k in ("cmd_vel", "params", "safety/state", "estop"))
 
 
 def test_lab_links_are_rate_and_size_limited():

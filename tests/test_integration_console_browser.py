@@ -130,6 +130,10 @@ def shot(drv, tmp_path, name: str) -> Path:
 
 
 def open_page(drv, stack, token=TOKEN):
+    if token is None:
+        # the operator's cookie (set when a page showed the token) goes: this is another browser
+        drv.get(url(stack, None))
+        drv.delete_all_cookies()
     drv.get(url(stack, token))
     until(drv, lambda d: attr(d, "conn", "data-up") == "1", "the page connects")
 

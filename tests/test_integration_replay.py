@@ -93,19 +93,27 @@ def test_a_replayed_session_has_the_metrics_of_the_original(make_stack, make_bus
         assert c[k] == pytest.approx(a[k], rel=0.01), f"wander metrics --live: {k}"
 
 
-def test_a_replay_is_refused_where_a_robot_runs_under_its_id(make_stack, tmp_path):
+def test_a_replay_is_refused_under_a_robots_id_and_where_a_controller_is_alive(make_stack, tmp_path):
     stack = make_stack(("admittance",))
     session = open_session(stack.peer_config().zenoh)
     try:
         wait_alive(session, Keys(stack.cfg.robot_id).alive(), ["admittance"])
+        from wander.recorder.mcap_log import McapLog
+
+        log = McapLog(tmp_path, "x", "wander/wander1", {})
+        log.close()
+        # under a live robot's id: refused before anything is sent (no robot may use a replay id)
+        r = subprocess.run(CLI + ["replay", str(log.files[0]), "--robot-id", stack.cfg.robot_id, "--connect",
+                                  stack.endpoint], capture_output=True, text=True, timeout=30)
+        assert r.returncode == 2 and "only under a replay id" in r.stderr, r.stdout + r.stderr
+        # under a replay id where a controller's token is alive (a robot misconfigured): refused too
+        token = session.liveliness().declare_token(Keys("replay").alive("admittance"))
+        try:
+            r = subprocess.run(CLI + ["replay", str(log.files[0]), "--connect", stack.endpoint], capture_output=True,
+                               text=True, timeout=30)
+        finally:
+            token.undeclare()
+        assert r.returncode == 1 and "refused: admittance alive under robot id 'replay'" in r.stderr, \
+            r.stdout + r.stderr
     finally:
         session.close()
-    empty = tmp_path / "x.mcap"
-    from wander.recorder.mcap_log import McapLog
-
-    log = McapLog(tmp_path, "x", "wander/wander1", {})
-    log.close()
-    r = subprocess.run(CLI + ["replay", str(log.files[0]), "--robot-id", stack.cfg.robot_id, "--connect",
-                              stack.endpoint], capture_output=True, text=True, timeout=30)
-    assert r.returncode == 1 and "refused: admittance" in r.stderr, r.stdout + r.stderr
-    assert not empty.exists()

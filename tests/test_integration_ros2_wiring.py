@@ -88,17 +88,23 @@ def _ros_side(procs: Procs, port: int) -> None:
     wait_for_port(port)
 
 
-def _watch(endpoint: str, credentials: tuple[str, str] | None = None):
-    """A client session recording odometry and the fake base's diagnostics."""
+def _client(endpoint: str, credentials: tuple[str, str] | None = None) -> zenoh.Session:
     conf = zenoh.Config()
     conf.insert_json5("mode", '"client"')
     conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
     if credentials:
         conf.insert_json5("transport/auth/usrpwd/user", json.dumps(credentials[0]))
         conf.insert_json5("transport/auth/usrpwd/password", json.dumps(credentials[1]))
-    session = zenoh.open(conf)
+    return zenoh.open(conf)
+
+
+def _watch(endpoint: str, credentials: tuple[str, str] | None, base_endpoint: str):
+    """Client sessions recording odometry (where the lab reads it) and the
+    fake base's diagnostics (on the ROS side's router, where the base is: our
+    router lets the ROS side's link carry the base's ROS topics, not our keys)."""
+    session, base_side = _client(endpoint, credentials), _client(base_endpoint)
     keys = Keys("wander1")
-    return session, session.declare_subscriber(keys.odom), session.declare_subscriber(
+    return (session, base_side), session.declare_subscriber(keys.odom), base_side.declare_subscriber(
         keys.diagnostics("fake_ros2_base"))
 
 
@@ -128,8 +134,9 @@ def test_readme_wiring_beside_the_ros_sides_router(wiring, procs):
     # (beside: through our router's loopback listener, as a console on the robot)
     lab_port = services_port if wiring == "beside" else ros_port
     wait_for_port(lab_port, 20.0)
-    session, odom_sub, diag_sub = _watch(f"tcp/127.0.0.1:{lab_port}",
-                                         ("robot", "change-me-robot") if wiring == "beside" else None)
+    sessions, odom_sub, diag_sub = _watch(f"tcp/127.0.0.1:{lab_port}",
+                                          ("robot", "change-me-robot") if wiring == "beside" else None,
+                                          f"tcp/127.0.0.1:{ros_port}")
     try:
         deadline, x, diag = time.monotonic() + 40.0, 0.0, None
         while time.monotonic() < deadline and not (x > 0.5 and diag and diag.values["twists"] > 200):
@@ -142,10 +149,25 @@ def test_readme_wiring_beside_the_ros_sides_router(wiring, procs):
         assert diag.values["attachments_ok"] == diag.values["twists"] > 200
         assert f"MP /robot/robotnik_base_controller/cmd_vel {ros2.dds_type_name(ros2.TWIST)} " \
                f"{ros2.HUMBLE_TYPE_HASH} wander_base_bridge" in diag.values["graph"], diag.values["graph"]
+        if wiring == "beside":
+            # The ROS side's link is no identity: nothing it sends under our keys reaches our services.
+            ours, ros_side = sessions
+            keys = Keys("wander1")
+            marked = []
+            sub = ours.declare_subscriber("wander/**", lambda s: marked.append(str(s.key_expr))
+                                          if b"4242.25" in s.payload.to_bytes() else None)
+            time.sleep(0.5)
+            for k in (keys.cmd_vel, keys.estop_released, keys.params, keys.safety, keys.estop):
+                for _ in range(10):
+                    ros_side.put(k, b'{"stamp": 4242.25}')
+            time.sleep(1.0)
+            sub.undeclare()
+            assert marked == [], marked
     finally:
         odom_sub.undeclare()
         diag_sub.undeclare()
-        session.close()
+        for session in sessions:
+            session.close()
 
 
 def test_wander_up_on_the_ros_sides_port_says_what_to_do(procs):

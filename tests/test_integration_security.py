@@ -32,7 +32,7 @@ def secured_robot(tmp_path):
     router.zenoh = router.zenoh.model_validate({
         "mode": "router", "listen": ["tcp/127.0.0.1:0", "tls/localhost:0"], "tls": tls,
         "security": {"enabled": True, "control": ["lab"], "telemetry": ["viewer"], "robot": ["robot"],
-                     "trusted_interfaces": [], "users_file": str(users)}})
+                     "users_file": str(users)}})
     log = open(tmp_path / "robot.log", "w")
     # Ports the router binds itself (0) and reports: none picked first to race for.
     proc, (inner, outer) = start_router(router, log)

@@ -6,10 +6,12 @@ passes the time in.
 
 from __future__ import annotations
 
+import json
 import math
 from collections import deque
 from dataclasses import dataclass, field
 
+from wander.names import check_subject
 from wander.bus.messages import AdmittanceParams, Odometry, ParamsRequest, SessionState, VelocityCommand, Wrench
 from wander.params import TLX
 
@@ -139,14 +141,52 @@ def session_view(st: SessionState | None) -> dict | None:
 
 # ---- what a page sends ------------------------------------------------------------------------------------------
 
+def number(v) -> float | None:
+    """A page's number: a JSON number or the text of one (a form field); never
+    true/false (JSON's booleans are not 1 and 0 here), never anything else."""
+    if isinstance(v, bool):
+        return None
+    if isinstance(v, (int, float)):
+        return float(v)
+    if isinstance(v, str) and len(v) <= 32:
+        try:
+            return float(v)
+        except ValueError:
+            return None
+    return None
+
+
+def _shown(v) -> str:
+    text = repr(v)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def parse_request(raw: str) -> tuple[str, object, dict]:
+    """A page's message: a JSON object with a text ``op`` and an optional id
+    (a number or short text); Refused, in one line, for anything else (not
+    JSON, nested too deep, the wrong types)."""
+    try:
+        msg = json.loads(raw)
+    except (ValueError, RecursionError):
+        raise Refused("a request must be a JSON object") from None
+    if not isinstance(msg, dict):
+        raise Refused("a request must be a JSON object")
+    op, rid = msg.get("op"), msg.get("id")
+    if not isinstance(op, str) or len(op) > 32:
+        raise Refused("a request's op must be a short text")
+    if rid is not None and (isinstance(rid, bool) or not isinstance(rid, (int, str)) or len(str(rid)) > 64):
+        raise Refused("a request's id must be a number or a short text")
+    return op, rid, msg
+
+
 def parse_answer(raw) -> int:
-    if raw not in ANSWER_PI:
+    if not isinstance(raw, str) or raw not in ANSWER_PI:
         raise Refused(f"answer {raw!r} is not A, same or B")
     return ANSWER_PI[raw]
 
 
 def parse_which(raw) -> str:
-    if raw not in ("A", "B"):
+    if not isinstance(raw, str) or raw not in ("A", "B"):
         raise Refused(f"set {raw!r} is not A or B")
     return raw
 
@@ -162,10 +202,9 @@ def parse_params(raw) -> ParamsRequest:
         v = raw.get(name)
         if v in (None, "") and name not in ("M", "D"):
             continue
-        try:
-            x = float(v)
-        except (TypeError, ValueError):
-            raise Refused(f"{name} = {v!r} is not a number") from None
+        x = number(v)
+        if x is None:
+            raise Refused(f"{name} = {_shown(v)} is not a number")
         if not math.isfinite(x):
             raise Refused(f"{name} = {v!r} is not a finite number")
         if name == "eta" and not 0.0 <= x <= 1.0:
@@ -198,13 +237,19 @@ def parse_start(raw) -> dict:
     them again; here a refusal names the field)."""
     if not isinstance(raw, dict):
         raise Refused("start: expected subject, mass and height")
-    subject = str(raw.get("subject") or "").strip()
+    subject = raw.get("subject")
+    if not isinstance(subject, str):
+        raise Refused("start: the subject id must be text")
+    subject = subject.strip()
     if not subject:
         raise Refused("start: the subject id is empty")
     try:
-        mass, height = float(raw.get("mass")), float(raw.get("height"))
-    except (TypeError, ValueError):
-        raise Refused("start: body mass [kg] and height [m] must be numbers") from None
+        check_subject(subject)
+    except ValueError as exc:
+        raise Refused(f"start: {exc}") from None
+    mass, height = number(raw.get("mass")), number(raw.get("height"))
+    if mass is None or height is None:
+        raise Refused("start: body mass [kg] and height [m] must be numbers")
     if not (math.isfinite(mass) and math.isfinite(height)):
         raise Refused("start: body mass and height must be finite")
     return {"subject": subject, "mass": mass, "height": height}

@@ -47,6 +47,7 @@ from wander.bus.session import Unreachable, request
 from wander.consoles.robot import engage_estop, read_latches, release_estop
 from wander.consoles.tuning import TuningConsole
 from wander.consoles.web import core
+from wander.consoles.web.limits import PAGE_RATE_HZ, Coalesced, TokenBucket, allowed_hosts, host_allowed
 from wander.consoles.web.protocol_run import ProtocolRun
 
 STATIC = Path(__file__).parent / "static"
@@ -63,6 +64,9 @@ SAFETY_STALE_S = 3.0
 # A page's requests running at once; past it, refused (a stuck button, a
 # script), the e-stop always taken.
 MAX_IN_FLIGHT = 4
+ESTOP_OPS = ("estop", "pause")
+# The operator token, once shown in the URL, lives here (HttpOnly: no script reads it).
+TOKEN_COOKIE = "wander_token"
 
 
 class PageOut:
@@ -74,6 +78,8 @@ class PageOut:
         self.frames: deque[str] = deque(maxlen=frames)
         self.dropped = 0
         self.in_flight = 0  # requests of this page still running
+        self.over_rate = 0  # requests beyond the page's rate, not done
+        self.over_rate_said = -1e9
         self.ready = asyncio.Event()
 
     def frame(self, text: str) -> None:
@@ -111,8 +117,11 @@ class ConsoleNode(Service):
         self.frames_sent = self.frames_dropped = 0
         self.pages: set[PageOut] = set()
         self.workers = ThreadPoolExecutor(max_workers=3, thread_name_prefix="console-work")
-        # The e-stop never waits behind a tuning request.
-        self.estop_worker = ThreadPoolExecutor(max_workers=2, thread_name_prefix="console-estop")
+        # The e-stop never waits behind a tuning request, and many pages' e-stops
+        # are one confirmed engage (Coalesced): no queue of them can build up.
+        self.estop_worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="console-estop")
+        self.estop_once = Coalesced(self.estop_worker.submit)
+        self.allowed_hosts = allowed_hosts(cc)
         self.tuning = TuningConsole(self.session, self.keys, self.cfg, out=self.log.info)
         self.protocol = ProtocolRun(self.session, self.keys, self.cfg, self.stop, self._changed)
         self.picture_dir = Path(tempfile.mkdtemp(prefix="wander-console-"))
@@ -285,7 +294,8 @@ class ConsoleNode(Service):
         with self.lock:
             pages = list(self.pages)
         return {"pages": len(pages), "frames_sent": self.frames_sent,
-                "frames_dropped": self.frames_dropped + sum(p.dropped for p in pages)}
+                "frames_dropped": self.frames_dropped + sum(p.dropped for p in pages),
+                "estop_engages": self.estop_once.started, "estop_joined": self.estop_once.joined}
 
     # ----- the HTTP side (its own thread and event loop) ------------------------------------------------------
     def _serve_http(self) -> None:
@@ -298,7 +308,7 @@ class ConsoleNode(Service):
 
     async def _http_main(self) -> None:
         cc = self.cfg.console
-        app = web.Application()
+        app = web.Application(middlewares=[self._guard])
         app.router.add_get("/", self._index)
         app.router.add_get("/ws", self._ws)
         app.router.add_get("/surrogate.png", self._surrogate)
@@ -316,7 +326,12 @@ class ConsoleNode(Service):
         port = self.http_port = runner.addresses[0][1]
         host = "localhost" if cc.host in LOOPBACK + ("0.0.0.0", "::") else cc.host
         self.url = f"http://{host}:{port}/"
-        self.log.warning("console page: %s (operator: %s?token=%s)%s", self.url, self.url, self.token_value,
+        # A configured token is a secret of the configuration and never goes
+        # into a log (wander up sets one and shows the operator's URL on its
+        # own terminal); one made here is said here, or nobody could use it.
+        shown = (f"{self.url}?token={self.token_value}" if cc.token is None
+                 else "the URL with ?token=console.token; wander up prints it")
+        self.log.warning("console page: %s (operator: %s)%s", self.url, shown,
                          "" if cc.role == core.OPERATOR else "; read-only: this console's identity is a viewer")
         self.http_ready.set()
         ticker = asyncio.ensure_future(self._tick())
@@ -354,11 +369,34 @@ class ConsoleNode(Service):
                 page.frame(text)
             self.frames_sent += len(self.pages)
 
-    def _token_ok(self, req: web.Request) -> bool:
-        given = req.query.get("token", "")
-        return bool(given) and hmac.compare_digest(given.encode(), self.token_value.encode())
+    @web.middleware
+    async def _guard(self, req: web.Request, handler):
+        """Every request: a Host this console answers to (a rebound DNS name
+        is not one), and no page may frame it."""
+        if not host_allowed(req.host, self.allowed_hosts):
+            self.counters.reject("http", RejectKind.INVALID, "a request named a host this console does not serve")
+            raise web.HTTPMisdirectedRequest(
+                text=f"this console does not answer to host {req.host[:80]!r}; add it to console.allowed_hosts")
+        resp = await handler(req)
+        resp.headers["X-Frame-Options"] = "DENY"
+        resp.headers["Content-Security-Policy"] = "frame-ancestors 'none'"
+        resp.headers["X-Content-Type-Options"] = "nosniff"
+        resp.headers["Referrer-Policy"] = "no-referrer"
+        return resp
 
-    async def _index(self, req: web.Request) -> web.Response:
+    def _token_ok(self, req: web.Request) -> bool:
+        return any(bool(given) and hmac.compare_digest(given.encode(), self.token_value.encode())
+                   for given in (req.cookies.get(TOKEN_COOKIE, ""), req.query.get("token", "")))
+
+    async def _index(self, req: web.Request) -> web.StreamResponse:
+        if "token" in req.query:
+            # The token leaves the address bar (history, a shoulder, a shared
+            # screenshot): a cookie only this origin's requests carry, then the
+            # page again at its plain URL.
+            resp = web.HTTPSeeOther("/")
+            if self._token_ok(req):
+                resp.set_cookie(TOKEN_COOKIE, req.query["token"], httponly=True, samesite="Strict", path="/")
+            raise resp
         return web.FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-store"})
 
     async def _surrogate(self, req: web.Request) -> web.Response:
@@ -386,11 +424,12 @@ class ConsoleNode(Service):
         with self.lock:
             self.pages.add(page)
         sender = asyncio.ensure_future(self._send(ws, page))
+        bucket = TokenBucket()
         try:
             async for msg in ws:
                 if msg.type != WSMsgType.TEXT:
                     continue
-                asyncio.ensure_future(self._handle(role, msg.data, page))
+                self._take(role, msg.data, page, bucket.take(time.monotonic()))
         finally:
             with self.lock:
                 self.pages.discard(page)
@@ -410,23 +449,62 @@ class ConsoleNode(Service):
         except (ConnectionError, RuntimeError):
             pass
 
-    async def _handle(self, role: str, raw: str, page: PageOut) -> None:
+    def _take(self, role: str, raw: str, page: PageOut, within_rate: bool) -> None:
+        """One message of a page, on the event loop: checked, rate-limited,
+        then done on a worker. Never blocks; every refusal is one line,
+        counted."""
+        rid, op = None, None
         try:
-            msg = json.loads(raw)
-            op, rid = msg.get("op"), msg.get("id")
-        except (ValueError, AttributeError):
-            self.counters.reject("page", RejectKind.INVALID, "a page sent something that is not a JSON object")
+            op, rid, body = core.parse_request(raw)
+            core.check_op(role, op)
+            if op in ESTOP_OPS:
+                if not within_rate:
+                    # Past the page's rate (no hand presses 10 a second) an
+                    # e-stop joins this page's last one: the robot is latched by
+                    # it already, and a flood neither queues engages nor
+                    # re-engages after a release. Counted, said once a second.
+                    self.counters.add("accepted", "page", settled=True)
+                    self._over_rate(page, op)
+                    return
+                # Never refused; while one engage is in progress, it is joined.
+                fut, _ = self.estop_once.run(lambda: self._do(op, body))
+                asyncio.ensure_future(self._reply(page, op, rid, asyncio.wrap_future(fut)))
+                return
+            if not within_rate:
+                self.counters.reject("page", RejectKind.INVALID, f"{op}: beyond the page's rate")
+                self._over_rate(page, op)
+                return
+            if page.in_flight >= MAX_IN_FLIGHT:
+                raise core.Refused(f"{op}: {MAX_IN_FLIGHT} requests of this page are still running; wait")
+        except core.Refused as exc:
+            if within_rate:
+                self._refused(page, op, rid, str(exc))
+            else:
+                self.counters.reject("page", RejectKind.INVALID, str(exc))
+                self._over_rate(page, op)
             return
-        if page.in_flight >= MAX_IN_FLIGHT and op != "estop":
-            self.counters.reject("page", RejectKind.INVALID, f"{op}: too many requests in flight")
-            page.say(json.dumps({"t": "reply", "id": rid, "op": op, "ok": False,
-                                 "text": f"{op}: {MAX_IN_FLIGHT} requests of this page are still running; wait"}))
-            return
+        fut = asyncio.get_running_loop().run_in_executor(self.workers, self._do, op, body)
+        asyncio.ensure_future(self._reply(page, op, rid, fut))
+
+    def _over_rate(self, page: PageOut, op: str) -> None:
+        """A request beyond the page's rate: no reply each (a flood would
+        double as a flood of replies), one notice a second with the count."""
+        page.over_rate += 1
+        now = time.monotonic()
+        if now - page.over_rate_said >= 1.0:
+            page.over_rate_said = now
+            page.say(json.dumps({"t": "reply", "id": None, "op": op, "ok": False,
+                                 "text": f"{page.over_rate} requests beyond {PAGE_RATE_HZ:g} a second from this page "
+                                         "were not done (e-stops among them joined this page's last e-stop)"}))
+
+    def _refused(self, page: PageOut, op, rid, text: str) -> None:
+        self.counters.reject("page", RejectKind.INVALID, text)
+        page.say(json.dumps({"t": "reply", "id": rid, "op": op, "ok": False, "text": text}))
+
+    async def _reply(self, page: PageOut, op: str, rid, work) -> None:
         page.in_flight += 1
         try:
-            core.check_op(role, op)
-            pool = self.estop_worker if op in ("estop", "pause") else self.workers
-            text = await asyncio.get_running_loop().run_in_executor(pool, self._do, op, msg)
+            text = await work
             reply = {"t": "reply", "id": rid, "op": op, "ok": True, "text": text}
         except core.Refused as exc:
             reply = {"t": "reply", "id": rid, "op": op, "ok": False, "text": str(exc)}
@@ -434,6 +512,10 @@ class ConsoleNode(Service):
             reply = {"t": "reply", "id": rid, "op": op, "ok": False, "text": exc.reason}
         except Unreachable as exc:
             reply = {"t": "reply", "id": rid, "op": op, "ok": False, "text": str(exc)}
+        except (TypeError, ValueError, KeyError, AttributeError, IndexError) as exc:
+            # a field of the wrong type that a parser let through: the page's error, said in one line
+            self.log.warning("request %s refused: malformed (%s)", op, type(exc).__name__)
+            reply = {"t": "reply", "id": rid, "op": op, "ok": False, "text": f"{op}: malformed request"}
         except Exception as exc:  # noqa: BLE001 - a page's request must never take the console down
             self.log.exception("request %s failed", op)
             reply = {"t": "reply", "id": rid, "op": op, "ok": False, "text": f"internal error: {exc!r}"}

@@ -17,7 +17,7 @@ from typing import Callable
 from wander.bus.errors import RequestRejected
 from wander.bus.session import Unreachable
 from wander.consoles.protocol import pbo_from_profiles, run_protocol
-from wander.consoles.web.core import Refused, parse_start
+from wander.consoles.web.core import Refused, number, parse_start
 
 # How often a waiting protocol thread looks at the console's stop.
 WAIT_S = 0.2
@@ -63,10 +63,10 @@ class ProtocolRun:
         a = parse_start(msg)
         pbo = msg.get("pbo")
         if pbo:
-            try:
-                pbo = (float(pbo[0]), float(pbo[1]))
-            except (TypeError, ValueError, IndexError):
-                raise Refused("PBO parameters: M and D must be numbers") from None
+            values = tuple(map(number, pbo)) if isinstance(pbo, list) and len(pbo) == 2 else (None,)
+            if None in values:
+                raise Refused("PBO parameters: M and D must be numbers")
+            pbo = values
             if not all(math.isfinite(v) and v > 0 for v in pbo):
                 raise Refused("PBO parameters: M and D must be above 0")
         else:
@@ -85,7 +85,8 @@ class ProtocolRun:
                 self._phase("done", None)
             except KeyboardInterrupt:  # the console stopped; run_protocol said what was kept
                 self._phase("stopped", self.current)
-            except (RequestRejected, Unreachable) as exc:
+            except (RequestRejected, Unreachable, ValueError, OSError) as exc:
+                # a thread that ends says why, never silently (a bad name, a full disk)
                 self._say(f"the protocol stopped: {getattr(exc, 'reason', exc)}")
                 self._phase("stopped", self.current)
 

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from wander.names import check_subject
 from wander.bus.messages import Profile, ProfileResult
 
 # Fewer stored optima than this make no prior: a line through two points
@@ -42,7 +43,7 @@ class ProfileStore:
         self.folder = Path(folder)
 
     def _path(self, subject: str) -> Path:
-        return self.folder / f"{subject}.json"
+        return self.folder / f"{check_subject(subject)}.json"
 
     def save(self, profile: Profile) -> Profile | None:
         """Store ``profile`` as the subject's current result, with the stored

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from wander.names import check_subject
 from wander.bus.errors import RequestRejected
 from wander.bus.messages import AdmittanceParams, Trial
 from wander.optimizer.preference_optimizer import Doubt, PreferenceOptimizer
@@ -87,6 +88,7 @@ class TuningSession:
     def create(cls, folder: Path, subject: str, body_mass_kg: float, height_m: float, bounds, max_evals: int,
                seed: int, hyperparameters: dict, first_point: list[float] | None = None,
                request_id: str = "") -> "TuningSession":
+        check_subject(subject)
         folder.mkdir(parents=True, exist_ok=True)
         session_id = time.strftime("%Y%m%d-%H%M%S") + "-" + uuid.uuid4().hex[:6]
         start = {

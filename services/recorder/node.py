@@ -19,6 +19,7 @@ from pathlib import Path
 
 import zenoh
 
+from wander.config.section import redacted
 from wander.bus.errors import RejectKind, RequestRejected
 from wander.bus.messages import AdmittanceParams, Mark, RecordStart, RecordStatus
 from wander.recorder.mcap_log import McapLog, is_complete, recover
@@ -91,7 +92,7 @@ class RecorderNode(Service):
         meta = {
             "robot_id": self.cfg.robot_id, "subject": req.subject or "", "condition": req.condition or "",
             "parameters": json.dumps(params), "software_version": software_version(),
-            "configuration": self.cfg.model_dump_json(), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "configuration": json.dumps(redacted(self.cfg)), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         } | req.metadata
         rc = self.cfg.recorder
         self.last_seq.clear()  # the streams' seq before this recording are no gap in it

@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import overload
 
-from wander.config.section import validate_robot_id
+from wander.config.section import REPLAY_ID_PREFIX, validate_robot_id
 
 
 @dataclass(frozen=True)
@@ -114,6 +114,15 @@ FOREIGN_MAX_BYTES = 65536
 ROS2_LIVELINESS_PREFIX = "@ros2_lv"
 
 KEY_TABLE: tuple[KeySpec, ...] = tuple(v for v in vars(Keys).values() if isinstance(v, KeySpec))
+
+# What a replay republishes: telemetry a metric, a plot or a recorder reads.
+# Never the keys that act on a robot or that only its services may announce
+# (commands, parameters, the safety state, the e-stop and its release),
+# whatever the target id: a replay is a picture of a session, not a driver.
+REPLAYED = ("wrench", "odom", "fault", "session_state")
+# Every replay robot id's keys (REPLAY_ID_PREFIX: "replay", "replay-2", ...):
+# the replay identity's grants on the robot's router.
+REPLAY_KEYS = tuple(f"wander/{REPLAY_ID_PREFIX}$*/{getattr(Keys, n).suffix}" for n in REPLAYED)
 
 
 def markdown_table() -> str:

@@ -20,6 +20,7 @@ from typing import Annotated, Any, Literal, Self, TypeVar
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
+from wander.names import SUBJECT_PATTERN, SUBJECT_RULE
 from wander.bus.errors import ErrorCode
 
 
@@ -288,7 +289,7 @@ class Diagnostics(Message):
 class SessionStart(Message):
     """Start a tuning session (paper Section IV-A, optimisation phase)."""
 
-    subject: str = _text("subject id", min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")
+    subject: str = _text(f"subject id ({SUBJECT_RULE})", min_length=1, max_length=64, pattern=SUBJECT_PATTERN)
     body_mass_kg: float = Field(ge=20.0, le=250.0, description="the subject's body mass [kg]")
     height_m: float = Field(ge=1.0, le=2.3, description="the subject's height [m]")
     max_evals: int = _text("points compared; 16 = the paper's H_max 15 + 1", 16, ge=2, le=100)
@@ -345,7 +346,7 @@ class ApplySet(Message):
 
 
 class ProfileRequest(Message):
-    subject: str = _text("subject id", min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")
+    subject: str = _text(f"subject id ({SUBJECT_RULE})", min_length=1, max_length=64, pattern=SUBJECT_PATTERN)
 
 
 class AnsweredComparison(Message):
@@ -408,7 +409,7 @@ class SurrogateGrid(Message):
 
 class RecordStart(Message):
     name: str | None = _text("file name stem; default a time stamp", None, pattern=r"^[A-Za-z0-9_.-]{1,80}$")
-    subject: str | None = _text("subject id", None)
+    subject: str | None = _text(f"subject id ({SUBJECT_RULE})", None, max_length=64, pattern=SUBJECT_PATTERN)
     condition: str | None = _text("condition, e.g. LT1", None)
     metadata: dict[str, str] = _text("more session metadata", default_factory=dict)
 
@@ -438,7 +439,7 @@ class ProfileResult(Message):
 
 
 class Profile(Message):
-    subject: str = _text("subject id")
+    subject: str = _text(f"subject id ({SUBJECT_RULE})", max_length=64, pattern=SUBJECT_PATTERN)
     body_mass_kg: float = Field(description="the subject's body mass [kg]")
     height_m: float = Field(description="the subject's height [m]")
     date: str = _text("when, ISO 8601")

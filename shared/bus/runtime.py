@@ -23,6 +23,7 @@ import zenoh
 from pydantic import ValidationError
 
 from wander.config import WanderConfig
+from wander.config.section import REPLAY_ID_PREFIX, is_replay_id
 from wander.ready import announce
 from wander.bus.errors import ErrorCode, InputRejected, RejectKind, RequestRejected
 from wander.bus.keys import Keys
@@ -561,6 +562,11 @@ class Service:
 
     def run(self) -> int:
         """Start, wait for SIGINT/SIGTERM, shut down. Returns the exit code."""
+        if self.control_loop and is_replay_id(self.cfg.robot_id):
+            # A replay publishes under such an id: a controller or a base there would act on it.
+            self.log.error("%s refuses to start under robot id %r: ids starting with %r are replays' (wander "
+                           "replay); give this robot another id", self.name, self.cfg.robot_id, REPLAY_ID_PREFIX)
+            return 2
         return_large_buffers_to_the_system()
         self._set_priority()
         self._hold_wakeup_latency()

@@ -1,11 +1,17 @@
 """Who may do what on the robot's bus: the written policy and the robot
 router's access control (Zenoh ACL) generated from it, default deny.
 
+Roles come from identities only: no interface, address or port grants one.
+An identity is a username (its password in the router's users file) and,
+on a TLS link, the certificate's common name as well; a link over plain
+TCP (the robot's loopback listener) has no certificate, so there the
+username alone names it. A viewer's password on loopback is a viewer.
+
 Three roles:
-- ``robot``: the robot's own services, on the router's loopback listener
-  (a trusted interface; where none is configured, a robot username): everything. They
-  are the only writers of wrench, cmd_vel, odom, parameters, the safety state
-  and the e-stop release announcement.
+- ``robot``: the robot's own services, with the robot identity's
+  credentials (``zenoh.security.robot``): everything. They are the only
+  writers of wrench, cmd_vel, odom, parameters, the safety state and the
+  e-stop release announcement.
 - ``operator``: the lab workstation that runs the session. It may set
   parameters through the validated queryable, tare, engage and release the
   e-stop, run tuning sessions, profiles and the recorder, and host the
@@ -14,6 +20,16 @@ Three roles:
 - ``viewer``: reads telemetry and may engage the e-stop, nothing else (it
   may host the browser console, whose page is then read-only, and the
   Foxglove live bridge, which reads telemetry).
+- ``replay`` (``zenoh.security.replay``): ``wander replay`` on the robot's
+  router, publishing telemetry under a replay robot id only
+  (``wander/replay.../``), never under a live robot's.
+
+And one link without an identity, where the robot's router links to the
+ROS side's router (README, "Wiring beside the ROS side's router"; that
+router offers no credentials): it may carry the base's ROS 2 topics and
+the ROS graph, nothing of ``wander/**``. Whoever reaches our router over
+plain TCP reaches the ROS side's router directly too, so this grants
+nothing that router does not already give.
 
 The table (``POLICY``) is the one definition: README's access table and the
 router's allow-lists are both generated from it. Every allow rule names
@@ -31,7 +47,7 @@ from dataclasses import dataclass
 from wander.bus.keys import KEY_TABLE, ROS2_LIVELINESS_PREFIX, KeySpec, Keys
 from wander.config import SecurityConfig, ZenohConfig
 
-ROLES = ("robot", "operator", "viewer")
+ROLES = ("robot", "operator", "viewer", "replay")
 LAB_ROLES = ("operator", "viewer")
 # Services the operator's workstation may host (the lab profile; the browser
 # console, ``wander run console``, and the Foxglove live bridge, ``wander run
@@ -116,6 +132,41 @@ def markdown_table() -> str:
     return "\n".join(rows)
 
 
+def identity_table() -> str:
+    """README's table of what each identity may do from where: the same
+    grants wherever an identity connects from (no place grants a role)."""
+    def summary(role: str) -> str:
+        acts: dict[str, list[str]] = {}
+        for g in POLICY:
+            for a in g.of(role):
+                verb = {READ: {"query": "ask", "liveliness": "watch"}.get(g.spec.kind, "read")}.get(a, a)
+                acts.setdefault(verb, []).append(f"`{g.suffix}`")
+        reads = acts.pop("read", [])
+        parts = [f"read {len(reads)} telemetry keys"] if reads else []
+        for verb in ("publish", "ask", "serve", "token"):
+            if acts.get(verb):
+                parts.append(f"{verb} {', '.join(acts[verb])}")
+        return "; ".join(parts)
+
+    from wander.bus.keys import REPLAYED, Keys as _K
+
+    replay = ("publish and read " + ", ".join(f"`{getattr(_K, n).suffix}`" for n in REPLAYED)
+              + " under a replay id (`wander/replay.../`) only; watch `alive/*`")
+    rows = [
+        "| identity (config) | from the lab: TLS, its certificate and its password | on the robot PC: loopback TCP, "
+        "its password | certificate and password of different identities |",
+        "|---|---|---|---|",
+        "| robot (`zenoh.security.robot`) | everything | everything | nothing |",
+        f"| operator (`zenoh.security.control`) | {summary('operator')} | the same | nothing |",
+        f"| viewer (`zenoh.security.telemetry`) | {summary('viewer')} | the same | nothing |",
+        f"| replay (`zenoh.security.replay`) | {replay} | the same | nothing |",
+        "| none: the ROS side's router (`zenoh.security.ros_side_keys`) | nothing | the base's ROS 2 topics and "
+        "the ROS graph, nothing under `wander/` | - |",
+        "| none, or a wrong password | no link | no link | - |",
+    ]
+    return "\n".join(rows)
+
+
 # ---- the router's ACL --------------------------------------------------------------------------------------
 
 # Per action, the Zenoh message kinds and flows (as the router sees them) it needs.
@@ -169,22 +220,61 @@ ALL_MESSAGES = ["put", "delete", "declare_subscriber", "query", "reply", "declar
                 "declare_liveliness_subscriber", "liveliness_query"]
 
 
+# Link protocols that carry no certificate: there a username alone names an
+# identity. A TLS link (with mutual TLS) must show both.
+PLAIN_LINK_PROTOCOLS = ["tcp", "unixsock-stream"]
+
+
 def _identity_subjects(role: str, names: list[str], sec: SecurityConfig, tls: bool) -> list[dict]:
-    """One subject per identity. With both TLS and a users file, a link is
-    that identity only when its certificate's common name and its username
-    both name it: a viewer's certificate with an operator's password matches
-    no subject and may do nothing (Zenoh ANDs a subject's attributes)."""
+    """The subjects of one role's identities, wherever they connect from.
+    With mutual TLS a TLS link is the identity only when its certificate's
+    common name and its username both name it: a viewer's certificate with an
+    operator's password matches no subject and may do nothing (Zenoh ANDs a
+    subject's attributes). A plain link (loopback TCP) is the identity its
+    username names. No subject names an interface or an address."""
     out = []
     for i, name in enumerate(names):
-        s: dict = {"id": f"{role}_{i}"}
         if tls:
-            s["cert_common_names"] = [name]
+            s: dict = {"id": f"{role}_{i}_tls", "cert_common_names": [name]}
+            if sec.users_file:
+                s["usernames"] = [name]
+            out.append(s)
         if sec.users_file:
-            s["usernames"] = [name]
-        if len(s) == 1:
+            s = {"id": f"{role}_{i}_user", "usernames": [name]}
+            if tls:  # on a TLS link the certificate must agree: that subject above
+                s["link_protocols"] = list(PLAIN_LINK_PROTOCOLS)
+            out.append(s)
+        if not (tls or sec.users_file):
             raise ValueError(f"identity {name!r}: the router has neither TLS nor a users file to check it by")
-        out.append(s)
     return out
+
+
+def replay_rules(role: str = "replay") -> list[dict]:
+    """What a replay identity may do: publish telemetry and read it under a
+    replay robot id (``wander/replay$*/...``: "replay" and "replay-NAME"),
+    watch who is alive there and under every id (it stops when a robot
+    appears under its target), and nothing under a live robot's prefix."""
+    from wander.bus.keys import REPLAY_KEYS
+
+    return [
+        {"id": f"{role}_ingress_put", "messages": ["put"], "flows": ["ingress"], "permission": "allow",
+         "key_exprs": list(REPLAY_KEYS)},
+        {"id": f"{role}_egress_put", "messages": ["put"], "flows": ["egress"], "permission": "allow",
+         "key_exprs": list(REPLAY_KEYS)},
+        {"id": f"{role}_declare_subscriber", "messages": ["declare_subscriber"], "flows": ["ingress", "egress"],
+         "permission": "allow", "key_exprs": list(REPLAY_KEYS)},
+        {"id": f"{role}_liveliness", "messages": ["declare_liveliness_subscriber", "liveliness_query"],
+         "flows": ["ingress"], "permission": "allow", "key_exprs": ["wander/*/alive/*"]},
+        {"id": f"{role}_liveliness_out", "messages": ["liveliness_token", "reply"], "flows": ["egress"],
+         "permission": "allow", "key_exprs": ["wander/*/alive/*"]},
+    ]
+
+
+def ros_side_rules(ros_keys: list[str]) -> list[dict]:
+    """The link to the ROS side's router: the base's ROS 2 topics and the
+    ROS graph, both ways, and nothing else."""
+    return [{"id": "ros_side_topics", "messages": ALL_MESSAGES, "flows": ["ingress", "egress"],
+             "permission": "allow", "key_exprs": sorted(set(ros_keys))}]
 
 
 def access_control(sec: SecurityConfig, keys: Keys, tls: bool = True) -> dict:
@@ -194,25 +284,24 @@ def access_control(sec: SecurityConfig, keys: Keys, tls: bool = True) -> dict:
     rules = [{"id": "robot_all", "messages": ALL_MESSAGES, "flows": ["ingress", "egress"], "permission": "allow",
               "key_exprs": ["**", "@/**", f"{ROS2_LIVELINESS_PREFIX}/**"]}]
     subjects, policies = [], []
-    # The robot's own services: whatever arrives on a trusted interface
-    # (loopback: nothing off the robot reaches it; the ROS side's router, on
-    # the robot too, links in there). Without one, the robot's usernames.
-    if sec.trusted_interfaces:
-        robot = [{"id": "robot_if", "interfaces": list(sec.trusted_interfaces)}]
-    elif sec.robot and sec.users_file:
-        robot = [{"id": "robot_user", "usernames": list(sec.robot)}]
-    else:
-        raise ValueError("zenoh.security: the robot's services need a trusted interface or a robot username")
+    if not sec.robot:
+        raise ValueError("zenoh.security.robot: name the robot services' identity (their username and, "
+                         "with TLS, their certificate's common name)")
+    robot = _identity_subjects("robot", list(sec.robot), sec, tls)
     subjects.extend(robot)
     policies.append({"id": "robot", "rules": ["robot_all"], "subjects": [r["id"] for r in robot]})
-    for role, names in (("operator", sec.control), ("viewer", sec.telemetry)):
+    for role, names in (("operator", sec.control), ("viewer", sec.telemetry), ("replay", sec.replay)):
         if not names:
             continue
-        role_rules = _role_rules(role, keys)
+        role_rules = replay_rules() if role == "replay" else _role_rules(role, keys)
         rules.extend(role_rules)
         found = _identity_subjects(role, names, sec, tls)
         subjects.extend(found)
         policies.append({"id": role, "rules": [r["id"] for r in role_rules], "subjects": [s["id"] for s in found]})
+    if sec.ros_side_keys:
+        rules.extend(ros_side_rules(sec.ros_side_keys))
+        subjects.append({"id": "ros_side", "link_protocols": list(PLAIN_LINK_PROTOCOLS)})
+        policies.append({"id": "ros_side", "rules": ["ros_side_topics"], "subjects": ["ros_side"]})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
             "policies": policies}
 

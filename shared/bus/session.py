@@ -49,6 +49,9 @@ def zenoh_config(cfg: ZenohConfig, keys=None) -> zenoh.Config:
         conf.insert_json5("transport/auth/usrpwd/user", json.dumps(cfg.user))
         conf.insert_json5("transport/auth/usrpwd/password", json.dumps(cfg.password or ""))
     if cfg.security.users_file:
+        from wander.config import warn_if_readable
+
+        warn_if_readable(cfg.security.users_file, "it holds every identity's password")
         conf.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(cfg.security.users_file))
     if cfg.security.enabled and keys is not None and cfg.mode == "router":
         from wander.bus.security import access_control, rate_limits, size_limits

@@ -29,7 +29,7 @@ from wander.config.foxglove import FoxgloveConfig
 from wander.config.console import ConsoleConfig
 from wander.config.optimizer import OptimizerConfig
 from wander.config.recorder import RecorderConfig
-from wander.config.section import Section, validate_robot_id
+from wander.config.section import SECRET, Section, validate_robot_id
 from wander.config.sensor_bridge import SensorBridgeConfig
 from wander.defaults import DEFAULT_ROUTER_PORT
 from wander.ready import READY_FILE_ENV
@@ -52,7 +52,7 @@ class TlsConfig(Section):
 
     root_ca: str = Field(description="the lab CA certificate (PEM)")
     cert: str | None = Field(None, description="this host's certificate (PEM)")
-    key: str | None = Field(None, description="this host's private key (PEM)")
+    key: str | None = Field(None, description="this host's private key (PEM)", json_schema_extra=SECRET)
     mtls: bool = True
 
 
@@ -64,10 +64,17 @@ class SecurityConfig(Section):
     control: list[str] = Field(default_factory=list,
                                description="may set parameters, release the e-stop, run sessions and recordings")
     telemetry: list[str] = Field(default_factory=list, description="may subscribe to telemetry and engage the e-stop")
-    users_file: str | None = Field(None, description="router: 'user:password' lines")
-    robot: list[str] = Field(default_factory=list, description="identities of the robot's own services: trusted")
-    trusted_interfaces: list[str] = Field(default_factory=lambda: ["lo"],
-                                          description="the robot's own services connect here; they are trusted")
+    users_file: str | None = Field(None, description="router: 'user:password' lines", json_schema_extra=SECRET)
+    robot: list[str] = Field(default_factory=list,
+                             description="the identity of the robot's own services (their username, and with TLS "
+                                         "their certificate's common name): everything")
+    replay: list[str] = Field(default_factory=list,
+                              description="identities that may run wander replay here: telemetry under a replay "
+                                          "robot id only")
+    ros_side_keys: list[str] = Field(
+        default_factory=list,
+        description="key expressions the link to the ROS side's router (no credentials) may carry: the base's ROS "
+                    "2 topics; set by wander up --profile robot from base_bridge.ros2")
 
 
 
@@ -82,7 +89,7 @@ class ZenohConfig(Section):
                                  description="how soon a silent peer is declared gone (Zenoh default 10 s)")
     tls: TlsConfig | None = None
     user: str | None = Field(None, description="user/password authentication")
-    password: str | None = None
+    password: str | None = Field(None, json_schema_extra=SECRET)
     security: SecurityConfig = Field(default_factory=SecurityConfig)
 
 
@@ -277,6 +284,41 @@ def format_validation_error(model: type[BaseModel], err: ValidationError) -> str
     return "invalid configuration:\n" + "\n".join(lines)
 
 
+def warn_if_readable(path: str | os.PathLike, why: str) -> bool:
+    """Warn (on stderr) when a file that holds a secret can be read by its
+    group or by everyone; True when it warned. Nothing on a file that is gone."""
+    import stat
+    import sys
+
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return False
+    if not mode & (stat.S_IRWXG | stat.S_IRWXO):
+        return False
+    print(f"wander: warning: {path} is readable by others (mode {stat.filemode(mode)}) and {why}; "
+          f"fix: chmod 600 {path}", file=sys.stderr)
+    return True
+
+
+def _holds_secret(model: type, data) -> bool:
+    """Whether TOML data sets a field marked SECRET, anywhere in the model."""
+    if not isinstance(data, dict):
+        return False
+    for name, value in data.items():
+        info = model.model_fields.get(name)
+        if info is None:
+            continue
+        extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
+        if extra.get("secret") and value not in (None, ""):
+            return True
+        sub = info.annotation
+        for candidate in getattr(sub, "__args__", (sub,)):
+            if isinstance(candidate, type) and issubclass(candidate, Section) and _holds_secret(candidate, value):
+                return True
+    return False
+
+
 def load_config(
     file: str | os.PathLike | None = None,
     env: Mapping[str, str] | None = None,
@@ -293,7 +335,10 @@ def load_config(
     if file:
         path = Path(file)
         try:
-            data = _deep_merge(data, tomllib.loads(path.read_text()))
+            from_file = tomllib.loads(path.read_text())
+            if _holds_secret(WanderConfig, from_file):
+                warn_if_readable(path, "it holds a password or a token")
+            data = _deep_merge(data, from_file)
         except OSError as exc:
             raise ConfigError(f"cannot read configuration file {path}: {exc.strerror}") from None
         except tomllib.TOMLDecodeError as exc:

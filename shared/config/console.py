@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import Field
 
-from wander.config.section import Section
+from wander.config.section import SECRET, Section
 
 
 class ConsoleConfig(Section):
@@ -16,8 +16,14 @@ class ConsoleConfig(Section):
         "operator", description="the console's own bus identity's role (zenoh.user); a viewer serves a read-only page")
     token: str | None = Field(
         None, min_length=8, max_length=128, pattern=r"^[A-Za-z0-9_-]+$",
-        description="the operator page's access token (the URL's ?token=); unset: a fresh one at each start, "
-                    "printed with the URL. Without it a browser gets the read-only page")
+        description="the operator page's access token (the URL's ?token=, then a cookie); unset: a fresh one at "
+                    "each start, printed with the URL by wander up. Without it a browser gets the read-only page",
+        json_schema_extra=SECRET)
+    allowed_hosts: list[str] = Field(
+        default_factory=list,
+        description="host names and addresses a page may reach the console by (its Host header), beside "
+                    "localhost, 127.0.0.1, ::1 and console.host; a tablet that uses the robot PC's name: add it "
+                    "here. Any other Host (a rebound DNS name) is refused")
     frame_hz: float = Field(25.0, ge=5.0, le=50.0, description="plot frames a second sent to each page")
     window_s: float = Field(15.0, ge=5.0, le=60.0, description="seconds of history the plots show")
     queue_frames: int = Field(8, ge=1, le=256,

@@ -9,6 +9,13 @@ from pydantic import BaseModel, ConfigDict
 _ROBOT_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
 
 
+# A field's ``json_schema_extra``: its value is a secret (a password, a
+# token, where a private key is). ``redacted`` hides it from everything the
+# stack writes down: recordings' metadata, status, logs, exports.
+SECRET = {"secret": True}
+REDACTED = "<redacted>"
+
+
 class Section(BaseModel):
     """Unknown fields are errors (a misspelt setting is never silently
     ignored), and NaN or infinity is never a valid value."""
@@ -22,3 +29,28 @@ def validate_robot_id(robot_id: str) -> str:
             f"robot_id {robot_id!r} must be 1-64 characters of letters, digits, '_' or '-'"
         )
     return robot_id
+
+
+# Robot ids that start with this are replays' (``wander replay``): no
+# control-loop service starts under one, and a replay publishes under no other.
+REPLAY_ID_PREFIX = "replay"
+
+
+def is_replay_id(robot_id: str) -> bool:
+    return robot_id.startswith(REPLAY_ID_PREFIX)
+
+
+def redacted(model: BaseModel) -> dict:
+    """The model as JSON-ready data with every secret field's value (see
+    SECRET) replaced by REDACTED; None and empty values stay as they are."""
+    out = {}
+    for name, info in type(model).model_fields.items():
+        value = getattr(model, name)
+        extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
+        if extra.get("secret") and value not in (None, "", []):
+            out[name] = REDACTED
+        elif isinstance(value, BaseModel):
+            out[name] = redacted(value)
+        else:
+            out[name] = type(model).__pydantic_serializer__.to_python(model, mode="json", include={name})[name]
+    return out

@@ -4,8 +4,8 @@
 "use strict";
 (function () {
   const $ = (id) => document.getElementById(id);
-  const token = new URLSearchParams(location.search).get("token") || sessionStorage.getItem("wander-token") || "";
-  if (token) sessionStorage.setItem("wander-token", token);
+  // The operator token travels in an HttpOnly cookie the console set when the
+  // page was opened with ?token=: no script here sees it.
   let ws = null, role = "viewer", windowS = 15, nextId = 1, retryMs = 500;
   let state = {}, serverNow = 0, serverAt = 0, frames = 0;
   const data = [[], [], [], [], [], [], [], [], []];  // t and the eight series of a frame
@@ -56,8 +56,7 @@
 
   // ---------- the link ----------
   function connect() {
-    const url = (location.protocol === "https:" ? "wss://" : "ws://") + location.host + "/ws" +
-      (token ? "?token=" + encodeURIComponent(token) : "");
+    const url = (location.protocol === "https:" ? "wss://" : "ws://") + location.host + "/ws";
     ws = new WebSocket(url);
     ws.onopen = () => { retryMs = 500; setConn(true); };
     ws.onclose = () => { setConn(false); setTimeout(connect, retryMs); retryMs = Math.min(4000, retryMs * 2); };

@@ -270,3 +270,13 @@ def graph_tokens(rc: Ros2Config, zid: str, node: str, publishes: tuple[tuple[str
 def graph_query(rc: Ros2Config) -> str:
     """Every ROS 2 token of the domain (rmw_zenoh's subscription_token)."""
     return f"{ADMIN_SPACE}/{rc.domain_id}/**"
+
+
+def ros_side_keys(rc: Ros2Config) -> list[str]:
+    """What the link to the ROS side's router must carry for the base bridge
+    (the robot router's ``zenoh.security.ros_side_keys``): the base's topics
+    under the configured mapping and, with rmw_zenoh, the domain's graph."""
+    topics = [rc.cmd_topic, rc.odom_topic] + ([rc.hard_stop_topic] if rc.hard_stop_topic else [])
+    if rc.mapping == "bridge":
+        return [t.strip("/") for t in topics]
+    return [f"{rc.domain_id}/{t.strip('/')}/**" for t in topics] + [graph_query(rc)]
