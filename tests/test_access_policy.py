@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 
 from wander.bus.keys import KEY_TABLE, Keys
-from wander.bus.security import (POLICY, PUBLISH, READ, SERVE, TOKEN, access_control, markdown_table, rate_limits,
-                                 robot_router_problems, size_limits)
+from wander.bus.security import (POLICY, PUBLISH, READ, SERVE, TOKEN, access_control, identity_table, markdown_table,
+                                 rate_limits, robot_router_problems, size_limits)
 from wander.config import SecurityConfig, ZenohConfig
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -25,6 +25,7 @@ def grants(role: str, action: str) -> set[str]:
 
 def test_readme_access_table_is_the_policy():
     assert markdown_table() in (ROOT / "README.md").read_text(), "regenerate README's access table"
+    assert identity_table() in (ROOT / "README.md").read_text(), "regenerate README's identity table"
 
 
 def test_every_key_has_a_row_and_only_the_robot_writes_the_loop():

@@ -14,6 +14,7 @@ import time
 
 import pytest
 
+from wander.names import SUBJECT_RULE
 from wander.bus import messages as m
 from wander.bus.keys import Keys
 from wander.config import load_config
@@ -93,8 +94,8 @@ def test_parameters_are_checked_before_connecting(values, line, nobody):
 
 def test_a_subject_id_is_checked_before_connecting(nobody):
     r = wander("tune", "--subject", "bad id!", "--simulated", "--connect", nobody)
-    assert r.returncode == 2 and said(r) == ("wander tune: error: --subject = 'bad id!': not a valid id "
-                                             "(letters, digits and _ . - only)")
+    assert r.returncode == 2 and said(r) == ("wander tune: error: argument --subject: subject 'bad id!' is not a "
+                                             "valid subject id: " + SUBJECT_RULE)
     r = wander("tune", "--subject", "s01", "--mass", "5", "--simulated", "--connect", nobody)
     assert r.returncode == 2 and said(r) == "wander tune: error: --mass = 5.0: must be >= 20.0"
 
@@ -120,8 +121,8 @@ def test_a_port_out_of_range_and_a_bad_tuning_subject_are_said_before_anything_s
     assert r.returncode == 2 and said(r) == ("wander up: error: argument --port: 70000 is not a port (0 to 65535; "
                                              "0: one the system chooses)")
     r = subprocess.run([*CLI, "up", "--tune", "bad id"], capture_output=True, text=True, timeout=60, cwd=tmp_path)
-    assert r.returncode == 2 and said(r) == ("wander up: error: --tune = 'bad id': not a valid id (letters, digits "
-                                             "and _ . - only)")
+    assert r.returncode == 2 and said(r) == ("wander up: error: argument --tune: subject 'bad id' is not a valid "
+                                             "subject id: " + SUBJECT_RULE)
     assert not list(tmp_path.iterdir())  # nothing started, nothing written
 
 

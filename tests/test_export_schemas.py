@@ -140,7 +140,9 @@ def test_replay_moves_stamps_keeps_differences_and_retargets(tmp_path):
     got = []
     counts = replay(path, lambda k, b: got.append((k, json.loads(b), now[0])), target, rate=1.0,
                     clock=lambda: now[0], sleep=lambda d: now.__setitem__(0, now[0] + d))
-    assert counts["published"] == 200 + 40 + 2 and counts["skipped"] == 1  # /events
+    # telemetry only: /events, the diagnostics and the safety state (a robot service's own) are not replayed
+    assert counts["published"] == 200 + 40 and counts["skipped"] == 3
+    assert {k for k, _, _ in got} == {"wander/replay/sensor/wrench", "wander/replay/base/odom"}
     wrench = [(d, at) for k, d, at in got if k == "wander/replay/sensor/wrench"]
     assert [d["seq"] for d, _ in wrench] == [w.seq for w in sent]
     stamps = [d["stamp"] for d, _ in wrench]

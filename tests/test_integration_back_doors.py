@@ -434,3 +434,73 @@ def test_a_rebound_host_a_frame_and_malformed_messages_are_refused(console_stack
     assert all(not r["ok"] and "\n" not in r["text"] and "internal error" not in r["text"] for r in replies), replies
     log = open(stack.output.name).read()
     assert "Traceback" not in log
+
+
+# ---- what held before issue 32, kept as tests ---------------------------------------------------------------
+
+def _raw_get(port: int, target: str) -> tuple[int, bytes]:
+    """An HTTP request with the target exactly as written (a client library
+    would normalise the dots away)."""
+    import socket
+
+    with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
+        s.sendall(f"GET {target} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nConnection: close\r\n\r\n".encode())
+        data = b""
+        while chunk := s.recv(65536):
+            data += chunk
+    status = int(data.split(b" ", 2)[1]) if data.startswith(b"HTTP/") else 0
+    return status, data
+
+
+TRAVERSALS = ["/static/../../../../etc/passwd", "/static/%2e%2e/%2e%2e/%2e%2e/etc/passwd",
+              "/static/%252e%252e/%252e%252e/etc/passwd", "/static/..%2f..%2f..%2fetc%2fpasswd",
+              "/static/....//....//etc/passwd", "/static/..\\..\\..\\etc\\passwd", "/static//etc/passwd",
+              "/static/%2fetc%2fpasswd", "/static/..%00/etc/passwd", "/static/vendor/../../../../etc/passwd",
+              "/../../etc/passwd", "/static/.%2e/.%2e/.%2e/etc/passwd", "/static/%c0%ae%c0%ae/%c0%ae%c0%ae/etc/passwd"]
+
+
+def test_what_held_still_holds_on_the_console(console_stack):
+    stack, session, port = console_stack
+    for target in TRAVERSALS:
+        status, data = _raw_get(port, target)
+        assert status in (400, 403, 404) and b"root:" not in data, (target, status, data[:200])
+
+    async def go():
+        async with aiohttp.ClientSession(connector=aiohttp.TCPConnector(limit=0)) as http:  # 200 pages at once
+            # a wrong token is a viewer: read-only
+            async with http.ws_connect(f"http://127.0.0.1:{port}/ws?token=wrong-token-123") as ws:
+                hello = json.loads((await ws.receive(timeout=10)).data)
+                await ws.send_str(json.dumps({"op": "params_set", "id": 1, "params": {"M": 10, "D": 40}}))
+                while (reply := json.loads((await ws.receive(timeout=10)).data)).get("t") != "reply":
+                    pass
+            # a 50 MB message: the link is closed, the console lives on
+            async with http.ws_connect(f"http://127.0.0.1:{port}/ws") as ws:
+                await ws.receive(timeout=10)
+                try:
+                    await ws.send_str("x" * (50 << 20))
+                    closed = (await ws.receive(timeout=30)).type in (
+                        aiohttp.WSMsgType.CLOSE, aiohttp.WSMsgType.CLOSED, aiohttp.WSMsgType.ERROR)
+                except ConnectionError:  # closed by the console while it was being sent
+                    closed = True
+            # 200 pages open; one more engages the e-stop, confirmed
+            pages = [await http.ws_connect(f"http://127.0.0.1:{port}/ws") for _ in range(200)]
+            t0 = time.monotonic()
+            async with http.ws_connect(f"http://127.0.0.1:{port}/ws") as ws:
+                await ws.receive(timeout=10)
+                await ws.send_str(json.dumps({"op": "estop", "id": 7}))
+                while (estop := json.loads((await ws.receive(timeout=10)).data)).get("t") != "reply":
+                    pass
+            took = time.monotonic() - t0
+            for p in pages:
+                await p.close()
+            alive = (await http.get(f"http://127.0.0.1:{port}/")).status
+            return hello["role"], reply, closed, estop, took, alive
+
+    role, reply, closed, estop, took, alive = asyncio.run(go())
+    print(f"\nheld: wrong token -> {role}, refused: {reply['text']}; 50 MB closed: {closed}; e-stop with 200 pages "
+          f"open: {estop['text']} ({took:.2f} s)")
+    assert role == "viewer" and not reply["ok"] and "read-only" in reply["text"]
+    assert closed and alive == 200
+    assert estop["ok"] and "confirmed by admittance and base_bridge" in estop["text"]
+    latched = request(session, Keys(stack.cfg.robot_id).safety_get, None, SafetyState)
+    assert latched.estop_latched
