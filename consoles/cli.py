@@ -647,8 +647,9 @@ def cmd_replay(args) -> int:
     signal.signal(signal.SIGINT, lambda *_: stop.update(now=True))
     signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
     publishers: dict = {}
-    watch = ControlWatch(session, target)
+    watch = None
     try:
+        watch = ControlWatch(session, target)
         if watch.live():
             print(f"wander replay: refused: {watch.describe()}", file=sys.stderr)
             return 1
@@ -673,7 +674,8 @@ def cmd_replay(args) -> int:
               "parameters, the safety state and the e-stop's keys, keys not ours)")
         return 0
     finally:
-        watch.close()
+        if watch is not None:
+            watch.close()
         for pub in publishers.values():
             pub.undeclare()
         session.close()

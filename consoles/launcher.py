@@ -251,7 +251,8 @@ def _robot_router(cfg: WanderConfig, args) -> tuple[list[str] | None, int] | Non
         # side's router").
         from wander.base_bridge.drivers.ros2_wire import ros_side_keys
 
-        cfg.zenoh.security.ros_side_keys = ros_side_keys(cfg.base_bridge.ros2)
+        sec = cfg.zenoh.security
+        sec.ros_side_keys, sec.ros_side_commands = ros_side_keys(cfg.base_bridge.ros2)
     inner = loopback_endpoint(cfg.zenoh.listen)
     return list(cfg.zenoh.listen), endpoint_port(inner)
 

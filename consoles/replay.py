@@ -36,6 +36,7 @@ DEFAULT_REPLAY_ID = REPLAY_ID_PREFIX
 CONTROL_SERVICES = ("admittance", "base_bridge", "sensor_bridge")
 _REPLAYED_SUFFIXES = frozenset(getattr(Keys, n).suffix for n in REPLAYED)
 SHIFTED_FIELDS = ("stamp", "wrench_stamp")
+STOP_CHECK_S = 0.1  # how often a wait between two messages looks at the stop condition
 _TOPIC = re.compile(r"^wander/([A-Za-z0-9_-]{1,64})/(.+)$")
 
 
@@ -96,9 +97,11 @@ def replay(path: Path, publish: Callable[[str, bytes], None], target: Keys, rate
             if t0 is None:
                 t0 = t
             due = wall0 + (t - t0) / rate
-            delay = due - clock()
-            if delay > 0:
-                sleep(delay)
+            # in slices: a stop (Ctrl-C, a robot appearing) is heard across a gap in the recording
+            while (delay := due - clock()) > 0 and not stop():
+                sleep(min(delay, STOP_CHECK_S))
+            if stop():
+                break
             publish(key, shift_stamps(rec.data, lambda s: wall0 + (s - t0) / rate))
             counts["published"] += 1
         counts["passes"] += 1

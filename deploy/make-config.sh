@@ -66,6 +66,7 @@ listen = ["tcp/127.0.0.1:$loopback_port", "tls/0.0.0.0:$tls_port"]
 tls = { root_ca = "/etc/wander/certs/ca.pem", cert = "/etc/wander/certs/robot.pem", key = "/etc/wander/certs/robot.key", mtls = true }
 [zenoh.security]
 enabled = true
+robot = ["robot"]     # the robot's own services' identity (services.toml); no interface is a role
 control = $(toml_list "${control[@]}")
 telemetry = $(toml_list "${telemetry[@]}")
 users_file = "/etc/wander/users.txt"

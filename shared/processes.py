@@ -302,6 +302,7 @@ class LocalStack:
     # Routers ours connects to: the ROS side's (zenoh-bridge-ros2dds, rmw_zenohd).
     router_connect: list[str] = field(default_factory=list)
     _ready_dir: Path | None = field(default=None, repr=False)
+    _peer_users: Path | None = field(default=None, repr=False)
 
     @property
     def endpoint(self) -> str:
@@ -312,8 +313,28 @@ class LocalStack:
             # Zenoh clients talk only to the router: the lab never reaches a
             # robot service directly, so the router's access control holds.
             return with_zenoh(self.cfg, mode="client", connect=[self.endpoint], listen=[], multicast_scouting=False)
-        return with_zenoh(self.cfg, mode="peer", connect=[self.endpoint], listen=["tcp/127.0.0.1:0"],
+        peer = with_zenoh(self.cfg, mode="peer", connect=[self.endpoint], listen=["tcp/127.0.0.1:0"],
                           multicast_scouting=False)
+        if self._peer_users is not None:
+            # A peer's own listener has no access control (only the router
+            # enforces it): it must admit the robot identity alone, or another
+            # identity's password on the robot PC would reach a service directly.
+            peer.zenoh.security = peer.zenoh.security.model_copy(update={"users_file": str(self._peer_users)})
+        return peer
+
+    def _robot_only_users(self) -> Path | None:
+        """With access control on our router: the users file's robot lines
+        alone (0600, beside the ready files), for the peers' listeners."""
+        sec = self.cfg.zenoh.security
+        if self.remote is not None or not (sec.enabled and sec.users_file and sec.robot):
+            return None
+        lines = [line for line in Path(sec.users_file).read_text().splitlines()
+                 if line.split(":", 1)[0].strip() in sec.robot]
+        path = self._ready_dir / "robot-users.txt"
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        with os.fdopen(fd, "w") as fh:
+            fh.write("\n".join(lines) + "\n")
+        return path
 
     def start(self) -> None:
         self._ready_dir = Path(tempfile.mkdtemp(prefix="wander-ready-"))
@@ -325,6 +346,7 @@ class LocalStack:
                 if not port_free(port):
                     raise PortTaken(port, port_holder(port))
             self.start_router()
+        self._peer_users = self._robot_only_users()
         peer = self.peer_config()
         for name in self.services:
             self._spawn(name, peer)

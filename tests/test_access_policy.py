@@ -87,13 +87,18 @@ def test_an_identity_is_its_certificate_and_its_username_together():
 def test_no_subject_names_an_interface_or_an_address():
     """Issue 32: a role comes from an identity only. The one subject without a
     username, the ROS side's link, may carry only the ROS keys it is given."""
-    acl = _acl(replay=["replayer"], ros_side_keys=["0/robot/cmd_vel/**"])
+    acl = _acl(replay=["replayer"], ros_side_keys=["0/robot/odom/**", "@ros2_lv/0/**"],
+               ros_side_commands=["0/robot/cmd_vel/**"])
     for subject in acl["subjects"]:
         assert "interfaces" not in subject, subject
         assert "usernames" in subject or "cert_common_names" in subject or subject["id"] == "ros_side", subject
     rules = {r["id"]: r for r in acl["rules"]}
     ros = [rules[r] for p in acl["policies"] if p["id"] == "ros_side" for r in p["rules"]]
-    assert [e for r in ros for e in r["key_exprs"]] == ["0/robot/cmd_vel/**"]
+    assert {e for r in ros for e in r["key_exprs"]} == {"0/robot/odom/**", "@ros2_lv/0/**", "0/robot/cmd_vel/**"}
+    # Every plain link matches that subject (it has no identity), so no command may come in on it.
+    sent_in = {e for r in ros if "ingress" in r["flows"] and {"put", "delete", "query"} & set(r["messages"])
+               for e in r["key_exprs"]}
+    assert sent_in == {"0/robot/odom/**", "@ros2_lv/0/**"}
     replay = [rules[r] for p in acl["policies"] if p["id"] == "replay" for r in p["rules"]]
     exprs = {e for r in replay for e in r["key_exprs"]}
     assert exprs and all(e.startswith("wander/replay$*/") or e == "wander/*/alive/*" for e in exprs), exprs

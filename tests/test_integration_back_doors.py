@@ -504,3 +504,42 @@ def test_what_held_still_holds_on_the_console(console_stack):
     assert estop["ok"] and "confirmed by admittance and base_bridge" in estop["text"]
     latched = request(session, Keys(stack.cfg.robot_id).safety_get, None, SafetyState)
     assert latched.estop_latched
+
+
+def test_a_robot_services_own_listener_admits_the_robot_identity_alone(tmp_path):
+    """The services are peers of the router with listeners of their own (they
+    talk directly), which no access control guards: another identity's
+    password must not open a link to one on the robot PC."""
+    import re
+
+    from wander.consoles.certs import make_certs
+    from wander.processes import LocalStack
+
+    certs = tmp_path / "certs"
+    make_certs(certs, [], ["lab"])
+    users = tmp_path / "users.txt"
+    users.write_text("".join(f"{u}:{p}\n" for u, p in USERS.items()))
+    users.chmod(0o600)
+    cfg = load_config(env={}, overrides={"admittance": {"tare_on_start": False}, "zenoh": {
+        "user": "robot", "password": USERS["robot"],
+        "tls": {"root_ca": str(certs / "ca.pem"), "cert": str(certs / "robot.pem"), "key": str(certs / "robot.key")},
+        "security": {"enabled": True, "control": ["lab"], "telemetry": ["viewer"], "robot": ["robot"],
+                     "users_file": str(users)}}})
+    log = open(tmp_path / "stack.log", "w")
+    stack = LocalStack(cfg, 0, ("admittance",), output=log, router_listen=["tcp/127.0.0.1:0", "tls/localhost:0"])
+    try:
+        stack.start()
+        stack.ready("admittance", 45.0)
+        pid = stack.procs["admittance"].pid
+        ss = subprocess.run(["ss", "-ltnpH"], capture_output=True, text=True).stdout
+        ports = [int(m.group(1)) for line in ss.splitlines() if f"pid={pid}," in line
+                 for m in [re.search(r"127\.0\.0\.1:(\d+)", line)] if m]
+        assert ports, ss
+        own = f"tcp/127.0.0.1:{ports[0]}"
+        for who in ("viewer", "lab"):
+            with pytest.raises(zenoh.ZError):
+                open_session(ZenohConfig(mode="client", connect=[own], user=who, password=USERS[who])).close()
+        open_session(ZenohConfig(mode="client", connect=[own], user="robot", password=USERS["robot"])).close()
+    finally:
+        stack.stop()
+        log.close()

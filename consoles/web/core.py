@@ -179,6 +179,16 @@ def parse_request(raw: str) -> tuple[str, object, dict]:
     return op, rid, msg
 
 
+def parse_seed(raw) -> int:
+    """The optimizer's seed from a page: absent is 0, else a whole number 0 to 2**31 - 1."""
+    if raw in (None, ""):
+        return 0
+    x = number(raw)
+    if x is None or not math.isfinite(x) or x != int(x) or not 0 <= x < 2 ** 31:
+        raise Refused(f"seed = {_shown(raw)}: a whole number from 0 to 2147483647")
+    return int(x)
+
+
 def parse_answer(raw) -> int:
     if not isinstance(raw, str) or raw not in ANSWER_PI:
         raise Refused(f"answer {raw!r} is not A, same or B")

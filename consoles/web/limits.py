@@ -13,6 +13,10 @@ from typing import Callable
 # refused: it joins the one in progress).
 PAGE_RATE_HZ = 10.0
 PAGE_BURST = 20
+# A page that went past its rate is flooding until it has kept to it this
+# long: its e-stops meanwhile join its last engage instead of engaging again,
+# so a backlog read after an operator's release cannot latch the robot anew.
+FLOOD_HOLD_S = 2.0
 
 
 class TokenBucket:
@@ -76,7 +80,8 @@ def allowed_hosts(cc, hostname: str | None = None) -> frozenset[str]:
 
 def host_allowed(host_header: str | None, allowed: frozenset[str]) -> bool:
     """Whether a request's Host (name or address, with or without a port)
-    is one this console serves; a missing Host is refused."""
+    is one this console serves; an empty one is refused (aiohttp puts this
+    computer's name where a request has none)."""
     if not host_header:
         return False
     host = host_header.strip().lower()

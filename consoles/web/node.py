@@ -47,7 +47,8 @@ from wander.bus.session import Unreachable, request
 from wander.consoles.robot import engage_estop, read_latches, release_estop
 from wander.consoles.tuning import TuningConsole
 from wander.consoles.web import core
-from wander.consoles.web.limits import PAGE_RATE_HZ, Coalesced, TokenBucket, allowed_hosts, host_allowed
+from wander.consoles.web.limits import (FLOOD_HOLD_S, PAGE_RATE_HZ, Coalesced, TokenBucket, allowed_hosts,
+                                        host_allowed)
 from wander.consoles.web.protocol_run import ProtocolRun
 
 STATIC = Path(__file__).parent / "static"
@@ -64,9 +65,19 @@ SAFETY_STALE_S = 3.0
 # A page's requests running at once; past it, refused (a stuck button, a
 # script), the e-stop always taken.
 MAX_IN_FLIGHT = 4
+# Across every page: the workers are three; more waiting is a queue.
+MAX_IN_FLIGHT_ALL = 12
 ESTOP_OPS = ("estop", "pause")
 # The operator token, once shown in the URL, lives here (HttpOnly: no script reads it).
 TOKEN_COOKIE = "wander_token"
+
+
+def _protect(headers) -> None:
+    """No other site may frame a page of the console or guess its types."""
+    headers["X-Frame-Options"] = "DENY"
+    headers["Content-Security-Policy"] = "frame-ancestors 'none'"
+    headers["X-Content-Type-Options"] = "nosniff"
+    headers["Referrer-Policy"] = "no-referrer"
 
 
 class PageOut:
@@ -80,6 +91,7 @@ class PageOut:
         self.in_flight = 0  # requests of this page still running
         self.over_rate = 0  # requests beyond the page's rate, not done
         self.over_rate_said = -1e9
+        self.flooding_until = -1e9  # time.monotonic(): past its rate until then
         self.ready = asyncio.Event()
 
     def frame(self, text: str) -> None:
@@ -115,6 +127,7 @@ class ConsoleNode(Service):
         self.surrogate_best: list[float] | None = None  # the picture's star: the optimizer's best when it was drawn
         self.state_version = 0
         self.frames_sent = self.frames_dropped = 0
+        self.in_flight = 0  # requests of every page on the workers (the event loop's alone)
         self.pages: set[PageOut] = set()
         self.workers = ThreadPoolExecutor(max_workers=3, thread_name_prefix="console-work")
         # The e-stop never waits behind a tuning request, and many pages' e-stops
@@ -122,6 +135,7 @@ class ConsoleNode(Service):
         self.estop_worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="console-estop")
         self.estop_once = Coalesced(self.estop_worker.submit)
         self.allowed_hosts = allowed_hosts(cc)
+        self._cookie = TOKEN_COOKIE  # named for the port once bound (_http_main)
         self.tuning = TuningConsole(self.session, self.keys, self.cfg, out=self.log.info)
         self.protocol = ProtocolRun(self.session, self.keys, self.cfg, self.stop, self._changed)
         self.picture_dir = Path(tempfile.mkdtemp(prefix="wander-console-"))
@@ -324,6 +338,8 @@ class ConsoleNode(Service):
             await runner.cleanup()
             return
         port = self.http_port = runner.addresses[0][1]
+        # A browser sends a host's cookies to all its ports: one name per console.
+        self._cookie = f"{TOKEN_COOKIE}_{port}"
         host = "localhost" if cc.host in LOOPBACK + ("0.0.0.0", "::") else cc.host
         self.url = f"http://{host}:{port}/"
         # A configured token is a secret of the configuration and never goes
@@ -377,16 +393,17 @@ class ConsoleNode(Service):
             self.counters.reject("http", RejectKind.INVALID, "a request named a host this console does not serve")
             raise web.HTTPMisdirectedRequest(
                 text=f"this console does not answer to host {req.host[:80]!r}; add it to console.allowed_hosts")
-        resp = await handler(req)
-        resp.headers["X-Frame-Options"] = "DENY"
-        resp.headers["Content-Security-Policy"] = "frame-ancestors 'none'"
-        resp.headers["X-Content-Type-Options"] = "nosniff"
-        resp.headers["Referrer-Policy"] = "no-referrer"
+        try:
+            resp = await handler(req)
+        except web.HTTPException as exc:  # a redirect, a refusal, a 404: the same headers
+            _protect(exc.headers)
+            raise
+        _protect(resp.headers)
         return resp
 
     def _token_ok(self, req: web.Request) -> bool:
         return any(bool(given) and hmac.compare_digest(given.encode(), self.token_value.encode())
-                   for given in (req.cookies.get(TOKEN_COOKIE, ""), req.query.get("token", "")))
+                   for given in (req.cookies.get(self._cookie, ""), req.query.get("token", "")))
 
     async def _index(self, req: web.Request) -> web.StreamResponse:
         if "token" in req.query:
@@ -395,7 +412,7 @@ class ConsoleNode(Service):
             # page again at its plain URL.
             resp = web.HTTPSeeOther("/")
             if self._token_ok(req):
-                resp.set_cookie(TOKEN_COOKIE, req.query["token"], httponly=True, samesite="Strict", path="/")
+                resp.set_cookie(self._cookie, req.query["token"], httponly=True, samesite="Strict", path="/")
             raise resp
         return web.FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-store"})
 
@@ -454,15 +471,19 @@ class ConsoleNode(Service):
         then done on a worker. Never blocks; every refusal is one line,
         counted."""
         rid, op = None, None
+        now = time.monotonic()
+        if not within_rate:
+            page.flooding_until = now + FLOOD_HOLD_S
         try:
             op, rid, body = core.parse_request(raw)
             core.check_op(role, op)
             if op in ESTOP_OPS:
-                if not within_rate:
-                    # Past the page's rate (no hand presses 10 a second) an
-                    # e-stop joins this page's last one: the robot is latched by
-                    # it already, and a flood neither queues engages nor
-                    # re-engages after a release. Counted, said once a second.
+                if now < page.flooding_until:
+                    # While the page floods (past its rate, no hand presses 10
+                    # a second, and FLOOD_HOLD_S after) an e-stop joins its last
+                    # one: the robot is latched by it already, and a flood
+                    # neither queues engages nor, read late, re-engages after a
+                    # release. Counted, said once a second.
                     self.counters.add("accepted", "page", settled=True)
                     self._over_rate(page, op)
                     return
@@ -476,6 +497,8 @@ class ConsoleNode(Service):
                 return
             if page.in_flight >= MAX_IN_FLIGHT:
                 raise core.Refused(f"{op}: {MAX_IN_FLIGHT} requests of this page are still running; wait")
+            if self.in_flight >= MAX_IN_FLIGHT_ALL:
+                raise core.Refused(f"{op}: the console is doing {MAX_IN_FLIGHT_ALL} requests of its pages; wait")
         except core.Refused as exc:
             if within_rate:
                 self._refused(page, op, rid, str(exc))
@@ -483,8 +506,12 @@ class ConsoleNode(Service):
                 self.counters.reject("page", RejectKind.INVALID, str(exc))
                 self._over_rate(page, op)
             return
+        # Counted here, before the event loop moves on: a burst read in one go
+        # must meet the limits above, not slip past them before a task runs.
+        page.in_flight += 1
+        self.in_flight += 1
         fut = asyncio.get_running_loop().run_in_executor(self.workers, self._do, op, body)
-        asyncio.ensure_future(self._reply(page, op, rid, fut))
+        asyncio.ensure_future(self._reply(page, op, rid, fut, counted=True))
 
     def _over_rate(self, page: PageOut, op: str) -> None:
         """A request beyond the page's rate: no reply each (a flood would
@@ -501,8 +528,10 @@ class ConsoleNode(Service):
         self.counters.reject("page", RejectKind.INVALID, text)
         page.say(json.dumps({"t": "reply", "id": rid, "op": op, "ok": False, "text": text}))
 
-    async def _reply(self, page: PageOut, op: str, rid, work) -> None:
-        page.in_flight += 1
+    async def _reply(self, page: PageOut, op: str, rid, work, counted: bool = False) -> None:
+        if not counted:
+            page.in_flight += 1
+            self.in_flight += 1
         try:
             text = await work
             reply = {"t": "reply", "id": rid, "op": op, "ok": True, "text": text}
@@ -521,6 +550,7 @@ class ConsoleNode(Service):
             reply = {"t": "reply", "id": rid, "op": op, "ok": False, "text": f"internal error: {exc!r}"}
         finally:
             page.in_flight -= 1
+            self.in_flight -= 1
         if not reply["ok"]:
             self.counters.reject("page", RejectKind.INVALID, f"{op}: {reply['text']}")
         else:
@@ -540,7 +570,7 @@ class ConsoleNode(Service):
             return self._outcome(release_estop(self.session, self.keys, SOURCE, op))
         if op == "start":
             a = core.parse_start(msg)
-            st = t.start(a["subject"], a["mass"], a["height"], 16, int(msg.get("seed") or 0), True)
+            st = t.start(a["subject"], a["mass"], a["height"], 16, core.parse_seed(msg.get("seed")), True)
             self._on_session(st)
             return f"session {st.session_id} for {st.subject}: {st.max_comparisons} comparisons"
         if op == "apply":

@@ -26,10 +26,10 @@ Three roles:
 
 And one link without an identity, where the robot's router links to the
 ROS side's router (README, "Wiring beside the ROS side's router"; that
-router offers no credentials): it may carry the base's ROS 2 topics and
-the ROS graph, nothing of ``wander/**``. Whoever reaches our router over
-plain TCP reaches the ROS side's router directly too, so this grants
-nothing that router does not already give.
+router offers no credentials): it may publish the base's odometry and the
+ROS graph and receive the base's commands, nothing of ``wander/**``. Zenoh
+cannot tell that link from another plain (loopback) one, so every plain
+link gets this too; none of it moves the base.
 
 The table (``POLICY``) is the one definition: README's access table and the
 router's allow-lists are both generated from it. Every allow rule names
@@ -160,8 +160,9 @@ def identity_table() -> str:
         f"| operator (`zenoh.security.control`) | {summary('operator')} | the same | nothing |",
         f"| viewer (`zenoh.security.telemetry`) | {summary('viewer')} | the same | nothing |",
         f"| replay (`zenoh.security.replay`) | {replay} | the same | nothing |",
-        "| none: the ROS side's router (`zenoh.security.ros_side_keys`) | nothing | the base's ROS 2 topics and "
-        "the ROS graph, nothing under `wander/` | - |",
+        "| none: the ROS side's router (`zenoh.security.ros_side_keys`, `ros_side_commands`), and so any "
+        "loopback link beside its role | nothing | publish the base's odometry and ROS graph tokens, receive the "
+        "base's commands; never publish a command, nothing under `wander/` | - |",
         "| none, or a wrong password | no link | no link | - |",
     ]
     return "\n".join(rows)
@@ -270,11 +271,22 @@ def replay_rules(role: str = "replay") -> list[dict]:
     ]
 
 
-def ros_side_rules(ros_keys: list[str]) -> list[dict]:
-    """The link to the ROS side's router: the base's ROS 2 topics and the
-    ROS graph, both ways, and nothing else."""
-    return [{"id": "ros_side_topics", "messages": ALL_MESSAGES, "flows": ["ingress", "egress"],
-             "permission": "allow", "key_exprs": sorted(set(ros_keys))}]
+def ros_side_rules(inbound: list[str], commands: list[str]) -> list[dict]:
+    """A link without credentials (the ROS side's router's). Zenoh matches
+    every plain link to this subject, a lab identity's on loopback too, so it
+    grants nothing that moves the base: such a link may publish the base's
+    odometry and ROS graph tokens and subscribe to the commands, and receive
+    what our services send on them; it never publishes a command."""
+    everything = sorted(set(inbound) | set(commands))
+    return [
+        {"id": "ros_side_out", "messages": ALL_MESSAGES, "flows": ["egress"], "permission": "allow",
+         "key_exprs": everything},
+        {"id": "ros_side_in", "messages": ["put", "delete", "reply", "liveliness_token",
+                                           "declare_liveliness_subscriber", "liveliness_query"],
+         "flows": ["ingress"], "permission": "allow", "key_exprs": sorted(set(inbound))},
+        {"id": "ros_side_subscribe", "messages": ["declare_subscriber"], "flows": ["ingress"], "permission": "allow",
+         "key_exprs": everything},
+    ]
 
 
 def access_control(sec: SecurityConfig, keys: Keys, tls: bool = True) -> dict:
@@ -298,10 +310,11 @@ def access_control(sec: SecurityConfig, keys: Keys, tls: bool = True) -> dict:
         found = _identity_subjects(role, names, sec, tls)
         subjects.extend(found)
         policies.append({"id": role, "rules": [r["id"] for r in role_rules], "subjects": [s["id"] for s in found]})
-    if sec.ros_side_keys:
-        rules.extend(ros_side_rules(sec.ros_side_keys))
+    if sec.ros_side_keys or sec.ros_side_commands:
+        ros = ros_side_rules(sec.ros_side_keys, sec.ros_side_commands)
+        rules.extend(ros)
         subjects.append({"id": "ros_side", "link_protocols": list(PLAIN_LINK_PROTOCOLS)})
-        policies.append({"id": "ros_side", "rules": ["ros_side_topics"], "subjects": ["ros_side"]})
+        policies.append({"id": "ros_side", "rules": [r["id"] for r in ros], "subjects": ["ros_side"]})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
             "policies": policies}
 

@@ -39,6 +39,10 @@ def zenoh_config(cfg: ZenohConfig, keys=None) -> zenoh.Config:
         conf.insert_json5("transport/link/tx/keep_alive", "4")
     if cfg.tls is not None:
         t = cfg.tls
+        if t.key:
+            from wander.config import warn_if_readable
+
+            warn_if_readable(t.key, "it is this host's private key")
         conf.insert_json5("transport/link/tls/root_ca_certificate", json.dumps(t.root_ca))
         conf.insert_json5("transport/link/tls/enable_mtls", json.dumps(t.mtls))
         if t.cert and t.key:

@@ -29,7 +29,7 @@ from wander.config.foxglove import FoxgloveConfig
 from wander.config.console import ConsoleConfig
 from wander.config.optimizer import OptimizerConfig
 from wander.config.recorder import RecorderConfig
-from wander.config.section import SECRET, Section, validate_robot_id
+from wander.config.section import SECRET, SECRET_FILE, Section, validate_robot_id
 from wander.config.sensor_bridge import SensorBridgeConfig
 from wander.defaults import DEFAULT_ROUTER_PORT
 from wander.ready import READY_FILE_ENV
@@ -52,7 +52,7 @@ class TlsConfig(Section):
 
     root_ca: str = Field(description="the lab CA certificate (PEM)")
     cert: str | None = Field(None, description="this host's certificate (PEM)")
-    key: str | None = Field(None, description="this host's private key (PEM)", json_schema_extra=SECRET)
+    key: str | None = Field(None, description="this host's private key (PEM)", json_schema_extra=SECRET_FILE)
     mtls: bool = True
 
 
@@ -64,7 +64,7 @@ class SecurityConfig(Section):
     control: list[str] = Field(default_factory=list,
                                description="may set parameters, release the e-stop, run sessions and recordings")
     telemetry: list[str] = Field(default_factory=list, description="may subscribe to telemetry and engage the e-stop")
-    users_file: str | None = Field(None, description="router: 'user:password' lines", json_schema_extra=SECRET)
+    users_file: str | None = Field(None, description="router: 'user:password' lines", json_schema_extra=SECRET_FILE)
     robot: list[str] = Field(default_factory=list,
                              description="the identity of the robot's own services (their username, and with TLS "
                                          "their certificate's common name): everything")
@@ -73,8 +73,13 @@ class SecurityConfig(Section):
                                           "robot id only")
     ros_side_keys: list[str] = Field(
         default_factory=list,
-        description="key expressions the link to the ROS side's router (no credentials) may carry: the base's ROS "
-                    "2 topics; set by wander up --profile robot from base_bridge.ros2")
+        description="key expressions a link without credentials (the ROS side's router's) may publish to the "
+                    "robot's services: the base's odometry and the ROS graph; set by wander up --profile robot from "
+                    "base_bridge.ros2")
+    ros_side_commands: list[str] = Field(
+        default_factory=list,
+        description="key expressions such a link may receive but never publish: the base's commands and hard "
+                    "stop; set with ros_side_keys")
 
 
 
@@ -310,7 +315,7 @@ def _holds_secret(model: type, data) -> bool:
         if info is None:
             continue
         extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
-        if extra.get("secret") and value not in (None, ""):
+        if extra.get("secret") is True and value not in (None, ""):
             return True
         sub = info.annotation
         for candidate in getattr(sub, "__args__", (sub,)):

@@ -13,6 +13,10 @@ _ROBOT_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
 # token, where a private key is). ``redacted`` hides it from everything the
 # stack writes down: recordings' metadata, status, logs, exports.
 SECRET = {"secret": True}
+# A path to a file whose contents are secret (a private key, a users file):
+# redacted in data like a secret; the file itself is checked where it is
+# read (warn_if_readable), not the configuration that names it.
+SECRET_FILE = {"secret": "file"}
 REDACTED = "<redacted>"
 
 

@@ -272,11 +272,15 @@ def graph_query(rc: Ros2Config) -> str:
     return f"{ADMIN_SPACE}/{rc.domain_id}/**"
 
 
-def ros_side_keys(rc: Ros2Config) -> list[str]:
+def ros_side_keys(rc: Ros2Config) -> tuple[list[str], list[str]]:
     """What the link to the ROS side's router must carry for the base bridge
-    (the robot router's ``zenoh.security.ros_side_keys``): the base's topics
-    under the configured mapping and, with rmw_zenoh, the domain's graph."""
-    topics = [rc.cmd_topic, rc.odom_topic] + ([rc.hard_stop_topic] if rc.hard_stop_topic else [])
-    if rc.mapping == "bridge":
-        return [t.strip("/") for t in topics]
-    return [f"{rc.domain_id}/{t.strip('/')}/**" for t in topics] + [graph_query(rc)]
+    (the robot router's ``zenoh.security.ros_side_keys`` and
+    ``ros_side_commands``): what the ROS side publishes to us (the base's
+    odometry and, with rmw_zenoh, the domain's graph), and what it only
+    receives from us (the commands and the hard stop)."""
+    def key(topic: str) -> str:
+        return topic.strip("/") if rc.mapping == "bridge" else f"{rc.domain_id}/{topic.strip('/')}/**"
+
+    inbound = [key(rc.odom_topic)] + ([graph_query(rc)] if rc.mapping == "rmw_zenoh" else [])
+    commands = [key(rc.cmd_topic)] + ([key(rc.hard_stop_topic)] if rc.hard_stop_topic else [])
+    return inbound, commands
