@@ -36,7 +36,8 @@ DEFAULT_REPLAY_ID = REPLAY_ID_PREFIX
 CONTROL_SERVICES = ("admittance", "base_bridge", "sensor_bridge")
 _REPLAYED_SUFFIXES = frozenset(getattr(Keys, n).suffix for n in REPLAYED)
 SHIFTED_FIELDS = ("stamp", "wrench_stamp")
-STOP_CHECK_S = 0.1  # how often a wait between two messages looks at the stop condition
+STOP_CHECK_S = 0.1
+SETTLE_S = 1.0  # how long a replay listens for a robot under its target before it sends  # how often a wait between two messages looks at the stop condition
 _TOPIC = re.compile(r"^wander/([A-Za-z0-9_-]{1,64})/(.+)$")
 
 
@@ -124,6 +125,12 @@ class ControlWatch:
         for reply in session.liveliness().get(target.alive("*"), timeout=1.0):
             if reply.ok is not None:
                 self._note(str(reply.ok.key_expr), True)
+        # A fresh session's first query can go out before its routes exist (a
+        # busy machine): the subscriber's history then brings the tokens a
+        # moment later. Nothing is sent before this settles.
+        deadline = time.monotonic() + SETTLE_S
+        while not self._seen and time.monotonic() < deadline:
+            time.sleep(0.05)
 
     def _on_token(self, sample) -> None:
         import zenoh
