@@ -36,8 +36,8 @@ DEFAULT_REPLAY_ID = REPLAY_ID_PREFIX
 CONTROL_SERVICES = ("admittance", "base_bridge", "sensor_bridge")
 _REPLAYED_SUFFIXES = frozenset(getattr(Keys, n).suffix for n in REPLAYED)
 SHIFTED_FIELDS = ("stamp", "wrench_stamp")
-STOP_CHECK_S = 0.1
-SETTLE_S = 1.0  # how long a replay listens for a robot under its target before it sends  # how often a wait between two messages looks at the stop condition
+STOP_CHECK_S = 0.1  # how often a wait between two messages looks at the stop condition
+SETTLE_S = 1.0  # how long a replay listens for a robot under its target before it sends
 _TOPIC = re.compile(r"^wander/([A-Za-z0-9_-]{1,64})/(.+)$")
 
 
