@@ -29,7 +29,7 @@ from wander.config.foxglove import FoxgloveConfig
 from wander.config.console import ConsoleConfig
 from wander.config.optimizer import OptimizerConfig
 from wander.config.recorder import RecorderConfig
-from wander.config.section import SECRET, SECRET_FILE, Section, validate_robot_id
+from wander.config.section import SECRET, SECRET_FILE, Section, secret_kind, validate_robot_id
 from wander.config.sensor_bridge import SensorBridgeConfig
 from wander.defaults import DEFAULT_ROUTER_PORT
 from wander.ready import READY_FILE_ENV
@@ -314,8 +314,7 @@ def _holds_secret(model: type, data) -> bool:
         info = model.model_fields.get(name)
         if info is None:
             continue
-        extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
-        if extra.get("secret") is True and value not in (None, ""):
+        if secret_kind(info) is True and value not in (None, ""):
             return True
         sub = info.annotation
         for candidate in getattr(sub, "__args__", (sub,)):

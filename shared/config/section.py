@@ -44,14 +44,19 @@ def is_replay_id(robot_id: str) -> bool:
     return robot_id.startswith(REPLAY_ID_PREFIX)
 
 
+def secret_kind(info) -> bool | str | None:
+    """A field's SECRET mark: True (its value), "file" (SECRET_FILE), None."""
+    extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
+    return extra.get("secret")
+
+
 def redacted(model: BaseModel) -> dict:
     """The model as JSON-ready data with every secret field's value (see
     SECRET) replaced by REDACTED; None and empty values stay as they are."""
     out = {}
     for name, info in type(model).model_fields.items():
         value = getattr(model, name)
-        extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
-        if extra.get("secret") and value not in (None, "", []):
+        if secret_kind(info) and value not in (None, "", []):
             out[name] = REDACTED
         elif isinstance(value, BaseModel):
             out[name] = redacted(value)
