@@ -279,9 +279,11 @@ def cmd_bench(args) -> int:
 
 
 def cmd_bench_pbo(args) -> int:
-    from wander.evaluation.bench.pbo import bench_pbo, glis_available, load_problems, table
+    from wander.evaluation.bench.pbo import bench_pbo, glis_available, load_problems, more_answers_table, table
 
-    optimizers = args.optimizers
+    from wander.evaluation.bench.cospar import VARIANTS as COSPAR_VARIANTS
+
+    optimizers = list(args.optimizers) + [v for a in args.anchors for v in COSPAR_VARIANTS if a == "cospar"]
     if "glis" in optimizers and not glis_available():
         print("wander bench pbo: the reference 'glis' is not installed; install the benchmark extra "
               "(pip install -e '.[bench]') or pass --optimizers wander", file=sys.stderr)
@@ -293,6 +295,8 @@ def cmd_bench_pbo(args) -> int:
         print(json.dumps(result))
     else:
         print(table(result["summary"]))
+        print()
+        print(more_answers_table(result["summary"]))
     return 0
 
 
@@ -1002,12 +1006,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = bsub.add_parser("pbo", help="the preference optimizer against the reference glis on test problems")
     from wander.evaluation.bench.oracle_names import ORACLES as PBO_ORACLES
-    b.add_argument("--seeds", type=int, default=20, help="seeds per problem, budget and oracle")
+    b.add_argument("--seeds", type=int, default=40, help="seeds per problem, budget and oracle (0 to N-1)")
     b.add_argument("--budgets", type=int, nargs="+", default=[16, 31], help="evaluations per run")
-    b.add_argument("--oracle", nargs="+", choices=list(PBO_ORACLES), default=["exact", "wrong20", "wrong20-ties"],
+    b.add_argument("--oracle", nargs="+", choices=list(PBO_ORACLES), default=["exact", "wrong10", "wrong20", "wrong20-ties", "wrong30"],
                    help="exact; wrongP: a share P %% of answers on random pairs wrong (probit); -ties: close calls answered 0")
     b.add_argument("--problems", metavar="FILE.py", help="a file defining PROBLEMS (name, bounds, f)")
     b.add_argument("--optimizers", nargs="+", choices=["wander", "glis"], default=["wander", "glis"])
+    b.add_argument("--anchors", nargs="+", choices=["cospar"], default=[],
+                   help="also run the anchors in the same harness: cospar (its three variants, "
+                        "this project's re-implementation)")
     b.add_argument("--workers", type=int, default=2, help="parallel processes")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.set_defaults(fn=cmd_bench_pbo)

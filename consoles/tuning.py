@@ -338,7 +338,9 @@ class TuningConsole:
             last = st.answers[-1] if st.answers else None
             if last is not None:
                 print(f"\n  answered comparison {last.iteration} ({ANSWER_WORD[last.pi]}); best {fmt(st.a)}"
-                      + (f"\n  the optimizer {last.doubt}" if last.doubt else ""))
+                      + (f"\n  the optimizer {last.doubt}" if last.doubt else "")
+                      + (f"\n  {st.consistency.words}" if st.consistency else "")
+                      + (f"\n  {st.settled}" if st.settled else ""))
             return st  # the loop says the next comparison's sets
         if key == "u":
             st = self.undo()

@@ -58,3 +58,64 @@ def test_the_summary_pools_the_problems():
     assert rows["pooled"]["runs"] == 4 and rows["pooled"]["gap_median"] == pytest.approx(0.15)
     assert rows["a"]["gap_median"] == pytest.approx(0.05) and abs(rows["pooled"]["wrong_share"] - 1 / 15) < 1e-12
     assert list(rows)[-1] == "pooled"
+
+
+def test_cospar_posterior_on_the_tested_points_is_the_full_grid_laplace_posterior():
+    """The anchor computes its posterior on the tested points and carries it to
+    the grid; CoSpar's own way is Newton on all grid points at once
+    (Chu and Ghahramani's objective). Both must give the same mean."""
+    from scipy.special import log_ndtr, ndtr
+    from wander.evaluation.bench.cospar import CoSpar
+
+    model = CoSpar(2, seed=3)
+    rng = np.random.default_rng(0)
+    for _ in range(8):
+        k = model.ask()
+        model.tell(k, int(rng.choice([-1, 1])))
+    n, scale = len(model.points), model.scale
+    kinv = np.linalg.inv(model.k)
+    r = np.zeros(n)
+    for _ in range(40):  # Newton on the whole grid
+        grad, hess = kinv @ r, kinv.copy()
+        for w, l in model.pairs:
+            z = (r[w] - r[l]) / scale
+            ratio = np.exp(-0.5 * z * z - 0.5 * np.log(2 * np.pi) - log_ndtr(z))
+            grad[w] -= ratio / scale
+            grad[l] += ratio / scale
+            c = ratio * (z + ratio) / scale ** 2
+            hess[w, w] += c; hess[l, l] += c; hess[w, l] -= c; hess[l, w] -= c
+        r -= np.linalg.solve(hess, grad)
+    assert np.max(np.abs(r - model.mean)) < 1e-6 * np.max(np.abs(r))
+    assert ndtr(0) == 0.5
+
+
+def test_cospar_finds_a_bowls_bottom_with_exact_answers():
+    from wander.evaluation.bench.pbo import run_cospar
+
+    f = lambda x: float((x[0] - 0.3) ** 2 + (x[1] - 0.7) ** 2)  # noqa: E731
+    o = Oracle(f, "exact", (0.0, 0.5), seed=0)
+    trace, times = run_cospar(f, [[0, 1], [0, 1]], 31, o, seed=0)
+    assert len(trace) == 31 and len(times) == 30
+    assert f(trace[-1]) < 0.25 * f(trace[0])  # its noisy-answer model moves slowly, but it moves downhill
+
+
+def test_the_summary_gives_intervals_and_counts_runs_that_got_worse():
+    runs = [{"problem": p, "budget": 5, "oracle": "wrong20", "optimizer": "wander", "seed": s, "gap": t[-1],
+             "trace": t, "wrong": 0, "answers": 4, "ask_s": [0.01], "model_ask_s": []}
+            for p in ("a", "b") for s, t in enumerate([[1, .5, .2, .3, .4], [1, .5, .4, .3, .1], [1, .9, .8, .7, .6]])]
+    pooled = [r for r in summarize(runs) if r["problem"] == "pooled"][0]
+    assert pooled["worse_at_end"] == 2  # halfway is after 2 answers: 0.2 -> 0.4 is worse, the others improve
+    lo, hi = pooled["gap_median_ci"]
+    assert lo <= pooled["gap_median"] <= hi and lo < hi
+
+
+def test_one_cospar_run_of_the_largest_budget_is_every_smaller_run():
+    from wander.evaluation.bench.pbo import _one, problem_constants
+    from wander.evaluation.bench.pbo_problems import PROBLEMS
+
+    p = PROBLEMS[2]
+    out = bench_pbo([p], [6, 11], ["wrong20"], 1, ["cospar"], workers=1, progress=False)
+    cut = {r["budget"]: r for r in out["runs"]}
+    direct = _one((p, problem_constants(p, ["wrong20"]), 6, "wrong20", 0, "cospar"))
+    assert cut[6]["trace"] == direct["trace"] and cut[6]["wrong"] == direct["wrong"] and cut[6]["answers"] == 5
+    assert cut[11]["trace"][:6] == direct["trace"] and len(cut[11]["trace"]) == 11

@@ -117,7 +117,8 @@ def test_never_proposes_a_sampled_point_even_with_the_optimum_on_a_corner(corner
 def test_exact_oracle_on_a_convex_bowl_approaches_the_optimum():
     gaps = [bowl(minimize_by_preference(oracle(bowl), BOX, max_evals=16, seed=s).best) for s in range(8)]
     assert np.median(gaps) < 0.005
-    gaps30 = [bowl(minimize_by_preference(oracle(bowl), BOX, max_evals=30, seed=s).best) for s in range(4)]
+    # the same seeds with more answers (an earlier form compared 4 seeds here with 8 above)
+    gaps30 = [bowl(minimize_by_preference(oracle(bowl), BOX, max_evals=30, seed=s).best) for s in range(8)]
     assert np.median(gaps30) <= np.median(gaps) + 1e-9
 
 
@@ -313,15 +314,17 @@ def test_one_wrong_answer_does_not_promote_a_point_the_other_answers_contradict(
     best, bad = int(np.argmin(f)), int(np.argmax(f))
     # The model's choice stands against an answer only while a re-test can follow (issue 33): these
     # hand-made answers compare most sets several times, so the re-test budget is the whole session's.
-    for disbelief, promoted in ((0.5, False), (0.0, True)):  # 0: every answer is believed, as in GLISp
+    # Issue 27: whether the model believes every answer (disbelief 0: always, as GLISp) changes how it
+    # asks, not what it recommends: x* following the last answer was a random walk under wrong answers.
+    for disbelief, trusting in ((0.5, False), (0.0, True)):
         opt = PreferenceOptimizer([[0.0, 1.0], [0.0, 1.0]], max_evals=40, seed=0, disbelief=disbelief,
                                   retest_share=1.0)
         opt.design[0] = x[0]
         opt.x = [u.copy() for u in x]
         opt.prefs = prefs + [Preference(bad, best, -1)]  # the worst set "preferred" to the best, once
-        assert np.array_equal(opt.best, x[bad]) == promoted
-        assert opt.trusting == promoted
-        assert (opt.doubt is None) == promoted and (promoted or opt.doubt.retest)  # said, and asked again
+        assert not np.array_equal(opt.best, x[bad])
+        assert opt.trusting == trusting
+        assert opt.doubt is not None and opt.doubt.retest  # said, and asked again
     opt = PreferenceOptimizer([[0.0, 1.0], [0.0, 1.0]], max_evals=40, seed=0, disbelief=0.5, retest_share=1.0)
     opt.design[0] = x[0]
     opt.x, opt.prefs = [u.copy() for u in x], prefs + [Preference(bad, best, -1)]
@@ -371,7 +374,8 @@ def test_the_optimum_region_narrows_with_answers_and_holds_the_recommendation():
     assert width[0] * width[1] < 0.9 * 90 * 160
     assert all(lo <= v <= hi for v, (lo, hi) in zip(opt.best, region))
     p = opt.optimum_probability(opt.from_unit(np.array(opt.x)))
-    assert p.sum() == pytest.approx(1.0) and np.argmax(p) == opt.best_index
+    # the lowest posterior mean (the recommendation) is among the likeliest optima of the draws
+    assert p.sum() == pytest.approx(1.0) and p[opt.best_index] >= 0.5 * p.max()
     # asking for the region does not touch the proposals' random stream
     twin = PreferenceOptimizer.from_state(json.loads(json.dumps(opt.state_dict())))
     assert twin.rng.bit_generator.state == opt.rng.bit_generator.state
@@ -448,8 +452,9 @@ def test_a_pair_asked_twice_is_settled_by_the_person_not_the_model():
     raise AssertionError("no doubted answer in this run")
 
 
-def test_with_no_re_test_left_the_persons_last_answer_stands():
-    """The same wrong answer as the last of the budget: nothing can ask again, so the answer stands."""
+def test_with_no_re_test_left_the_models_choice_stands_and_says_why():
+    """The same wrong answer as the last of the budget: nothing can ask again, so the model's choice
+    stands (the other answers contradict this one), and the doubt says so."""
     x, prefs = _samples_and_prefs(consistent=True)
     f = ((x - 0.4) ** 2).sum(axis=1)
     best, bad = int(np.argmin(f)), int(np.argmax(f))
@@ -459,4 +464,5 @@ def test_with_no_re_test_left_the_persons_last_answer_stands():
     opt.x = [u.copy() for u in x]
     opt.prefs = prefs + [Preference(bad, best, -1)]
     assert opt.remaining == 0
-    assert np.array_equal(opt.best, x[bad]) and opt.doubt is None
+    assert not np.array_equal(opt.best, x[bad])
+    assert opt.doubt is not None and not opt.doubt.retest and "no re-test left" in opt.doubt.words(str)

@@ -136,6 +136,7 @@ def session_view(st: SessionState | None) -> dict | None:
             "active": st.active, "active_since": st.active_since, "a": params_view(st.a), "b": params_view(st.b),
             "on_robot": params_view(st.on_robot), "retest": st.retest, "doubt": st.doubt, "trials": trials,
             "answers": answers,
+            "consistency": st.consistency.words if st.consistency else None, "settled": st.settled,
             "finished": st.finished, "abandoned": st.abandoned, "min_trial_s": st.min_trial_s, "note": st.note}
 
 

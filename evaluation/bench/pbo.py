@@ -1,11 +1,18 @@
 """``wander bench pbo``: this optimizer against the reference GLISp package
-(``glis``, a benchmark-only extra), on the same problems, oracles and seeds.
+(``glis``, a benchmark-only extra) and, with ``--anchors cospar``, against
+CoSpar (cospar.py, three variants), on the same problems, oracles and seeds;
+every question is a candidate against the method's own best, as the tuning
+protocol asks.
 
 Gap of a run: (f(x_best) - f_min) / (f_median over the box - f_min); 0 is the
-optimum, 1 is no better than a typical point. Ask time: the wall time of each
-call that produces the next point (``ask()`` here, ``initialize()`` and
-``update()`` in glis); "model" asks are those past the initial design (for
-glis, every ``update()``).
+optimum, 1 is no better than a typical point. Each run keeps its trace (the
+gap of the recommendation after 0, 1, ... answers), so the summary also
+counts the runs whose end is worse than their halfway point ("more answers
+made it worse"). Pooled medians and 90th percentiles carry bootstrap 95 %
+intervals (runs resampled within each problem). Ask time: the CPU time from
+an answer to the next question (the refit included; ``initialize()`` and
+``update()`` in glis; CoSpar's Thompson draw and posterior update); "model"
+asks are those past the initial design.
 
 Oracles. ``exact`` answers the sign of f(a) - f(b). ``wrongP`` is a person
 with probit answer noise: the felt difference is f(a) - f(b) + s e, e ~ N(0, 1),
@@ -24,10 +31,12 @@ import io
 import math
 import sys
 import time
-from wander.evaluation.workers import worker_pool
 
 import numpy as np
 
+from wander.evaluation.workers import worker_pool
+
+from wander.evaluation.bench.cospar import VARIANTS as COSPAR_VARIANTS, CoSpar
 from wander.evaluation.bench.oracle_names import CALIBRATED
 from wander.evaluation.bench.pbo_problems import PROBLEMS, reference_levels
 from wander.optimizer.preference_optimizer import PreferenceOptimizer
@@ -80,12 +89,14 @@ class Oracle:
         self.range = max(levels[1] - levels[0], 1e-12)
         self.rng = np.random.default_rng(10_000 + seed)
         self.answers = self.wrong = 0
+        self.wrong_by_answer: list[int] = []  # wrong answers so far, after each answer
 
     def __call__(self, a, b) -> int:
         df = self.f(a) - self.f(b)
         answer = self._answer(df)
         self.answers += 1
         self.wrong += int(answer != 0 and df != 0 and (answer < 0) != (df < 0))
+        self.wrong_by_answer.append(self.wrong)
         return answer
 
     def _answer(self, df: float) -> int:
@@ -104,17 +115,29 @@ class Oracle:
         return answer
 
 
+def _gap(f, x, levels) -> float:
+    return float((f(x) - levels[0]) / max(levels[1] - levels[0], 1e-12))
+
+
 def run_wander(f, bounds, budget, oracle, seed):
-    """Returns the result and (ask time, model-based?) per ask; an ask is
-    model-based once the initial design is used up."""
+    """The recommendation after each answer (0 to budget - 1 of them) and
+    (CPU time, model-based?) per ask. An ask is everything between an answer
+    and the next question (the refit the recommendation needs included); it
+    is model-based once the initial design is used up."""
     opt = PreferenceOptimizer(bounds, max_evals=budget, seed=seed)
-    times = []
-    t0 = time.perf_counter(); opt.ask(); times.append((time.perf_counter() - t0, False))
-    while opt.remaining:
-        model = opt.n_evals >= len(opt.design)
-        t0 = time.perf_counter(); x = opt.ask(); times.append((time.perf_counter() - t0, model))
+    times, trace = [], []
+    while True:
+        t0 = time.process_time()
+        best = opt.best
+        if not opt.remaining:
+            trace.append(best)
+            break
+        model = len(opt.x) >= len(opt.design)
+        x = opt.ask()
+        times.append((time.process_time() - t0, model))
+        trace.append(best)
         opt.tell(oracle(x, opt.best))
-    return opt.best, times
+    return trace, times
 
 
 def run_glis(f, bounds, budget, oracle, seed):
@@ -123,26 +146,44 @@ def run_glis(f, bounds, budget, oracle, seed):
     np.random.seed(seed)  # glis draws its initial samples from numpy's global generator
     b = np.array(bounds, dtype=float)
     prob = GLISp(bounds=(b[:, 0], b[:, 1]), n_initial_random=4, expected_max_evals=budget, display=0)
-    times = []
+    times, trace = [], []
     with contextlib.redirect_stdout(io.StringIO()):
-        t0 = time.perf_counter(); xbest, x = prob.initialize(); times.append((time.perf_counter() - t0, False))
+        t0 = time.process_time(); xbest, x = prob.initialize(); times.append((time.process_time() - t0, False))
+        trace.append(np.asarray(xbest, dtype=float))
         for _ in range(budget - 1):
             pref = oracle(x, xbest)
-            t0 = time.perf_counter(); x = prob.update(pref); times.append((time.perf_counter() - t0, True))
+            t0 = time.process_time(); x = prob.update(pref); times.append((time.process_time() - t0, True))
             xbest = prob.xbest
-    return np.asarray(xbest, dtype=float), times
+            trace.append(np.asarray(xbest, dtype=float))
+    return trace, times
+
+
+def run_cospar(f, bounds, budget, oracle, seed, variant: str = "cospar"):
+    recommend, noise = COSPAR_VARIANTS[variant]
+    b = np.asarray(bounds, dtype=float)
+    shown = lambda k: b[:, 0] + model.points[k] * (b[:, 1] - b[:, 0])  # noqa: E731
+    model = CoSpar(len(b), seed, recommend, noise)
+    times, trace = [], [shown(model.best)]
+    for _ in range(budget - 1):
+        t0 = time.process_time(); k = model.ask(); spent = time.process_time() - t0
+        pi = oracle(shown(k), shown(model.best))
+        t0 = time.process_time(); model.tell(k, pi); times.append((spent + time.process_time() - t0, True))
+        trace.append(shown(model.best))
+    return trace, times
 
 
 def _one(job):
     problem, (levels, noise), budget, oracle_kind, seed, optimizer = job
     f = problem["f"]
     oracle = Oracle(f, oracle_kind, levels, seed, noise.get(oracle_kind))
-    runner = run_wander if optimizer == "wander" else run_glis
-    best, times = runner(f, problem["bounds"], budget, oracle, seed)
-    gap = (f(best) - levels[0]) / max(levels[1] - levels[0], 1e-12)
+    if optimizer in COSPAR_VARIANTS:
+        trace, times = run_cospar(f, problem["bounds"], budget, oracle, seed, optimizer)
+    else:
+        trace, times = (run_wander if optimizer == "wander" else run_glis)(f, problem["bounds"], budget, oracle, seed)
+    gaps = [_gap(f, x, levels) for x in trace]
     return {"problem": problem["name"], "optimizer": optimizer, "oracle": oracle_kind, "budget": budget,
-            "seed": seed, "x_best": [float(v) for v in best], "gap": float(gap),
-            "wrong": oracle.wrong, "answers": oracle.answers,
+            "seed": seed, "x_best": [float(v) for v in trace[-1]], "gap": gaps[-1], "trace": gaps,
+            "wrong": oracle.wrong, "answers": oracle.answers, "wrong_by_answer": oracle.wrong_by_answer,
             "ask_s": [t for t, _ in times], "model_ask_s": [t for t, m in times if m]}
 
 
@@ -155,15 +196,17 @@ def problem_constants(problem: dict, oracles) -> tuple[tuple[float, float], dict
 def bench_pbo(problems, budgets, oracles, seeds, optimizers, workers: int = 2, progress: bool = True,
               problems_file: str | None = None) -> dict:
     consts = {p["name"]: problem_constants(p, oracles) for p in problems}
+    # CoSpar does not know its budget (a question does not depend on how many follow), so one run of the
+    # largest budget gives every smaller one: its first answers are the smaller run, answer for answer.
     jobs = [(p, consts[p["name"]], b, o, s, opt) for p in problems for b in budgets for o in oracles
-            for s in range(seeds) for opt in optimizers]
+            for s in range(seeds) for opt in optimizers if opt not in COSPAR_VARIANTS or b == max(budgets)]
     runs = []
     # A user's problems file is loaded in the workers too (functions by reference).
     ctx_problems = problems_file
     with worker_pool(workers, initializer=_init_worker, initargs=(ctx_problems,)) as pool:
         named = [(j[0]["name"],) + j[1:] for j in jobs]
         for k, run in enumerate(pool.map(_one_named, named)):
-            runs.append(run)
+            runs.extend(_cut(run, budgets) if run["optimizer"] in COSPAR_VARIANTS else [run])
             if progress:
                 frac = (k + 1) / len(jobs)
                 print(f"\r[{'#' * int(40 * frac):<40}] {k + 1}/{len(jobs)} runs", end="", file=sys.stderr, flush=True)
@@ -171,7 +214,18 @@ def bench_pbo(problems, budgets, oracles, seeds, optimizers, workers: int = 2, p
         print(file=sys.stderr)
     return {"levels": {k: {"f_min": v[0][0], "f_median": v[0][1], "noise": v[1]} for k, v in consts.items()},
             "summary": summarize(runs),
-            "runs": [{k: v for k, v in r.items() if k not in ("ask_s", "model_ask_s")} for r in runs]}
+            "runs": [{k: v for k, v in r.items() if k not in ("ask_s", "model_ask_s", "wrong_by_answer")} for r in runs]}
+
+
+def _cut(run: dict, budgets) -> list[dict]:
+    """The run as it stood at each budget (a budget-free optimizer's runs only)."""
+    out = []
+    for b in sorted(budgets):
+        n = b - 1  # answers
+        out.append({**run, "budget": b, "gap": run["trace"][n], "trace": run["trace"][:b],
+                    "wrong": run["wrong_by_answer"][n - 1] if n else 0, "answers": n,
+                    "ask_s": run["ask_s"][:n], "model_ask_s": run["model_ask_s"][:n]})
+    return out
 
 
 _WORKER_PROBLEMS: dict = {}
@@ -188,16 +242,48 @@ def _one_named(job):
 
 
 POOLED = "pooled"
+BOOTSTRAP = 2000  # resamples for the 95 % intervals
+MORE_HELPS_TOL = 1e-9  # a gap that rose by less is not "worse"
+
+
+def interval(gaps_by_problem: list[np.ndarray], stat, seed: int = 0) -> tuple[float, float]:
+    """The bootstrap 95 % interval of ``stat`` over the pooled runs, the runs
+    resampled within each problem (so every resample pools the same problems)."""
+    rng = np.random.default_rng(seed)
+    values = np.empty(BOOTSTRAP)
+    for k in range(BOOTSTRAP):
+        values[k] = stat(np.concatenate([g[rng.integers(len(g), size=len(g))] for g in gaps_by_problem]))
+    lo, hi = np.percentile(values, [2.5, 97.5])
+    return float(lo), float(hi)
+
+
+def _p90(g):
+    return np.percentile(g, 90)
+
+
+def halfway(budget: int) -> int:
+    """The answers at which a run of ``budget`` evaluations is compared with
+    its end: half of them (15 of 30 at 31 evaluations)."""
+    return (budget - 1) // 2
 
 
 def _stats(problem, budget, oracle, optimizer, rs) -> dict:
     gaps = np.array([r["gap"] for r in rs])
+    by_problem = {}
+    for r in rs:
+        by_problem.setdefault(r["problem"], []).append(r["gap"])
+    strata = [np.array(v) for _, v in sorted(by_problem.items())]
     asks = 1e3 * np.concatenate([r["ask_s"] for r in rs])
     model = 1e3 * np.concatenate([r.get("model_ask_s", []) for r in rs] + [np.zeros(0)])
     answers = sum(r.get("answers", 0) for r in rs)
+    traced = [r["trace"] for r in rs if len(r.get("trace", ())) == budget]
+    h = halfway(budget)
     return {
         "problem": problem, "budget": budget, "oracle": oracle, "optimizer": optimizer, "runs": len(rs),
-        "gap_median": float(np.median(gaps)), "gap_p90": float(np.percentile(gaps, 90)),
+        "gap_median": float(np.median(gaps)), "gap_median_ci": interval(strata, np.median),
+        "gap_p90": float(_p90(gaps)), "gap_p90_ci": interval(strata, _p90),
+        "worse_at_end": sum(t[-1] > t[h] + MORE_HELPS_TOL for t in traced) if h >= 1 else 0,
+        "halfway_answers": h,
         "wrong_share": sum(r.get("wrong", 0) for r in rs) / answers if answers else 0.0,
         "ask_ms_median": float(np.median(asks)), "ask_ms_p90": float(np.percentile(asks, 90)),
         "ask_ms_max": float(np.max(asks)),
@@ -207,8 +293,9 @@ def _stats(problem, budget, oracle, optimizer, rs) -> dict:
 
 
 def summarize(runs: list[dict]) -> list[dict]:
-    """Median / p90 per problem, budget, oracle and optimizer, and pooled over
-    the problems (problem = "pooled")."""
+    """Median / p90 (each with its bootstrap 95 % interval) per problem,
+    budget, oracle and optimizer, and pooled over the problems (problem =
+    "pooled"); and how many runs ended worse than they were halfway."""
     groups: dict[tuple, list[dict]] = {}
     for r in runs:
         groups.setdefault((r["problem"], r["budget"], r["oracle"], r["optimizer"]), []).append(r)
@@ -217,15 +304,37 @@ def summarize(runs: list[dict]) -> list[dict]:
     return [_stats(*key, rs) for key, rs in sorted(groups.items(), key=lambda kv: order(kv[0]))]
 
 
-def table(summary: list[dict]) -> str:
-    lines = [f"{'problem':<22} {'budget':>6} {'oracle':<12} {'optimizer':<8} {'gap med':>8} {'gap p90':>8} "
-             f"{'wrong':>6} {'ask med':>8} {'ask p90':>8} {'ask max':>8} {'model p90':>9} {'model max':>9}"
-             "  (ask in ms; wrong: share of answers)"]
+def _ci(v: tuple[float, float]) -> str:
+    return f"[{v[0]:.3f}, {v[1]:.3f}]"
+
+
+def table(summary: list[dict], pooled_only: bool = False) -> str:
+    lines = [f"{'problem':<22} {'budget':>6} {'oracle':<12} {'optimizer':<13} {'gap med':>8} {'95% CI':>16} "
+             f"{'gap p90':>8} {'95% CI':>16} {'worse':>7} {'wrong':>6} {'ask p90':>8} {'ask max':>8}"
+             "  (ask: CPU ms; worse: runs whose end is worse than halfway; wrong: share of answers)"]
     for s in summary:
-        lines.append(f"{s['problem']:<22} {s['budget']:>6} {s['oracle']:<12} {s['optimizer']:<8} "
-                     f"{s['gap_median']:8.4f} {s['gap_p90']:8.4f} {s['wrong_share']:6.1%} {s['ask_ms_median']:8.1f} "
-                     f"{s['ask_ms_p90']:8.1f} {s['ask_ms_max']:8.1f} {s['model_ask_ms_p90']:9.1f} "
-                     f"{s['model_ask_ms_max']:9.1f}")
+        if pooled_only and s["problem"] != POOLED:
+            continue
+        lines.append(f"{s['problem']:<22} {s['budget']:>6} {s['oracle']:<12} {s['optimizer']:<13} "
+                     f"{s['gap_median']:8.4f} {_ci(s['gap_median_ci']):>16} {s['gap_p90']:8.4f} "
+                     f"{_ci(s['gap_p90_ci']):>16} {s['worse_at_end']:>3}/{s['runs']:<3} {s['wrong_share']:6.1%} "
+                     f"{s['ask_ms_p90']:8.1f} {s['ask_ms_max']:8.1f}")
+    return "\n".join(lines)
+
+
+def more_answers_table(summary: list[dict]) -> str:
+    """Per problem and oracle, each optimizer's median at the smallest and
+    the largest budget: more answers should never raise it."""
+    cells: dict[tuple, dict[int, float]] = {}
+    for s in summary:
+        cells.setdefault((s["optimizer"], s["oracle"], s["problem"]), {})[s["budget"]] = s["gap_median"]
+    lines = [f"{'optimizer':<13} {'oracle':<12} {'problem':<22} {'median, fewest':>14} {'median, most':>12}  verdict"]
+    for (opt, oracle, problem), by in sorted(cells.items()):
+        if len(by) < 2:
+            continue
+        lo, hi = min(by), max(by)
+        verdict = "more answers helped" if by[hi] <= by[lo] + MORE_HELPS_TOL else "WORSE with more answers"
+        lines.append(f"{opt:<13} {oracle:<12} {problem:<22} {by[lo]:8.4f} ({lo:>2}) {by[hi]:8.4f} ({hi:>2})  {verdict}")
     return "\n".join(lines)
 
 

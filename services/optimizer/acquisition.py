@@ -110,3 +110,33 @@ def pso_minimize(f, dim: int, rng: np.random.Generator, swarm: int = 40, iters: 
         p_best[better], p_val[better] = x[better], fx[better]
         g = int(np.argmin(p_val))
     return p_best[g].copy(), float(p_val[g])
+
+
+class ExpectedImprovement:
+    """The questions once the person's answers disagree with each other (the
+    noisy-answer posterior disbelieves one): the expected improvement of a
+    candidate x over the reference x*, E[max(0, f(x*) - f(x))] under the
+    Laplace posterior of preference_model.py, whose noise level is learnt
+    from the answers. With d = f(x) - f(x*) ~ N(m, s^2):
+
+        EI(x) = s phi(m / s) - m Phi(-m / s)
+
+    It is EUBO's choice of B for a fixed A (the expected utility of the best
+    of the two, less that of A), and it asks what the model is unsure about
+    and likely better, not the sets next to x* that GLISp's eq. 11 exploits:
+    on those a noisy person's answers are near coin flips. Minimised as
+    -EI; points closer than ``min_distance`` to a sample are excluded."""
+
+    def __init__(self, post, samples, best, min_distance):
+        self.post, self.samples, self.ref = post, samples, samples[best]
+        self.min_d2 = min_distance ** 2
+
+    def improvement(self, x: np.ndarray) -> np.ndarray:
+        m, var = self.post.difference(x, self.ref)
+        s = np.sqrt(np.maximum(var, 1e-18))
+        z = m / s
+        return s * np.exp(-0.5 * z * z) / np.sqrt(2.0 * np.pi) - m * ndtr(-z)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        too_close = np.min(sq_dist(x, self.samples), axis=1) < self.min_d2
+        return np.where(too_close, np.inf, -self.improvement(x))

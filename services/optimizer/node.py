@@ -31,6 +31,7 @@ from wander.bus.messages import (
     ProfileList,
     ProfileRequest,
     SessionStart,
+    PersonConsistency,
     SessionState,
     SurrogateGrid,
 )
@@ -161,6 +162,20 @@ class OptimizerNode(Service):
         jz, dz, eta = paper.planned(v["M"], v["D"])
         return AdmittanceParams(M=v["M"], D=v["D"], Jz=v.get("Jz", jz), Dz=v.get("Dz", dz), eta=v.get("eta", eta))
 
+    def _consistency(self, s) -> PersonConsistency | None:
+        c = None if s.finished or s.abandoned else s.optimizer.consistency
+        if c is None:
+            return None
+        return PersonConsistency(wrong_share=c.wrong_share, low=c.low, high=c.high, disbelieved=c.disbelieved,
+                                 words=c.words())
+
+    def _settled(self, s) -> str | None:
+        chance = None if s.finished or s.abandoned else s.optimizer.settled
+        if chance is None:
+            return None
+        return (f"more comparisons are unlikely to change the best: the model gives no set more than a "
+                f"{100 * chance:.0f} % chance of feeling noticeably better than A; you may finish now (f) or go on")
+
     def _doubt_words(self, doubt) -> str | None:
         if doubt is None:
             return None
@@ -183,6 +198,7 @@ class OptimizerNode(Service):
             a=self._params(s.optimizer.best), b=None if b is None else self._params(b),
             retest=s.optimizer.retest, doubt=self._doubt_words(s.optimizer.doubt),
             region=s.optimizer.optimum_region(),
+            consistency=self._consistency(s), settled=self._settled(s),
             answers=[AnsweredComparison(answer_id=e.answer_id, iteration=i + 1, pi=e.pi, a=self._params(e.a),
                                         b=self._params(e.b), retest=e.retest,
                                         best=None if e.best is None else self._params(e.best),

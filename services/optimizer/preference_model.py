@@ -37,7 +37,7 @@ import numpy as np
 from scipy.linalg import cho_solve, cholesky, solve_triangular
 from scipy.special import log_ndtr, ndtr
 
-from wander.optimizer.surrogate import Preference, rbf_matrix
+from wander.optimizer.surrogate import RBFS, Preference, rbf_matrix
 
 JITTER = 1e-8  # relative to a^2, keeps C positive definite for close samples
 NEWTON_TOL = 1e-9
@@ -87,6 +87,10 @@ class Posterior:
     def f(self) -> np.ndarray:
         """The posterior mode at the samples (noise units)."""
         return self.chol @ self.u
+
+    def mean(self, q: np.ndarray) -> np.ndarray:
+        """The posterior mean of f at the rows of q (noise units)."""
+        return self._v(q).T @ self.u
 
     def _v(self, q: np.ndarray) -> np.ndarray:
         c = self.amplitude ** 2 * rbf_matrix(self.x, q, self.gamma, self.rbf)
@@ -179,12 +183,79 @@ def fit_posterior(x: np.ndarray, prefs: list[Preference], gamma: float, rbf: str
     return Posterior(x, gamma, rbf, amplitude, tau, chol, u, hess_chol, log_ev)
 
 
-def best_posterior(x: np.ndarray, prefs: list[Preference], gammas, rbf: str, amplitudes, taus) -> Posterior:
-    """The grid point of highest Laplace evidence (the first on ties: the
-    grids are ordered so that the first is the preferred default)."""
-    best = None
-    for g, a, t in product(gammas, amplitudes, taus):
-        post = fit_posterior(x, prefs, g, rbf, a, t)
-        if best is None or post.log_evidence > best.log_evidence + 1e-12:
+def fit_grid(x: np.ndarray, prefs: list[Preference], gammas, rbf: str, amplitudes, taus) -> list[Posterior]:
+    """The posterior at every grid point (gamma, amplitude, tie width), in grid order."""
+    return [fit_posterior(x, prefs, g, rbf, a, t) for g, a, t in product(gammas, amplitudes, taus)]
+
+
+def most_evident(fits: list[Posterior]) -> Posterior:
+    """The fit of highest Laplace evidence (the first on ties: the grids are
+    ordered so that the first is the preferred default)."""
+    best = fits[0]
+    for post in fits[1:]:
+        if post.log_evidence > best.log_evidence + 1e-12:
             best = post
     return best
+
+
+def best_posterior(x: np.ndarray, prefs: list[Preference], gammas, rbf: str, amplitudes, taus) -> Posterior:
+    return most_evident(fit_grid(x, prefs, gammas, rbf, amplitudes, taus))
+
+
+# The wrong share is judged on fixed random pairs of the unit box, as the
+# benchmark calibrates its simulated people (bench/pbo.py, calibrate_noise).
+CONSISTENCY_PAIRS = 256
+CONSISTENCY_LEVEL = 0.9  # the interval's coverage
+
+
+@dataclass(frozen=True)
+class Consistency:
+    """How often this person's answers disagree with what the model learnt:
+    the share of comparisons of two random sets of the box that the person
+    would answer wrong, for the noise level the answers show (eq. 6's pi
+    read through the probit likelihood above), with its interval over the
+    noise levels the answers allow."""
+
+    wrong_share: float
+    low: float
+    high: float
+    disbelieved: int  # answers so far the model predicts with less than 0.5
+    answers: int
+
+    def words(self) -> str:
+        told = (f"{self.disbelieved} of your {self.answers} answers disagree with the model" if self.disbelieved
+                else f"all {self.answers} answers agree with the model")
+        return (f"consistency: you would answer about {100 * self.wrong_share:.0f} % of comparisons of two random "
+                f"sets wrong ({100 * CONSISTENCY_LEVEL:.0f} % interval {100 * self.low:.0f}-{100 * self.high:.0f} %); "
+                f"{told}")
+
+
+def wrong_share(post: Posterior, pairs: np.ndarray) -> float:
+    """The share of answers on the pairs (k, 2, dim) that a person whose f is
+    drawn from this fit's prior (amplitude a, in units of the answer noise)
+    gets wrong. For one pair d = f(a) - f(b) ~ N(0, s^2), s^2 = 2 a^2 (1 -
+    k(a, b)), and the answer is the sign of d + e, e ~ N(0, 1): it is wrong
+    with probability arccos(s / sqrt(1 + s^2)) / pi = atan(1 / s) / pi (the
+    angle between d and d + e). The fit's posterior mean would say less: it
+    is shrunk towards the prior's mean while the answers are few."""
+    k = RBFS[post.rbf](post.gamma * np.linalg.norm(pairs[:, 0] - pairs[:, 1], axis=1))
+    s = post.amplitude * np.sqrt(2.0 * np.maximum(1.0 - k, 1e-12))
+    return float(np.mean(np.arctan(1.0 / s)) / math.pi)
+
+
+def consistency(fits: list[Posterior], prefs: list[Preference], dim: int) -> Consistency:
+    """The evidence-weighted wrong share over the fitted noise levels, and
+    its interval (the weighted quantiles)."""
+    pairs = np.random.default_rng(54321).random((CONSISTENCY_PAIRS, 2, dim))
+    shares = np.array([wrong_share(p, pairs) for p in fits])
+    ev = np.array([p.log_evidence for p in fits])
+    w = np.exp(ev - ev.max())
+    w /= w.sum()
+    order = np.argsort(shares)
+    cdf = np.cumsum(w[order])
+    tail = (1.0 - CONSISTENCY_LEVEL) / 2
+    low = float(shares[order][min(int(np.searchsorted(cdf, tail)), len(cdf) - 1)])
+    high = float(shares[order][min(int(np.searchsorted(cdf, 1.0 - tail)), len(cdf) - 1)])
+    best = most_evident(fits)
+    disbelieved = int(np.sum(best.answer_probabilities(prefs) < 0.5))
+    return Consistency(float(w @ shares), low, high, disbelieved, len(prefs))

@@ -8,20 +8,27 @@ wrong answers, behind an ask/tell API.
         opt.tell(pi)              # pi = pi(candidate, best), eq. 6
 
 ``max_evals`` counts evaluations, so 16 are 15 comparisons (the paper's
-H_max = 15). ``best`` is the set the last answer preferred (B when B was
-better, else A: GLISp's x*) while the noisy-answer model
-(preference_model.py) believes every answer. Once it disbelieves one,
-``best`` is, of the sets the person preferred in some comparison, the one of
-lowest posterior mean, so a wrong answer that the other answers contradict
-does not promote a set unless the person confirms it. When that contradicts the last answer, ``doubt`` says
-so (which answer, what favours the model's choice, how likely the model
-thinks it wrong) and the next comparison asks the same two sets again, so
-the person decides: a pair asked twice is settled by the person's latest
-answer, not the model, and so is any answer when no re-test is left (the
-last comparison, or 3 of the 15 used). Opt-in
-(``retest_share``), a comparison may then re-test x* against the set that beat
-it (``retest`` is true and the candidate is a set already tested). Everything is deterministic for a seed, and ``state_dict()``
-/ ``from_state()`` round-trip exactly (the random generator's state included),
+H_max = 15). ``best`` is, of the sets the person preferred in some
+comparison, the one of lowest posterior mean under the noisy-answer model
+(preference_model.py, whose noise level is learnt from the answers), so a
+wrong answer that the other answers contradict does not promote a set. With
+consistent answers that is usually GLISp's x*, the set the last answer
+preferred.
+When it contradicts the last answer, ``doubt`` says so (which answer, what
+favours the model's choice, how likely the model thinks it wrong) and the
+next comparison asks the same two sets again while re-tests are left (3 of
+the 15); past them the model's choice stands and ``doubt`` says so. While
+the model believes every answer (predicts each with probability at least
+``disbelief``), the questions come from GLISp's acquisition (eq. 11); once
+it disbelieves one, from the expected improvement over ``best`` under the
+same posterior (acquisition.ExpectedImprovement), which asks sets a person
+can tell apart from A instead of its neighbours. ``consistency`` estimates
+how often the person's answers are wrong, with its interval, and
+``settled`` says when more comparisons are unlikely to change ``best``.
+Opt-in (``retest_share``), a comparison may then re-test x* against the set
+that beat it (``retest`` is true and the candidate is a set already
+tested). Everything is deterministic for a seed, and ``state_dict()`` /
+``from_state()`` round-trip exactly (the random generator's state included),
 so a session rebuilt from its log proposes the same points.
 """
 
@@ -37,9 +44,9 @@ import numpy as np
 from scipy.linalg import cholesky, eigh
 from scipy.special import ndtr
 
-from wander.optimizer.acquisition import Acquisition, pso_minimize
+from wander.optimizer.acquisition import Acquisition, ExpectedImprovement, pso_minimize
 from wander.optimizer.design import maximin_lhs
-from wander.optimizer.preference_model import Posterior, best_posterior
+from wander.optimizer.preference_model import Consistency, Posterior, consistency, fit_grid, most_evident
 from wander.optimizer.surrogate import RBFS, Fit, Preference, fit_surrogate, loo_success, rbf_matrix
 from wander.params import H_MAX
 
@@ -57,7 +64,7 @@ HYPERPARAMETERS: dict[str, tuple[object, str, str]] = {
     "thetas": (tuple(np.round(np.logspace(-1, 1, 11), 6)), "library grid", "gamma multipliers tried by the CV"),
     "amplitudes": ((0.5, 1.0, 2.0, 4.0, 8.0, 16.0), "- (eq. 9 has none)", "prior amplitudes of f in units of the answer noise; the evidence picks one at every answer"),
     "taus": ((0.25, 0.5, 1.0), "- (eq. 8: sigma)", "tie widths tried once an answer was 0 (comparable), in noise units"),
-    "disbelief": (0.35, "-", "an answer the model predicts with less than this probability is disbelieved: then the model, not the last answer, picks x* (0.5 trusts less; 0.35 matched main on wrong20 of wander bench pbo and beat 0.5 on exact answers)"),
+    "disbelief": (0.5, "-", "an answer the model predicts with less than this probability is disbelieved: then the questions come from the expected improvement under the noisy-answer model instead of eq. 11 (0.5 against 0.35 on wander bench pbo, wrong20, 40 seeds: p90 0.62 and 0.63 at 16, 0.49 and 0.55 at 31; exact answers lose a little either way)"),
     "min_accuracy": (0.5, "-", "no candidate whose answer the model predicts right with less than this probability, once an answer is disbelieved (0.5: off; 0.6 raised the median gap of wander bench pbo)"),
     "retest_share": (0.0, "-", "at most this share of the comparisons re-test x* against a set that beat it, when that answer is disbelieved (0: off; 0.15 raised the p90 of wander bench pbo)"),
     "min_distance": (0.01, "-", "no proposal closer than this to a sample (unit box)"),
@@ -82,6 +89,12 @@ DOUBT_RETEST_SHARE = 0.2
 RETEST_DOUBT = 0.2  # re-test only while P(runner-up better than the recommendation) is at least this
 REGION_LEVEL = 0.8  # the optimum region holds this much of the posterior's argmin mass
 REGION_DRAWS = 256
+# "Settled": no set has more than SETTLED_CHANCE of being better than A by NOTICEABLE (in units of the
+# answer noise: Phi(0.5) = 69 % right answers on such a pair); judged on the tested sets and SETTLED_POOL
+# fixed random points of the box.
+NOTICEABLE = 0.5
+SETTLED_CHANCE = 0.1
+SETTLED_POOL = 256
 
 
 class OptimizerError(Exception):
@@ -256,9 +269,11 @@ class PreferenceOptimizer:
         # derived from (x, prefs, gamma), never stored: eq. 9's fit and the noisy-answer posterior
         self._fit: Fit | None = None
         self._post: Posterior | None = None
+        self._fits: list[Posterior] = []  # the posterior at every noise level and tie width tried
         self._fitted_at: int | None = None  # the comparison count they were fitted at
         self._trust = True
         self._region: tuple[int, list] | None = None
+        self._consistency: tuple[int, Consistency] | None = None
         # A service reads the state (a status query) on one thread while an answer is told on another:
         # one refit at a time, and none seen half done.
         self._fitting = threading.RLock()
@@ -390,6 +405,7 @@ class PreferenceOptimizer:
         hp, x = self.hp, self._model_samples()
         if not self.prefs:
             self._fit, self._post, self._trust = fit_surrogate(np.zeros((1, 1)), [], hp["sigma"], hp["lam"]), None, True
+            self._fits = []
             self._fitted_at = h
             return
         if h in self.recalibrate_at and self.calibrated != h:
@@ -397,18 +413,18 @@ class PreferenceOptimizer:
             self.calibrated = h
         self._fit = fit_surrogate(rbf_matrix(x, x, self.gamma, hp["rbf"]), self.prefs, hp["sigma"], hp["lam"])
         taus = hp["taus"] if any(p.pi == 0 for p in self.prefs) else (0.0,)
-        self._post = best_posterior(x, self.prefs, (self.gamma,), hp["rbf"], hp["amplitudes"], taus)
+        self._fits = fit_grid(x, self.prefs, (self.gamma,), hp["rbf"], hp["amplitudes"], taus)
+        self._post = most_evident(self._fits)
         self._trust = bool(np.all(self._post.answer_probabilities(self.prefs) >= hp["disbelief"]))
         last = self.last_preferred_index
-        if self._trust:  # GLISp's x*: the set the last answer preferred
-            self.best_index = last
-        else:
-            # Of the sets the person preferred somewhere, the lowest posterior mean.
-            f = self._post.f
-            # Its choice stands against the last answer only with a re-test to follow, so the person
-            # decides: a pair asked twice, or no re-test left (the budget's end), is the person's.
-            b = min(self._preferred_sets() | {last}, key=lambda k: (f[k], k))
-            self.best_index = b if b == last or self._can_retest(b, last) else last
+        # Of the sets the person preferred somewhere, the lowest posterior mean: x* does not follow a
+        # wrong answer that the others contradict (taking answers as exact, as GLISp does, it is the
+        # set the last answer preferred: a random walk under wrong answers, and more answers made
+        # the result worse in 43 of 100 runs of wander bench pbo). When it contradicts the last
+        # answer, ``doubt`` says why and the two are asked again while re-tests are left (past them,
+        # the model's choice stands and ``doubt`` says so).
+        f = self._post.f
+        self.best_index = min(self._preferred_sets() | {last}, key=lambda k: (f[k], k))
         self._fitted_at = h  # last: a fit cut short is done again, never taken as done
 
     @property
@@ -456,9 +472,9 @@ class PreferenceOptimizer:
     @property
     def trusting(self) -> bool:
         """Whether the model, which expects wrong answers, still believes
-        every answer (predicts each with probability >= ``disbelief``). Then the answers
-        are taken as exact, as in GLISp: x* is the set the last answer preferred, no
-        candidate is refused as indistinguishable and nothing is re-tested."""
+        every answer (predicts each with probability >= ``disbelief``). Then the
+        questions are GLISp's (eq. 11), no candidate is refused as
+        indistinguishable and nothing is re-tested by choice."""
         return self._trust
 
     def _recalibrate(self) -> None:
@@ -471,6 +487,43 @@ class PreferenceOptimizer:
             ok, _ = loo_success(x, self.prefs, self.best_index, g, self.hp["rbf"], self.hp["sigma"], self.hp["lam"])
             scores.append((ok, -abs(math.log(g / self.gamma)), g))
         self.gamma = max(scores)[2]
+
+    @property
+    def consistency(self) -> Consistency | None:
+        """How often this person's answers disagree with the model, with its
+        interval (None before the design's comparisons are answered: too few to tell)."""
+        with self._fitting:
+            self._start()
+            self._update()
+            if len(self.prefs) < max(2, len(self.design) - 1) or not self._fits:
+                return None
+            h = len(self.prefs)
+            if self._consistency is None or self._consistency[0] != h:  # a state is built often, an answer is rare
+                self._consistency = (h, consistency(self._fits, self.prefs, len(self.bounds)))
+            return self._consistency[1]
+
+    @property
+    def settled(self) -> float | None:
+        """When more comparisons are unlikely to change the recommendation:
+        the largest chance the model gives any set (the tested ones and a
+        fixed spread of SETTLED_POOL others) of being noticeably better than
+        A (by NOTICEABLE noise units: a difference this person would tell
+        right 69 % of the times), once it is below SETTLED_CHANCE; None
+        otherwise, before the design's comparisons are answered and when
+        the budget is spent."""
+        with self._fitting:
+            self._start()
+            self._update()
+            post, h = self._post, len(self.prefs)
+            if post is None or h < len(self.design) or self.remaining <= 0:
+                return None
+            x = self._model_samples()
+            pool = np.vstack([x, np.random.default_rng([self.seed, 2]).random((SETTLED_POOL, len(self.bounds)))])
+            mean, var = post.difference(pool, x[self.best_index])
+            chance = ndtr((-NOTICEABLE - mean) / np.sqrt(np.maximum(var, 1e-12)))
+            chance[self.best_index] = 0.0
+            top = float(chance.max())
+        return top if top < SETTLED_CHANCE else None
 
     def posterior(self) -> Posterior | None:
         """The current posterior (None before any answer)."""
@@ -507,9 +560,16 @@ class PreferenceOptimizer:
                            self.hp["min_accuracy"])
 
     def _propose(self) -> np.ndarray:
-        acq = self.acquisition_function()
         dim = len(self.bounds)
         best = self.x[self.best_index]
+        if not self.trusting:  # answers that disagree: ask where the model expects improvement
+            ei = ExpectedImprovement(self._post, self._model_samples(), self.best_index, self.hp["min_distance"])
+            seeds = best + 0.05 * self.rng.standard_normal((4, dim))
+            u, val = pso_minimize(ei, dim, self.rng, swarm=self.hp["pso_swarm"], iters=self.hp["pso_iters"],
+                                  seeds=seeds)
+            if math.isfinite(val):
+                return u
+        acq = self.acquisition_function()
         seeds = np.vstack([best + 0.05 * self.rng.standard_normal((4, dim))])
         u, val = pso_minimize(acq, dim, self.rng, swarm=self.hp["pso_swarm"], iters=self.hp["pso_iters"],
                               seeds=seeds)

@@ -367,6 +367,17 @@ class AnsweredComparison(Message):
                                                                  default_factory=dict)
 
 
+class PersonConsistency(Message):
+    """How often the person's answers disagree with the optimizer's model (the optimizer's consistency)."""
+
+    wrong_share: float = Field(ge=0.0, le=1.0, description="share of comparisons of two random sets the person would "
+                               "answer wrong, at the noise level the answers show")
+    low: float = Field(ge=0.0, le=1.0, description="its 90 % interval, low end")
+    high: float = Field(ge=0.0, le=1.0, description="its 90 % interval, high end")
+    disbelieved: int = Field(ge=0, description="answers so far the model predicts with less than 0.5")
+    words: str = _text("the same, in words")
+
+
 class SessionState(Message):
     stamp: float = Stamp
     seq: int = Seq
@@ -384,6 +395,10 @@ class SessionState(Message):
         "per optimised variable, the (low, high) range that likely holds the optimum (the optimizer's "
         "optimum_region), in that variable's unit (M: kg, D: N s/m)", None)
     answers: list[AnsweredComparison] = _text("every comparison answered", default_factory=list)
+    consistency: PersonConsistency | None = _text("how often the answers disagree with the model (None: too few "
+                                                  "answers yet)", None)
+    settled: str | None = _text("when more comparisons are unlikely to change the best: why, and the offer to "
+                                "finish (None otherwise)", None)
     finished: bool = _text("the session ended with a result", False)
     abandoned: bool = _text("closed without a result (wander tune --abandon)", False)
     min_trial_s: float = Field(0.0, description="each set of a comparison runs at least this long before an answer [s]")

@@ -159,6 +159,8 @@
     $("progress").dataset.finished = se.finished ? "1" : "0";
     $("session-note").textContent = se.note || "";
     $("doubt").textContent = se.doubt ? `The optimizer ${se.doubt}` : "";
+    $("consistency").textContent = se.consistency ? se.consistency[0].toUpperCase() + se.consistency.slice(1) : "";
+    $("settled").textContent = se.settled ? se.settled[0].toUpperCase() + se.settled.slice(1) : "";
     $("set-a").querySelector(".p").textContent = fmtP(se.a);
     $("set-b").querySelector(".p").textContent = fmtP(se.b) + (se.retest ? " (re-test)" : "");
     $("set-a").classList.toggle("active", se.active === "A");
