@@ -24,11 +24,11 @@ test-loaded: $(VENV)/.installed
 bench: $(VENV)/.installed
 	$(VENV)/bin/wander bench loop --seconds 30 --rate 1000 --json
 
-# The preference optimizer against the reference glis (installs the benchmark extra).
+# The preference optimizer against the reference glis (installs the benchmark extra) and the CoSpar anchors.
 bench-pbo: $(VENV)/.installed
 	$(PY) -m pip install -q -e '.[bench]'
-	$(VENV)/bin/wander bench pbo --json > bench-pbo.json
-	$(PY) -c "import json; from wander.evaluation.bench.pbo import table; print(table(json.load(open('bench-pbo.json'))['summary']))"
+	$(VENV)/bin/wander bench pbo --anchors cospar --json > bench-pbo.json
+	$(PY) -c "import json; from wander.evaluation.bench.pbo import table, more_answers_table; s = json.load(open('bench-pbo.json'))['summary']; print(table(s)); print(); print(more_answers_table(s))"
 
 # The fault table and the lab flood on the simulated stack (about 4 minutes).
 bench-faults: $(VENV)/.installed

@@ -335,7 +335,7 @@ def cmd_tune(args, session, keys) -> int:
     from wander.consoles.tuning import TuningConsole, comparisons_table, kept_message, result_message
 
     cfg = args.console_cfg
-    console = args.console = TuningConsole(session, keys, cfg)
+    console = args.console = TuningConsole(session, keys, cfg, graded=getattr(args, "graded", False))
     if args.abandon:
         return _abandon(console, args.yes)
     st = console.start(args.subject, args.mass, args.height, args.max_evals, args.seed, not args.no_prior)
@@ -898,8 +898,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-prior", action="store_true", help="do not start from the population's fit")
     mode = p.add_mutually_exclusive_group()
-    mode.add_argument("--answers", metavar="FILE", help="scripted: one answer per line (A, same, B)")
+    mode.add_argument("--answers", metavar="FILE", help="scripted: one answer per line (A, same, B; graded A+, B+)")
     mode.add_argument("--simulated", action="store_true", help="scripted: the simulated subject on the bus answers")
+    p.add_argument("--graded", action="store_true",
+                   help="five answers: [1] A much better [2] A better [3] same [4] B better [5] B much better")
     p.add_argument("--png", help="where to write the surrogate picture")
     p.add_argument("--abandon", action="store_true", help="close the open session without a result (asks to confirm)")
     p.add_argument("--yes", action="store_true", help="with --abandon: do not ask")

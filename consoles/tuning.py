@@ -40,24 +40,29 @@ from wander.bus.session import Unreachable, request
 from wander.consoles.robot import Outcome, engage_estop, release_estop
 
 KEYS_HELP = "[a/b] set A/B  [1] A better  [2] same  [3] B better  [u] undo  [p] pause  [r] resume  [f] finish  [q] quit"
-ANSWER_WORD = {1: "A better", 0: "same", -1: "B better"}
+GRADED_KEYS_HELP = ("[a/b] set A/B  [1] A much better  [2] A better  [3] same  [4] B better  [5] B much better  "
+                    "[u] undo  [p] pause  [r] resume  [f] finish  [q] quit")
+ANSWER_WORD = {2: "A much better", 1: "A better", 0: "same", -1: "B better", -2: "B much better"}
 # The scripted console holds a set this much past its measured window, so the
 # window's last samples are in (bus latency) before the next switch.
 HOLD_MARGIN_S = 0.2
 # pi(B, A) for each answer key
 ANSWER_KEYS = {"1": 1, "2": 0, "3": -1}
-ANSWER_WORDS = {"a": 1, "+1": 1, "1": 1, "same": 0, "0": 0, "b": -1, "-1": -1}
+GRADED_ANSWER_KEYS = {"1": 2, "2": 1, "3": 0, "4": -1, "5": -2}  # wander tune --graded
+ANSWER_WORDS = {"a": 1, "+1": 1, "1": 1, "same": 0, "0": 0, "b": -1, "-1": -1,
+                "a+": 2, "+2": 2, "b+": -2, "-2": -2}
 
 
 def parse_answers(text: str) -> list[int]:
-    """A scripted answers file: one per line, A / same / B (or +1 / 0 / -1)."""
+    """A scripted answers file: one per line, A / same / B (or +1 / 0 / -1);
+    graded, A+ / B+ (or +2 / -2) for much better."""
     out = []
     for n, line in enumerate(text.splitlines(), 1):
         word = line.split("#")[0].strip().lower()
         if not word:
             continue
         if word not in ANSWER_WORDS:
-            raise ValueError(f"line {n}: {line.strip()!r} is not A, same, B, +1, 0 or -1")
+            raise ValueError(f"line {n}: {line.strip()!r} is not A, same, B, A+, B+, +2, +1, 0, -1 or -2")
         out.append(ANSWER_WORDS[word])
     return out
 
@@ -77,7 +82,7 @@ def answer_line(e: AnsweredComparison, total: int, elapsed_s: float) -> str:
     answer, the best after it (that answer's own, not today's) and, when it is
     not the set just preferred, why."""
     bar = "#" * int(30 * e.iteration / total)
-    best = e.best if e.best is not None else (e.b if e.pi == -1 else e.a)
+    best = e.best if e.best is not None else (e.b if e.pi < 0 else e.a)
     line = (f"[{bar:<30}] {e.iteration:2d}/{total}  A {fmt(e.a)} | B {fmt(e.b)}{' (re-test)' if e.retest else ''} "
             f"-> {ANSWER_WORD[e.pi]:8s} best {fmt(best)}  ({elapsed_s:5.1f} s)")
     return line + (f"\n    the optimizer {e.doubt}" if e.doubt else "")
@@ -86,10 +91,10 @@ def answer_line(e: AnsweredComparison, total: int, elapsed_s: float) -> str:
 def comparisons_table(st: SessionState) -> str:
     """Every answered comparison: the two sets, how long each ran, the answer
     and, when the answerer measured them, the effort and jerk of each window."""
-    rows = ["  k | A: M [kg] D [N s/m] | ran [s] | B: M [kg] D [N s/m] | ran [s] | answer   | "
+    rows = ["  k | A: M [kg] D [N s/m] | ran [s] | B: M [kg] D [N s/m] | ran [s] | answer        | "
             "best after: M [kg] D [N s/m] | A effort [N] jerk [m/s^3] | B effort [N] jerk [m/s^3] | "
             "answered after B [s]",
-            "----|---------------------|---------|---------------------|---------|----------|"
+            "----|---------------------|---------|---------------------|---------|---------------|"
             "------------------------------|---------------------------|---------------------------|"
             "---------------------"]
     for e in st.answers:
@@ -98,8 +103,8 @@ def comparisons_table(st: SessionState) -> str:
             t = e.trials.get(w)
             ran = "-" if t is None or t.ended_at is None else f"{t.ran_s(t.ended_at):7.1f}"
             cells += [f"{p.M:8.2f} {p.D:10.2f}", f"{ran:>7}"]
-        cells.append(f"{ANSWER_WORD[e.pi]:<8}")
-        best = e.best or (e.b if e.pi == -1 else e.a)
+        cells.append(f"{ANSWER_WORD[e.pi]:<13}")
+        best = e.best or (e.b if e.pi < 0 else e.a)
         # * : the optimizer doubted this answer (its reason is in the session's lines)
         cells.append(f"{best.M:11.2f} {best.D:14.2f} {'*' if e.doubt else ' '} ")
         for w in ("A", "B"):
@@ -112,8 +117,9 @@ def comparisons_table(st: SessionState) -> str:
 
 
 class TuningConsole:
-    def __init__(self, session, keys, cfg, out: Callable[[str], None] = print):
+    def __init__(self, session, keys, cfg, out: Callable[[str], None] = print, graded: bool = False):
         self.z, self.keys, self.cfg, self.out = session, keys, cfg, out
+        self.graded = graded  # five answers (much better, better, same) instead of three
         self.last: SessionState | None = None  # the latest state heard, for what Ctrl-C leaves behind
 
     def _q(self, key, payload, model, timeout=None):
@@ -287,7 +293,7 @@ class TuningConsole:
 
     # ----- interactive ------------------------------------------------------------------------
     def run_interactive(self, st: SessionState) -> SessionState:
-        self.out(KEYS_HELP)
+        self.out(GRADED_KEYS_HELP if self.graded else KEYS_HELP)
         if st.note:
             print(f"  {st.note}")
         fd = sys.stdin.fileno()
@@ -332,9 +338,10 @@ class TuningConsole:
     def _key(self, key: str, st: SessionState) -> SessionState:
         if key in ("a", "b"):
             return self.apply(key.upper())
-        if key in ANSWER_KEYS:
+        answer_keys = GRADED_ANSWER_KEYS if self.graded else ANSWER_KEYS
+        if key in answer_keys:
             # the optimizer decides (it knows the trials); its refusal says what is missing
-            st = self.answer(st, ANSWER_KEYS[key])
+            st = self.answer(st, answer_keys[key])
             last = st.answers[-1] if st.answers else None
             if last is not None:
                 print(f"\n  answered comparison {last.iteration} ({ANSWER_WORD[last.pi]}); best {fmt(st.a)}"

@@ -39,7 +39,7 @@ def test_calibrated_oracles_are_wrong_as_often_as_named_on_random_pairs():
     f = lambda x: float((x[0] - 0.3) ** 2 + x[1])  # noqa: E731
     bounds = [[0.0, 1.0], [0.0, 1.0]]
     rng = np.random.default_rng(3)
-    for name, (wrong, ties) in CALIBRATED.items():
+    for name, (wrong, ties, _) in CALIBRATED.items():
         s = calibrate_noise(f, bounds, wrong)
         o = Oracle(f, name, (0.0, 1.0), seed=1, noise=s)
         answers = [o(rng.random(2), rng.random(2)) for _ in range(4000)]

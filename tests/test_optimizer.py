@@ -131,7 +131,7 @@ def test_ask_tell_protocol_and_budget():
     c = opt.ask()
     assert np.array_equal(opt.ask(), c) and not np.array_equal(c, x0)  # idempotent until told
     assert np.array_equal(opt.best, x0) and opt.remaining == 2
-    for bad in (2, 0.5, "a", True, None):
+    for bad in (3, -3, 0.5, "a", True, None):
         with pytest.raises(OptimizerError, match="must be"):
             opt.tell(bad)
     opt.tell(-1)
@@ -199,7 +199,7 @@ def test_from_state_refuses_a_design_or_gamma_that_cannot_be_resumed():
                    lambda s: s.update(gamma=-3.0), lambda s: s.update(gamma=0.0),
                    lambda s: s.update(design=[]), lambda s: s.update(design=[[1.5, 0.2]] * 3),
                    lambda s: s.update(pending=True), lambda s: s.update(best_index=0.0),
-                   lambda s: s.update(prefs=[[1, 0, 2]]), lambda s: s.update(prefs=[[1, 1, 1]]),
+                   lambda s: s.update(prefs=[[1, 0, 3]]), lambda s: s.update(prefs=[[1, 1, 1]]),
                    lambda s: s["hyperparameters"].update(pso_iters=-1)):
         s = json.loads(json.dumps(state))
         mutate(s)
@@ -404,8 +404,7 @@ def test_the_best_is_the_set_just_preferred_or_the_optimizer_says_why_and_asks_a
     """Issue 33: after every answer the best is the set it preferred (kept on
     "same"), or ``doubt`` names the answer, what favours the model's choice,
     and the re-test it asks next; A of every comparison is the best shown
-    before it; a pair asked twice is settled by the person; the result is a
-    set the person preferred."""
+    before it; the result is a set the person preferred."""
     rng = np.random.default_rng(seed)
     opt = PreferenceOptimizer(BOX, max_evals=16, seed=seed)
     shown = opt.best
@@ -435,8 +434,10 @@ def test_the_best_is_the_set_just_preferred_or_the_optimizer_says_why_and_asks_a
     assert retests_after_doubt <= opt.retest_budget
 
 
-def test_a_pair_asked_twice_is_settled_by_the_person_not_the_model():
-    # Answers that make the model prefer the reference, then the person twice prefers another set to it.
+def test_a_pair_asked_twice_ends_with_the_person_followed_or_the_model_saying_why():
+    # Issue 27: the model's choice may stand against a twice-given answer (its other answers outweigh
+    # them), but never silently: either the best is the set the person preferred twice, or the doubt
+    # says that there are no more re-tests of the two and what the model keeps.
     opt = PreferenceOptimizer(BOX, max_evals=16, seed=4)
     rng = np.random.default_rng(4)  # random answers that make it doubt answer 14 (found by search)
     for _ in range(14):
@@ -446,8 +447,9 @@ def test_a_pair_asked_twice_is_settled_by_the_person_not_the_model():
         if d is not None and d.retest:
             winner = opt.ask()  # the re-test: the person keeps the answer the model doubted
             opt.tell(-1)
-            assert np.allclose(opt.best, winner)
-            assert opt.doubt is None
+            d = opt.doubt
+            assert np.allclose(opt.best, winner) and d is None or (
+                d is not None and not d.retest and "no more re-tests of these two" in d.words(str))
             return
     raise AssertionError("no doubted answer in this run")
 
@@ -465,4 +467,4 @@ def test_with_no_re_test_left_the_models_choice_stands_and_says_why():
     opt.prefs = prefs + [Preference(bad, best, -1)]
     assert opt.remaining == 0
     assert not np.array_equal(opt.best, x[bad])
-    assert opt.doubt is not None and not opt.doubt.retest and "no re-test left" in opt.doubt.words(str)
+    assert opt.doubt is not None and not opt.doubt.retest and "no more re-tests of these two" in opt.doubt.words(str)

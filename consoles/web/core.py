@@ -23,7 +23,7 @@ OPERATOR_OPS = VIEWER_OPS | frozenset({
     "release", "start", "apply", "answer", "undo", "finish", "pause", "resume", "params_set",
     "protocol_start", "trial_done", "tlx",
 })
-ANSWER_PI = {"A": 1, "same": 0, "B": -1}  # pi(B, A) of each button (paper eq. 6)
+ANSWER_PI = {"A much": 2, "A": 1, "same": 0, "B": -1, "B much": -2}  # pi(B, A) of each button (paper eq. 6; graded)
 # A wrench this long silent is a gap in the plot; shorter, the bus's jitter.
 SILENT_S = 0.25
 # The plotted series, in the order of a frame's values.
@@ -192,7 +192,7 @@ def parse_seed(raw) -> int:
 
 def parse_answer(raw) -> int:
     if not isinstance(raw, str) or raw not in ANSWER_PI:
-        raise Refused(f"answer {raw!r} is not A, same or B")
+        raise Refused(f"answer {raw!r} is not A, same or B (graded: A much, B much)")
     return ANSWER_PI[raw]
 
 

@@ -100,10 +100,12 @@ class CoSpar:
 
     def tell(self, candidate: int, pi: int) -> None:
         self.tested.add(candidate)
-        if pi == -1:
+        if pi < 0:
             self.pairs.append((candidate, self.best))
-        elif pi == 1:
+        elif pi > 0:
             self.pairs.append((self.best, candidate))
+        if not self.pairs:  # only "no preference" so far: nothing learnt, A stays
+            return
         self._fit()
         if self.recommend == "tested":
             shown = sorted(self.tested)

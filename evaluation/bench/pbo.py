@@ -19,7 +19,8 @@ with probit answer noise: the felt difference is f(a) - f(b) + s e, e ~ N(0, 1),
 and the answer its sign; s is calibrated per problem so that P % of the
 answers on uniformly random pairs of the box are wrong. ``wrongP-ties`` is the
 same person who answers "comparable" (0) when the felt difference is below
-TIE_WIDTH s, so the closest calls become ties instead of coin flips. ``noisy``
+TIE_WIDTH s, so the closest calls become ties instead of coin flips;
+``-graded``, who says "much better" (-2 / +2) beyond MUCH_WIDTH s. ``noisy``
 is the older ad-hoc oracle (flip probability 0.5 exp(-|df| / (0.05 R))).
 """
 
@@ -47,6 +48,7 @@ FLIP_SCALE = 0.05
 SAME_BELOW = 0.005
 
 TIE_WIDTH = 0.5  # a felt difference below 0.5 s is "comparable"
+MUCH_WIDTH = 1.5  # -graded: a felt difference beyond 1.5 s is "much better" (answers -2 / +2)
 CALIBRATION_PAIRS = 4000
 
 
@@ -104,9 +106,11 @@ class Oracle:
             return -1 if df < 0 else 1 if df > 0 else 0
         if self.kind in CALIBRATED:
             felt = df + self.noise * self.rng.standard_normal()
-            if CALIBRATED[self.kind][1] and abs(felt) < TIE_WIDTH * self.noise:
+            _, ties, graded = CALIBRATED[self.kind]
+            if ties and abs(felt) < TIE_WIDTH * self.noise:
                 return 0
-            return -1 if felt < 0 else 1
+            much = 2 if graded and abs(felt) > MUCH_WIDTH * self.noise else 1
+            return -much if felt < 0 else much
         if abs(df) < SAME_BELOW * self.range:
             return 0
         answer = -1 if df < 0 else 1
@@ -151,7 +155,7 @@ def run_glis(f, bounds, budget, oracle, seed):
         t0 = time.process_time(); xbest, x = prob.initialize(); times.append((time.process_time() - t0, False))
         trace.append(np.asarray(xbest, dtype=float))
         for _ in range(budget - 1):
-            pref = oracle(x, xbest)
+            pref = int(np.sign(oracle(x, xbest)))  # glis reads anything but -1 and +1 as "comparable"
             t0 = time.process_time(); x = prob.update(pref); times.append((time.process_time() - t0, True))
             xbest = prob.xbest
             trace.append(np.asarray(xbest, dtype=float))
@@ -183,6 +187,7 @@ def _one(job):
     gaps = [_gap(f, x, levels) for x in trace]
     return {"problem": problem["name"], "optimizer": optimizer, "oracle": oracle_kind, "budget": budget,
             "seed": seed, "x_best": [float(v) for v in trace[-1]], "gap": gaps[-1], "trace": gaps,
+            "x_by_answer": [[float(v) for v in x] for x in trace],
             "wrong": oracle.wrong, "answers": oracle.answers, "wrong_by_answer": oracle.wrong_by_answer,
             "ask_s": [t for t, _ in times], "model_ask_s": [t for t, m in times if m]}
 
@@ -214,7 +219,7 @@ def bench_pbo(problems, budgets, oracles, seeds, optimizers, workers: int = 2, p
         print(file=sys.stderr)
     return {"levels": {k: {"f_min": v[0][0], "f_median": v[0][1], "noise": v[1]} for k, v in consts.items()},
             "summary": summarize(runs),
-            "runs": [{k: v for k, v in r.items() if k not in ("ask_s", "model_ask_s", "wrong_by_answer")} for r in runs]}
+            "runs": [{k: v for k, v in r.items() if k not in ("ask_s", "model_ask_s", "wrong_by_answer", "x_by_answer")} for r in runs]}
 
 
 def _cut(run: dict, budgets) -> list[dict]:
@@ -222,7 +227,7 @@ def _cut(run: dict, budgets) -> list[dict]:
     out = []
     for b in sorted(budgets):
         n = b - 1  # answers
-        out.append({**run, "budget": b, "gap": run["trace"][n], "trace": run["trace"][:b],
+        out.append({**run, "budget": b, "gap": run["trace"][n], "x_best": run["x_by_answer"][n], "trace": run["trace"][:b],
                     "wrong": run["wrong_by_answer"][n - 1] if n else 0, "answers": n,
                     "ask_s": run["ask_s"][:n], "model_ask_s": run["model_ask_s"][:n]})
     return out

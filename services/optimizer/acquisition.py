@@ -127,16 +127,22 @@ class ExpectedImprovement:
     on those a noisy person's answers are near coin flips. Minimised as
     -EI; points closer than ``min_distance`` to a sample are excluded."""
 
-    def __init__(self, post, samples, best, min_distance):
+    def __init__(self, post, samples, best, min_distance, min_accuracy=0.5):
         self.post, self.samples, self.ref = post, samples, samples[best]
-        self.min_d2 = min_distance ** 2
+        self.min_d2, self.min_accuracy = min_distance ** 2, min_accuracy
 
-    def improvement(self, x: np.ndarray) -> np.ndarray:
-        m, var = self.post.difference(x, self.ref)
+    @staticmethod
+    def _improvement(m: np.ndarray, var: np.ndarray) -> np.ndarray:
         s = np.sqrt(np.maximum(var, 1e-18))
         z = m / s
         return s * np.exp(-0.5 * z * z) / np.sqrt(2.0 * np.pi) - m * ndtr(-z)
 
+    def improvement(self, x: np.ndarray) -> np.ndarray:
+        return self._improvement(*self.post.difference(x, self.ref))
+
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        too_close = np.min(sq_dist(x, self.samples), axis=1) < self.min_d2
-        return np.where(too_close, np.inf, -self.improvement(x))
+        m, var = self.post.difference(x, self.ref)
+        excluded = np.min(sq_dist(x, self.samples), axis=1) < self.min_d2
+        if self.min_accuracy > 0.5:  # opt-in: no candidate the person cannot tell from x*
+            excluded |= answer_accuracy(m, var) < self.min_accuracy
+        return np.where(excluded, np.inf, -self._improvement(m, var))

@@ -174,7 +174,7 @@ class OptimizerNode(Service):
         if chance is None:
             return None
         return (f"more comparisons are unlikely to change the best: the model gives no set more than a "
-                f"{100 * chance:.0f} % chance of feeling noticeably better than A; you may finish now (f) or go on")
+                f"{100 * chance:.0f} % chance of feeling noticeably better than A; you may finish now or go on")
 
     def _doubt_words(self, doubt) -> str | None:
         if doubt is None:

@@ -13,18 +13,24 @@ within tau and +1 above (tau = 0 when no answer was ever "comparable"):
     P(pi = -1) = Phi(-tau - d),  P(pi = 0) = Phi(tau - d) - Phi(-tau - d),
     P(pi = +1) = Phi(d - tau),   d = f(x_i) - f(x_j).
 
+Graded answers (-2 / +2, "much better") make it ordinal: -2 below -kappa,
+-1 between -kappa and -tau, +1 between tau and kappa, +2 above kappa, each
+P = Phi(hi - d) - Phi(lo - d) over its interval (answer_bounds).
+
 The unit of f is the noise, so the amplitude a says how far apart, in noise
-units, the sets are: a small a is a noisy person. a and tau are chosen by
-the Laplace approximation of the evidence p(answers | a, tau, gamma) over a
-grid at every answer, i.e. the noise level is estimated from the answers
-(gamma is the one eq. 9's cross-validation recalibrates). The posterior mode f* is found by Newton's method
-on u, f = L u (L L^T = a^2 K); its mean at any x is again eq. 7,
-f_hat(x) = c(x)^T C^{-1} f*, and the Laplace posterior gives each prediction
-a variance. The optimizer uses it for what a noisy answer must not decide
-alone: whether an answer is believed, the recommendation once one is not,
-which candidates a person can tell apart, the re-tests and the region of
-the optimum; the proposals still come from the GLISp surrogate (eq. 9) and
-its acquisition (eq. 11).
+units, the sets are: a small a is a noisy person. a, tau and kappa are
+chosen by the Laplace approximation of the evidence p(answers | a, tau,
+kappa, gamma) over a grid at every answer, i.e. the noise level is
+estimated from the answers (gamma is the one eq. 9's cross-validation
+recalibrates). The posterior mode f* is found by Newton's method on u,
+f = L u (L L^T = a^2 K); its mean at any x is again eq. 7,
+f_hat(x) = c(x)^T C^{-1} f*, and the Laplace posterior gives each
+prediction a variance. The optimizer uses it for what a noisy answer must
+not decide alone: the recommendation, whether an answer is believed, the
+questions once one is not (the expected improvement), the re-tests, the
+region of the optimum and the person's consistency; while every answer is
+believed the questions come from the GLISp surrogate (eq. 9) and its
+acquisition (eq. 11).
 """
 
 from __future__ import annotations
@@ -49,23 +55,38 @@ def _log_pdf(z):
     return -0.5 * z * z - _LOG_2PI_HALF
 
 
-def _log_lik(d: np.ndarray, pi: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """log P(pi | d) of each answer and its first and second derivatives in d."""
-    # A strict answer: log Phi(s (d - tau)) with s = +1 for pi = +1, -1 for pi = -1.
-    s = np.where(pi > 0, 1.0, -1.0)
-    z = s * d - tau
+def answer_bounds(pi: np.ndarray, tau: float, kappa: float) -> tuple[np.ndarray, np.ndarray]:
+    """The interval of the felt difference that each answer says: -2 (B much
+    better) below -kappa, -1 between -kappa and -tau, 0 within tau, +1
+    between tau and kappa, +2 above kappa. kappa = inf for plain answers
+    (no answer ever graded): then -1 and +1 are open-ended."""
+    lo = np.select([pi <= -2, pi == -1, pi == 0, pi == 1], [-np.inf, -kappa, -tau, tau], default=kappa)
+    hi = np.select([pi <= -2, pi == -1, pi == 0, pi == 1], [-kappa, -tau, tau, kappa], default=np.inf)
+    return lo, hi
+
+
+def _log_lik(d: np.ndarray, pi: np.ndarray, tau: float, kappa: float = math.inf
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """log P(pi | d) of each answer and its first and second derivatives in
+    d: the ordinal probit P = Phi(hi - d) - Phi(lo - d) over the answer's
+    interval (answer_bounds)."""
+    lo, hi = answer_bounds(pi, tau, kappa)
+    # An open-ended interval: log Phi(s d - t), s = +1 above lo = t, s = -1 below hi = -t.
+    s = np.where(np.isinf(hi), 1.0, -1.0)
+    t = np.where(np.isinf(hi), lo, -hi)
+    z = s * d - t
     lz = log_ndtr(z)
     r = np.exp(_log_pdf(z) - lz)  # phi(z) / Phi(z), stable in the tail
     ll, g, h = lz, s * r, -r * (z + r)
-    ties = pi == 0
-    if np.any(ties):
-        b, a = tau - d[ties], -tau - d[ties]
+    closed = np.isfinite(lo) & np.isfinite(hi)
+    if np.any(closed):
+        b, a = hi[closed] - d[closed], lo[closed] - d[closed]
         zt = np.maximum(ndtr(b) - ndtr(a), 1e-300)
         pb, pa = np.exp(_log_pdf(b)), np.exp(_log_pdf(a))
         g1 = -(pb - pa) / zt
         g2 = -(b * pb - a * pa) / zt - g1 * g1
         ll, g, h = ll.copy(), g.copy(), h.copy()
-        ll[ties], g[ties], h[ties] = np.log(zt), g1, g2
+        ll[closed], g[closed], h[closed] = np.log(zt), g1, g2
     return ll, g, h
 
 
@@ -82,6 +103,7 @@ class Posterior:
     u: np.ndarray  # the mode, f* = L u
     hess_chol: np.ndarray  # cholesky of I + L^T W L
     log_evidence: float
+    kappa: float = math.inf  # the "much better" threshold (inf: no answer was graded)
 
     @property
     def f(self) -> np.ndarray:
@@ -106,9 +128,10 @@ class Posterior:
     def difference(self, q: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mean and variance of f(q_k) - f(ref) for each row q_k of q."""
         key = tuple(ref)
-        if getattr(self, "_ref_key", None) != key:  # the reference is the same for a whole swarm
-            self._ref_key, self._ref = key, self._at(ref[None, :])
-        rv, rw, rmean, rvar = self._ref
+        cached = getattr(self, "_ref", None)  # the reference is the same for a whole swarm
+        if cached is None or cached[0] != key:  # (one tuple: a reader on another thread sees all or none)
+            cached = self._ref = (key, self._at(ref[None, :]))
+        rv, rw, rmean, rvar = cached[1]
         v, w, mean, var = self._at(q)
         cov = self.amplitude ** 2 * rbf_matrix(q, ref[None, :], self.gamma, self.rbf)[:, 0] - v.T @ rv[:, 0] + w.T @ rw[:, 0]
         return mean - rmean[0], np.maximum(var + rvar[0] - 2.0 * cov, 0.0)
@@ -121,8 +144,11 @@ class Posterior:
         return v.T @ self.u, cov
 
     def answer_probabilities(self, prefs: list[Preference]) -> np.ndarray:
-        """The posterior predictive probability of each answer given: below
-        0.5, the model disbelieves it."""
+        """How much the model believes each answer, by the posterior
+        predictive: for a strict answer the probability of its direction
+        (a graded one is not doubted for its grade); for "the same", its
+        probability against the likelier strict answer, P(0) / (P(0) +
+        max(P(-), P(+))). Below 0.5, the model disbelieves it."""
         if not prefs:
             return np.ones(0)
         mean, cov = self.joint(self.x)
@@ -130,9 +156,9 @@ class Posterior:
         pi = np.array([p.pi for p in prefs])
         d = mean[i] - mean[j]
         sd = np.sqrt(1.0 + np.maximum(cov[i, i] + cov[j, j] - 2.0 * cov[i, j], 0.0))
-        strict = ndtr(np.where(pi > 0, d - self.tau, -d - self.tau) / sd)
-        tie = ndtr((self.tau - d) / sd) - ndtr((-self.tau - d) / sd)
-        return np.where(pi == 0, tie, strict)
+        below, above = ndtr((-self.tau - d) / sd), ndtr((d - self.tau) / sd)  # P(-), P(+) by direction
+        tie = np.maximum(1.0 - below - above, 0.0)
+        return np.where(pi < 0, below, np.where(pi > 0, above, tie / np.maximum(tie + np.maximum(below, above), 1e-300)))
 
 
 def _difference_matrix(prefs: list[Preference], n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -144,7 +170,7 @@ def _difference_matrix(prefs: list[Preference], n: int) -> tuple[np.ndarray, np.
 
 
 def fit_posterior(x: np.ndarray, prefs: list[Preference], gamma: float, rbf: str, amplitude: float,
-                  tau: float) -> Posterior:
+                  tau: float, kappa: float = math.inf) -> Posterior:
     """The posterior mode by Newton's method with backtracking on
     psi(u) = -sum_h log P(pi_h | d_h) + |u|^2 / 2, and its Laplace evidence."""
     n = len(x)
@@ -155,12 +181,12 @@ def fit_posterior(x: np.ndarray, prefs: list[Preference], gamma: float, rbf: str
     dl = dm @ chol  # d = dl u
 
     def psi(u):
-        return -float(np.sum(_log_lik(dl @ u, pi, tau)[0])) + 0.5 * float(u @ u)
+        return -float(np.sum(_log_lik(dl @ u, pi, tau, kappa)[0])) + 0.5 * float(u @ u)
 
     u = np.zeros(n)
     val = psi(u)
     for _ in range(NEWTON_ITERS):
-        _, g, h = _log_lik(dl @ u, pi, tau)
+        _, g, h = _log_lik(dl @ u, pi, tau, kappa)
         grad = u - dl.T @ g
         hess = np.eye(n) + dl.T @ (-h[:, None] * dl)
         step = cho_solve((cholesky(hess, lower=True, check_finite=False), True), grad, check_finite=False)
@@ -177,15 +203,18 @@ def fit_posterior(x: np.ndarray, prefs: list[Preference], gamma: float, rbf: str
         u, val = cand, cval
         if done:
             break
-    _, _, h = _log_lik(dl @ u, pi, tau)
+    _, _, h = _log_lik(dl @ u, pi, tau, kappa)
     hess_chol = cholesky(np.eye(n) + dl.T @ (-h[:, None] * dl), lower=True, check_finite=False)
     log_ev = -val - float(np.sum(np.log(np.diag(hess_chol))))
-    return Posterior(x, gamma, rbf, amplitude, tau, chol, u, hess_chol, log_ev)
+    return Posterior(x, gamma, rbf, amplitude, tau, chol, u, hess_chol, log_ev, kappa)
 
 
-def fit_grid(x: np.ndarray, prefs: list[Preference], gammas, rbf: str, amplitudes, taus) -> list[Posterior]:
-    """The posterior at every grid point (gamma, amplitude, tie width), in grid order."""
-    return [fit_posterior(x, prefs, g, rbf, a, t) for g, a, t in product(gammas, amplitudes, taus)]
+def fit_grid(x: np.ndarray, prefs: list[Preference], gammas, rbf: str, amplitudes, taus,
+             grades=(math.inf,)) -> list[Posterior]:
+    """The posterior at every grid point (gamma, amplitude, tie width, and
+    the width beyond it at which a difference is "much"), in grid order."""
+    return [fit_posterior(x, prefs, g, rbf, a, t, t + w)
+            for g, a, t, w in product(gammas, amplitudes, taus, grades)]
 
 
 def most_evident(fits: list[Posterior]) -> Posterior:
@@ -198,8 +227,9 @@ def most_evident(fits: list[Posterior]) -> Posterior:
     return best
 
 
-def best_posterior(x: np.ndarray, prefs: list[Preference], gammas, rbf: str, amplitudes, taus) -> Posterior:
-    return most_evident(fit_grid(x, prefs, gammas, rbf, amplitudes, taus))
+def best_posterior(x: np.ndarray, prefs: list[Preference], gammas, rbf: str, amplitudes, taus,
+                   grades=(math.inf,)) -> Posterior:
+    return most_evident(fit_grid(x, prefs, gammas, rbf, amplitudes, taus, grades))
 
 
 # The wrong share is judged on fixed random pairs of the unit box, as the
@@ -219,7 +249,7 @@ class Consistency:
     wrong_share: float
     low: float
     high: float
-    disbelieved: int  # answers so far the model predicts with less than 0.5
+    disbelieved: int  # answers so far the model disbelieves (Posterior.answer_probabilities below disbelief)
     answers: int
 
     def words(self) -> str:
@@ -243,7 +273,7 @@ def wrong_share(post: Posterior, pairs: np.ndarray) -> float:
     return float(np.mean(np.arctan(1.0 / s)) / math.pi)
 
 
-def consistency(fits: list[Posterior], prefs: list[Preference], dim: int) -> Consistency:
+def consistency(fits: list[Posterior], prefs: list[Preference], dim: int, disbelief: float = 0.5) -> Consistency:
     """The evidence-weighted wrong share over the fitted noise levels, and
     its interval (the weighted quantiles)."""
     pairs = np.random.default_rng(54321).random((CONSISTENCY_PAIRS, 2, dim))
@@ -257,5 +287,5 @@ def consistency(fits: list[Posterior], prefs: list[Preference], dim: int) -> Con
     low = float(shares[order][min(int(np.searchsorted(cdf, tail)), len(cdf) - 1)])
     high = float(shares[order][min(int(np.searchsorted(cdf, 1.0 - tail)), len(cdf) - 1)])
     best = most_evident(fits)
-    disbelieved = int(np.sum(best.answer_probabilities(prefs) < 0.5))
+    disbelieved = int(np.sum(best.answer_probabilities(prefs) < disbelief))
     return Consistency(float(w @ shares), low, high, disbelieved, len(prefs))

@@ -64,6 +64,7 @@ HYPERPARAMETERS: dict[str, tuple[object, str, str]] = {
     "thetas": (tuple(np.round(np.logspace(-1, 1, 11), 6)), "library grid", "gamma multipliers tried by the CV"),
     "amplitudes": ((0.5, 1.0, 2.0, 4.0, 8.0, 16.0), "- (eq. 9 has none)", "prior amplitudes of f in units of the answer noise; the evidence picks one at every answer"),
     "taus": ((0.25, 0.5, 1.0), "- (eq. 8: sigma)", "tie widths tried once an answer was 0 (comparable), in noise units"),
+    "grades": ((0.5, 1.0, 2.0), "- (eq. 6 has three answers)", "widths beyond the tie width at which a difference is \"much\" better, tried once an answer was graded (-2 or +2), in noise units"),
     "disbelief": (0.5, "-", "an answer the model predicts with less than this probability is disbelieved: then the questions come from the expected improvement under the noisy-answer model instead of eq. 11 (0.5 against 0.35 on wander bench pbo, wrong20, 40 seeds: p90 0.62 and 0.63 at 16, 0.49 and 0.55 at 31; exact answers lose a little either way)"),
     "min_accuracy": (0.5, "-", "no candidate whose answer the model predicts right with less than this probability, once an answer is disbelieved (0.5: off; 0.6 raised the median gap of wander bench pbo)"),
     "retest_share": (0.0, "-", "at most this share of the comparisons re-test x* against a set that beat it, when that answer is disbelieved (0: off; 0.15 raised the p90 of wander bench pbo)"),
@@ -78,10 +79,11 @@ HYPERPARAMETERS: dict[str, tuple[object, str, str]] = {
 LIMITS: dict[str, tuple[float, float]] = {
     "gamma": (1e-3, 1e3), "delta": (0.0, 100.0), "sigma": (1e-6, 1e9), "lam": (1e-12, 1.0),
     "n_initial": (1, 100), "recalibrate_at": (1, 100), "thetas": (1e-3, 1e3), "amplitudes": (1e-3, 1e3),
-    "taus": (1e-3, 1e3), "min_distance": (1e-6, 0.5), "pso_swarm": (2, 400), "pso_iters": (1, 1000),
+    "taus": (1e-3, 1e3), "grades": (1e-3, 1e3), "min_distance": (1e-6, 0.5), "pso_swarm": (2, 400), "pso_iters": (1, 1000),
 }
 MAX_SEQUENCE = 32  # entries of a list-valued hyperparameter (each one a fit per answer)
 MAX_PSO_EVALUATIONS = 40_000  # pso_swarm x pso_iters per ask: 10 times the default 40 x 100
+MAX_FITS = 256  # amplitudes x taus x grades: noisy-answer fits per answer (the default at most 6 x 3 x 3)
 
 # At most this share of the comparisons re-test an answer the recommendation
 # contradicts (3 of the paper's 15); past it the person's answers stand as given.
@@ -125,14 +127,14 @@ class Doubt:
         why = (f"answer{'s' if len(self.supporting) > 1 else ''} {_numbers(self.supporting)} preferred "
                f"{fmt(self.best)}" if self.supporting else f"the answers together favour {fmt(self.best)}")
         then = (f"next: the same two again, so you decide" if self.retest
-                else f"no re-test left: A stays {fmt(self.best)}")
+                else f"no more re-tests of these two: A stays {fmt(self.best)}, the model's choice")
         return (f"doubts answer {self.answer}, which preferred {fmt(self.preferred)}: {why}, and the model puts the "
                 f"chance that {fmt(self.preferred)} is better at {100 * self.chance:.0f} %; {then}")
 
 
 def _preferred(p: Preference) -> int:
     """The set an answer preferred: the candidate on -1, the reference on +1 and 0 (kept)."""
-    return p.i if p.pi == -1 else p.j
+    return p.i if p.pi < 0 else p.j
 
 
 def _numbers(ns: list[int]) -> str:
@@ -216,6 +218,10 @@ def _validate(hp: dict, max_evals: int, dim: int) -> dict:
     out["thetas"] = _positives("thetas", hp["thetas"])
     out["amplitudes"] = _positives("amplitudes", hp["amplitudes"])
     out["taus"] = _positives("taus", hp["taus"])
+    out["grades"] = _positives("grades", hp["grades"])
+    fits = len(out["amplitudes"]) * len(out["taus"]) * len(out["grades"])
+    if fits > MAX_FITS:  # each a Newton fit at every answer, under the lock, replayed on every restart
+        raise OptimizerError(f"amplitudes x taus x grades = {fits} noisy-answer fits per answer: at most {MAX_FITS}")
     out["min_accuracy"] = _fraction("min_accuracy", hp["min_accuracy"], 0.5, 0.99)
     out["disbelief"] = _fraction("disbelief", hp["disbelief"], 0.0, 0.5)
     out["retest_share"] = _fraction("retest_share", hp["retest_share"], 0.0, 1.0)
@@ -234,11 +240,19 @@ def _validate(hp: dict, max_evals: int, dim: int) -> dict:
     return out
 
 
+ANSWERS = (-2, -1, 0, 1, 2)  # graded: -2 the candidate much better ... +2 the best much better
+
+
 def _answer(pi) -> int:
-    if not _is_int(pi) or int(pi) not in (-1, 0, 1):
+    if not _is_int(pi) or int(pi) not in ANSWERS:
         raise OptimizerError("the answer must be the integer -1 (candidate preferred), 0 (comparable) "
-                             f"or +1 (best preferred), not {pi!r}")
+                             f"or +1 (best preferred), or graded -2 / +2 (much better), not {pi!r}")
     return int(pi)
+
+
+def _plain(prefs: list[Preference]) -> list[Preference]:
+    """The answers as eq. 6 has them (-1, 0, +1): GLISp's surrogate (eq. 8-9) knows no grades."""
+    return [Preference(p.i, p.j, int(np.sign(p.pi))) for p in prefs]
 
 
 class PreferenceOptimizer:
@@ -392,9 +406,9 @@ class PreferenceOptimizer:
     def _update(self) -> None:
         """Refit after new answers: gamma at the recalibration points (eq. 9's
         leave-one-out CV), the GLISp surrogate (eq. 9) for the acquisition,
-        and the noisy-answer posterior (noise level and tie width by the
-        evidence at every answer), whose lowest posterior mean over the
-        tested sets is the recommendation."""
+        and the noisy-answer posterior (noise level, tie width and grade
+        width by the evidence at every answer), whose lowest posterior mean
+        over the preferred sets (and the last one) is the recommendation."""
         with self._fitting:
             self._refit()
 
@@ -411,9 +425,10 @@ class PreferenceOptimizer:
         if h in self.recalibrate_at and self.calibrated != h:
             self._recalibrate()
             self.calibrated = h
-        self._fit = fit_surrogate(rbf_matrix(x, x, self.gamma, hp["rbf"]), self.prefs, hp["sigma"], hp["lam"])
+        self._fit = fit_surrogate(rbf_matrix(x, x, self.gamma, hp["rbf"]), _plain(self.prefs), hp["sigma"], hp["lam"])
         taus = hp["taus"] if any(p.pi == 0 for p in self.prefs) else (0.0,)
-        self._fits = fit_grid(x, self.prefs, (self.gamma,), hp["rbf"], hp["amplitudes"], taus)
+        grades = hp["grades"] if any(abs(p.pi) == 2 for p in self.prefs) else (math.inf,)
+        self._fits = fit_grid(x, self.prefs, (self.gamma,), hp["rbf"], hp["amplitudes"], taus, grades)
         self._post = most_evident(self._fits)
         self._trust = bool(np.all(self._post.answer_probabilities(self.prefs) >= hp["disbelief"]))
         last = self.last_preferred_index
@@ -484,7 +499,8 @@ class PreferenceOptimizer:
         scores = []
         for theta in self.hp["thetas"]:
             g = self.hp["gamma"] * theta
-            ok, _ = loo_success(x, self.prefs, self.best_index, g, self.hp["rbf"], self.hp["sigma"], self.hp["lam"])
+            ok, _ = loo_success(x, _plain(self.prefs), self.best_index, g, self.hp["rbf"], self.hp["sigma"],
+                                self.hp["lam"])
             scores.append((ok, -abs(math.log(g / self.gamma)), g))
         self.gamma = max(scores)[2]
 
@@ -499,7 +515,7 @@ class PreferenceOptimizer:
                 return None
             h = len(self.prefs)
             if self._consistency is None or self._consistency[0] != h:  # a state is built often, an answer is rare
-                self._consistency = (h, consistency(self._fits, self.prefs, len(self.bounds)))
+                self._consistency = (h, consistency(self._fits, self.prefs, len(self.bounds), self.hp["disbelief"]))
             return self._consistency[1]
 
     @property
@@ -563,7 +579,8 @@ class PreferenceOptimizer:
         dim = len(self.bounds)
         best = self.x[self.best_index]
         if not self.trusting:  # answers that disagree: ask where the model expects improvement
-            ei = ExpectedImprovement(self._post, self._model_samples(), self.best_index, self.hp["min_distance"])
+            ei = ExpectedImprovement(self._post, self._model_samples(), self.best_index, self.hp["min_distance"],
+                                     self.hp["min_accuracy"])
             seeds = best + 0.05 * self.rng.standard_normal((4, dim))
             u, val = pso_minimize(ei, dim, self.rng, swarm=self.hp["pso_swarm"], iters=self.hp["pso_iters"],
                                   seeds=seeds)

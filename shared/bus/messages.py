@@ -313,11 +313,13 @@ class WindowMeasurement(Message):
 
 
 class Answer(Message):
-    """pi(B, A): -1 B (the candidate) is better, 0 the same, +1 A (the best) is better."""
+    """pi(B, A): -1 B (the candidate) is better, 0 the same, +1 A (the best) is better; graded,
+    -2 B much better, +2 A much better."""
 
     answer_id: str = _text("the answer's id (idempotent)", min_length=1, max_length=64)
     iteration: int = _text("the comparison this answers, 1-based", ge=1)
-    pi: Literal[-1, 0, 1] = _text("pi(B, A) of paper eq. 6: -1 B better, 0 the same, +1 A better")
+    pi: Literal[-2, -1, 0, 1, 2] = _text("pi(B, A) of paper eq. 6: -1 B better, 0 the same, +1 A better; "
+                                         "graded: -2 B much better, +2 A much better")
     measured: dict[Literal["A", "B"], WindowMeasurement] = _text(
         "optional: the windows the answerer measured (the simulated subject)", default_factory=dict)
 
@@ -352,7 +354,7 @@ class ProfileRequest(Message):
 class AnsweredComparison(Message):
     answer_id: str = _text("the answer's id")
     iteration: int = _text("the comparison it answered, 1-based")
-    pi: int = _text("pi(B, A) of paper eq. 6: -1 B better, 0 the same, +1 A better")
+    pi: int = _text("pi(B, A) of paper eq. 6: -1 B better, 0 the same, +1 A better (graded: -2 / +2 much better)")
     a: AdmittanceParams = _text("set A, the best then (units in AdmittanceParams)")
     b: AdmittanceParams = _text("set B, the candidate (units in AdmittanceParams)")
     retest: bool = _text("B was a set already tested: the recommendation against its runner-up", False)
@@ -371,10 +373,10 @@ class PersonConsistency(Message):
     """How often the person's answers disagree with the optimizer's model (the optimizer's consistency)."""
 
     wrong_share: float = Field(ge=0.0, le=1.0, description="share of comparisons of two random sets the person would "
-                               "answer wrong, at the noise level the answers show")
-    low: float = Field(ge=0.0, le=1.0, description="its 90 % interval, low end")
-    high: float = Field(ge=0.0, le=1.0, description="its 90 % interval, high end")
-    disbelieved: int = Field(ge=0, description="answers so far the model predicts with less than 0.5")
+                               "answer wrong, at the noise level the answers show [-]")
+    low: float = Field(ge=0.0, le=1.0, description="its 90 % interval, low end [-]")
+    high: float = Field(ge=0.0, le=1.0, description="its 90 % interval, high end [-]")
+    disbelieved: int = Field(ge=0, description="answers so far the model disbelieves [-]")
     words: str = _text("the same, in words")
 
 

@@ -170,7 +170,8 @@
     ol.innerHTML = "";
     for (const a of se.answers) {
       const li = document.createElement("li");
-      li.textContent = `A ${fmtP(a.a)} | B ${fmtP(a.b)} → ${a.pi === 1 ? "A better" : a.pi === 0 ? "same" : "B better"}` +
+      const word = {2: "A much better", 1: "A better", 0: "same", "-1": "B better", "-2": "B much better"}[a.pi];
+      li.textContent = `A ${fmtP(a.a)} | B ${fmtP(a.b)} → ${word}` +
         (a.best ? `; best ${fmtP(a.best)}` : "") + (a.doubt ? `: the optimizer ${a.doubt}` : "");
       ol.appendChild(li);
     }
@@ -235,6 +236,11 @@
   $("ans-a").onclick = () => send("answer", { answer: "A", k: shownK() });
   $("ans-same").onclick = () => send("answer", { answer: "same", k: shownK() });
   $("ans-b").onclick = () => send("answer", { answer: "B", k: shownK() });
+  $("ans-a-much").onclick = () => send("answer", { answer: "A much", k: shownK() });
+  $("ans-b-much").onclick = () => send("answer", { answer: "B much", k: shownK() });
+  $("graded").onchange = () => {  // five answers instead of three: the plain three stay the default
+    for (const b of document.querySelectorAll(".graded")) b.hidden = !$("graded").checked;
+  };
   $("undo").onclick = () => send("undo");
   $("pause").onclick = () => send("pause");
   $("finish").onclick = () => {
