@@ -434,10 +434,10 @@ class PreferenceOptimizer:
         last = self.last_preferred_index
         # Of the sets the person preferred somewhere, the lowest posterior mean: x* does not follow a
         # wrong answer that the others contradict (taking answers as exact, as GLISp does, it is the
-        # set the last answer preferred: a random walk under wrong answers, and more answers made
-        # the result worse in 43 of 100 runs of wander bench pbo). When it contradicts the last
-        # answer, ``doubt`` says why and the two are asked again while re-tests are left (past them,
-        # the model's choice stands and ``doubt`` says so).
+        # set the last answer preferred: a random walk under wrong answers; on wander bench pbo,
+        # wrong20, 79 of 200 runs ended worse after 30 answers than after 15, 39 with this rule).
+        # When it contradicts the last answer, ``doubt`` says why and the two are asked again while
+        # re-tests are left (past them, the model's choice stands and ``doubt`` says so).
         f = self._post.f
         self.best_index = min(self._preferred_sets() | {last}, key=lambda k: (f[k], k))
         self._fitted_at = h  # last: a fit cut short is done again, never taken as done
