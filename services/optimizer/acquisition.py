@@ -137,9 +137,6 @@ class ExpectedImprovement:
         z = m / s
         return s * np.exp(-0.5 * z * z) / np.sqrt(2.0 * np.pi) - m * ndtr(-z)
 
-    def improvement(self, x: np.ndarray) -> np.ndarray:
-        return self._improvement(*self.post.difference(x, self.ref))
-
     def __call__(self, x: np.ndarray) -> np.ndarray:
         m, var = self.post.difference(x, self.ref)
         excluded = np.min(sq_dist(x, self.samples), axis=1) < self.min_d2

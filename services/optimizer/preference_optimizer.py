@@ -288,6 +288,7 @@ class PreferenceOptimizer:
         self._trust = True
         self._region: tuple[int, list] | None = None
         self._consistency: tuple[int, Consistency] | None = None
+        self._settled: tuple[int, float | None] | None = None
         # A service reads the state (a status query) on one thread while an answer is told on another:
         # one refit at a time, and none seen half done.
         self._fitting = threading.RLock()
@@ -533,13 +534,16 @@ class PreferenceOptimizer:
             post, h = self._post, len(self.prefs)
             if post is None or h < len(self.design) or self.remaining <= 0:
                 return None
+            if self._settled is not None and self._settled[0] == h:  # a state is built often, an answer is rare
+                return self._settled[1]
             x = self._model_samples()
             pool = np.vstack([x, np.random.default_rng([self.seed, 2]).random((SETTLED_POOL, len(self.bounds)))])
             mean, var = post.difference(pool, x[self.best_index])
             chance = ndtr((-NOTICEABLE - mean) / np.sqrt(np.maximum(var, 1e-12)))
             chance[self.best_index] = 0.0
             top = float(chance.max())
-        return top if top < SETTLED_CHANCE else None
+            self._settled = (h, top if top < SETTLED_CHANCE else None)
+        return self._settled[1]
 
     def posterior(self) -> Posterior | None:
         """The current posterior (None before any answer)."""
