@@ -482,7 +482,7 @@ def cmd_bench_trials(args) -> int:
     else:
         print(table(rows))
         print("\n".join(f"NOT MET: {f}" for f in failed) or "tuning walk: under 1 % of samples at a limit for every "
-              "set; the push at the highest D at least twice the lowest's")
+              "set; the push per walking speed at the highest D at least twice the lowest's")
     return 1 if failed else 0
 
 
@@ -716,6 +716,15 @@ def cmd_study(args) -> int:
     sc = StudyConfig(out_dir=args.out, subjects=subjects, seed=args.seed, comparisons=args.comparisons,
                      trial_s=args.trial_s, workers=args.workers, preferences=args.preferences,
                      error_rate=args.error_rate, robustness_repeats=args.robustness)
+    if args.calibrate:
+        from wander.evaluation.study_calibration import calibrate_study
+
+        result = calibrate_study(args.out, args.workers)
+        out = Path(args.out).resolve()
+        print(f"{len(result['candidates'])} candidates in {result['wall_s']:.0f} s; fitted: "
+              + ", ".join(f"{k} = {v:g}" for k, v in result["fitted"].items())
+              + f" (objective {result['objective']:.3f}); report: {out / 'calibration.md'}")
+        return 0
     if args.reuse:
         from wander.evaluation.study import add_robustness
 
@@ -991,6 +1000,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reuse", action="store_true",
                    help="table2: add the robustness sweep to the finished study in --out (its study.json), "
                         "without walking the trials again")
+    p.add_argument("--calibrate", action="store_true",
+                   help="fit the simulated person's and base's free parameters to Section V on half of Table II's "
+                        "subjects and report the other half (calibration.md and .json in --out; about 10 minutes)")
     add_common(p)
     p.set_defaults(fn=cmd_study)
 
@@ -1045,7 +1057,9 @@ def build_parser() -> argparse.ArgumentParser:
     b = bsub.add_parser("trials", help="how much a trial tells: push, J_mean and time at a limit per path and set")
     b.add_argument("--paths", nargs="+", default=["tuning", "evaluation"], help="built-in path names or JSON files")
     b.add_argument("--seconds", type=float, default=30.0, help="walked with each set")
-    b.add_argument("--calibrated", action="store_true", help="the study's person and sensor (default: the live stack's)")
+    b.add_argument("--calibrated", action="store_true",
+                   help="the sensor's noise averaged to the loop's rate, as the study has it (default: the live "
+                        "stack's noise per sample); the person and base are the same either way")
     b.add_argument("--json", action="store_true")
     add_common(b)
     b.set_defaults(fn=cmd_bench_trials)

@@ -49,7 +49,8 @@ class ClosedLoop:
         self.cfg = cfg
         self.path = path or WalkingPath(load_path_spec(sb.person.path), loop=sb.person.loop)
         self.person = SimulatedPerson(sb.person, self.path)
-        self.sensor = FTSensorModel(sb.sensor, sb.person.mass_kg, sb.person.body_weight_support, sb.person.seed)
+        self.sensor = FTSensorModel(sb.sensor, sb.person.mass_kg, sb.person.body_weight_support, sb.person.seed,
+                                    rate_hz=sb.rate_hz)
         self.pipeline = AdmittancePipeline(cfg.admittance)
         self.base = OmniBase(cfg.base_bridge.model)
         self.faulty = FaultyBase(cfg.base_bridge.model, self.base)

@@ -10,10 +10,11 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from wander.evaluation.planning import ALPHA
+
 METRICS = ("E_L", "E_A", "J_mean")
 CONDS = ("LT1", "LT2", "PBO")
 PAIRS = (("LT1", "LT2"), ("LT1", "PBO"), ("LT2", "PBO"))
-ALPHA = 0.05
 # The paper's Section V figures: percent change of PBO against LT1 and LT2.
 PAPER_CHANGE = {"E_L": (-17.61, -13.93), "E_A": (-13.26, 3.57), "J_mean": (-1.12, -5.95)}
 PAPER_R, PAPER_P = 0.59, 0.0416
@@ -353,34 +354,103 @@ def side_by_side_lines(result: dict, simulated: bool) -> list[str]:
     return lines
 
 
+# Issue 31's bar for a simulated relation: a change the paper found
+# significant in its direction and within a factor of two of its size;
+# J_mean of PBO within +-10 % of LT1's (the paper: about equal, n.s.); E_A
+# against LT2 not significant (as in the paper).
+SIZE_FACTOR = 2.0
+JERK_VS_LT1_BAND = 10.0
+
+
+def relation_holds(metric: str, k: int, simulated: float, p: float | None) -> tuple[bool, str]:
+    """Whether the simulated PBO change against LT1 (k = 0) or LT2 (k = 1)
+    meets the bar above, and why not."""
+    paper = PAPER_CHANGE[metric][k]
+    if not np.isfinite(simulated):
+        return False, "no value"
+    if PAPER_SIGNIFICANT[metric][k]:
+        ratio = simulated / paper
+        if ratio <= 0:
+            return False, f"opposite direction (paper {paper:+.2f} %, here {simulated:+.2f} %)"
+        if not 1.0 / SIZE_FACTOR <= ratio <= SIZE_FACTOR:
+            return False, f"{ratio:.2f} times the paper's size (paper {paper:+.2f} %, here {simulated:+.2f} %)"
+        return True, ""
+    if metric == "J_mean":  # "about equal": a band, whatever the test says of it
+        if abs(simulated) > JERK_VS_LT1_BAND:
+            return False, f"{simulated:+.2f} %, outside +-{JERK_VS_LT1_BAND:g} % (paper {paper:+.2f} %, n.s.)"
+        return True, ""
+    if p is not None and p < ALPHA:
+        return False, f"significant here (p = {p:.4f}), not in the paper ({paper:+.2f} %, n.s.)"
+    return True, ""
+
+
+# Why a relation may still miss the bar, for the report's list.
+WHY_MISSED = {
+    "E_L": "E_L per metre at a steady pace is the damping along the motion (eta D v, eq. 4); the calibrated "
+           "walker slows against a push above the comfortable one, which is what narrows LT1's cost, and "
+           "the gait's sideways push adds a force every set pays. Subjects whose Table II damping is above "
+           "LT2's (S1, S2, S8) still spend about as much as with LT2.",
+    "E_A": "E_A is the twist per radian turned, almost all of it on the figure-8; the paper's own discussion "
+           "puts its spread on the subjects' differing ways of turning, which a path the same for everyone "
+           "does not have.",
+    "J_mean": "J_mean has sources of opposite trend (the sensor's noise / M, LT1 the jerkiest; start and stop "
+              "ringing with low D; the gait filtered by D + i w M, high M the smoothest; the rollers' ripple, "
+              "the same for all): the calibration trades them against the energies.",
+}
+
+
 def model_limits_lines(result: dict) -> list[str]:
-    """For a simulated study: where the simulation departs from Section V, and why (the sensitivity sweep's
-    findings, ``python -m wander.evaluation.sensitivity``), so a reader of the report does not take a size or a
-    direction for a finding about people."""
-    gaps = []
+    """For a simulated study: where the simulation misses issue 31's bar on
+    Section V's relations, and why, so a reader of the report does not take
+    a size or a direction for a finding about people."""
+    gaps, why = [], []
     for m in METRICS:
+        wil = {w["pair"]: w for w in result["metrics"][m]["wilcoxon"]}
         for k, base in enumerate(("LT1", "LT2")):
-            paper, sim = PAPER_CHANGE[m][k], result["metrics"][m]["change_vs_LT1_LT2"][k]
-            if not np.isfinite(sim):
-                continue
-            if _direction(paper) != _direction(sim):
-                gaps.append(f"- {m} PBO vs {base}: opposite direction (paper {paper:+.2f} %, here {sim:+.2f} %)")
-            elif abs(sim) > 2 * abs(paper):
-                gaps.append(f"- {m} PBO vs {base}: {abs(sim) / abs(paper):.1f} times the paper's size "
-                            f"(paper {paper:+.2f} %, here {sim:+.2f} %)")
+            sim = result["metrics"][m]["change_vs_LT1_LT2"][k]
+            ok, reason = relation_holds(m, k, sim, wil[f"{base}-PBO"]["p"])
+            if not ok:
+                gaps.append(f"- {m} PBO vs {base}: {reason}")
+                if WHY_MISSED[m] not in why:
+                    why.append(WHY_MISSED[m])
     lines = ["## What the model does not reproduce, and why", ""]
-    lines += gaps or ["- every change of Section V within twice the paper's size and in its direction"]
-    lines += ["",
-              "E_L is force per metre; on the path's steady segments it is the damping along the motion "
-              "(eta D v, eq. 4), so its saving against LT1 (D = 120) follows D almost alone: the person "
-              "model lacks the force a walker spends independently of D, which would shrink the relative "
-              "changes. J_mean: LT1 (M = 10) is the jerkiest here because the sensor's noise reaches the "
-              "base as noise / M and the pelvis's gait oscillation is filtered by D + i w M, so Table II's "
-              "heavy sets are clearly smoother, where the paper found them about as smooth as LT1. The "
-              "sensitivity sweep (docs/figures/fig_sensitivity.png) varies the noise, the gait, the "
-              "coupling and the dead band one at a time: none keeps Table II's sets as jerky as LT1 while "
-              "E_L keeps the paper's order. E_A against LT2 is not significant in the paper nor here: a "
-              "sign that 12 subjects do not resolve either way.", ""]
+    lines += gaps or [f"- nothing: every change Section V found significant is in its direction and within "
+                      f"{SIZE_FACTOR:g} times its size, J_mean of PBO within +-{JERK_VS_LT1_BAND:g} % of LT1's, "
+                      "and E_A against LT2 not significant"]
+    lines += [""] + why + ([""] if why else [])
+    lines += ["The person and base are the live stack's, their free parameters fitted to Section V on half of "
+              "Table II's subjects and checked on the other half (`wander study --calibrate`, "
+              "docs/study/calibration.md, with the intervals and the subjects a study would need).", ""]
+    return lines
+
+
+def planning_lines(result: dict, simulated: bool) -> list[str]:
+    """How far to trust each change, and what a study needs to see it: its
+    95 % interval over subject draws (these subjects resampled) and the
+    subjects a paired Wilcoxon test needs for p < 0.05 four times in five at
+    this effect and spread (``wander.evaluation.planning``)."""
+    from wander.evaluation import planning
+
+    values = {m: {c: [v for v in result["metrics"][m]["values"][c]] for c in CONDS} for m in METRICS}
+    lines = ["## How far to trust it, and the subjects a study needs", "",
+             "| relation | paper | here | 95 % interval over subject draws | subjects for p < 0.05 at 80 % power |",
+             "|---|---|---|---|---|"]
+    for m in METRICS:
+        ok = np.all([np.isfinite(values[m][c]).all() for c in CONDS])
+        for k, base in enumerate(("LT1", "LT2")):
+            sim = result["metrics"][m]["change_vs_LT1_LT2"][k]
+            if not ok:
+                lines.append(f"| {m} PBO vs {base} | {PAPER_CHANGE[m][k]:+.2f} % | {sim:+.2f} % | - | - |")
+                continue
+            lo, hi = planning.bootstrap_interval(values, m, base)
+            need = planning.subjects_needed(values, m, base)
+            need_text = str(need) if need else f"more than {planning.SIZES[-1]}"
+            lines.append(f"| {m} PBO vs {base} | {PAPER_CHANGE[m][k]:+.2f} % "
+                         f"({'p < 0.05' if PAPER_SIGNIFICANT[m][k] else 'n.s.'}) | {sim:+.2f} % | "
+                         f"[{lo:+.1f}, {hi:+.1f}] % | {need_text} |")
+    lines += ["", ("Simulated subjects: the interval is over draws of these twelve, not of people; "
+                   "docs/study/calibration.md has the held-out half." if simulated else
+                   "The interval and the power resample these participants."), ""]
     return lines
 
 
@@ -434,6 +504,7 @@ def write_report(study: dict, out: Path) -> Path:
     lines += side_by_side_lines(result, simulated)
     if simulated:
         lines += model_limits_lines(result)
+    lines += planning_lines(result, simulated)
     lines += ["",
               "## Metrics per subject and condition", "",
               "Each row's numbers come from the named recording, `wander metrics FILE --by-condition`.", "",

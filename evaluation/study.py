@@ -15,8 +15,12 @@ Per subject (Table II's heights and weights), with a hidden preference:
 * ``model``: the invented comfort model of ``subject/comfort.py`` (M_pref
   from body mass, D_pref uniform): it shows the pipeline runs, no more.
 
-The person and sensor are calibrated to the paper's evaluation
-(``wander.evaluation.calibration``).
+The person, sensor and base are the live stack's, their free parameters
+fitted to Section V on half of Table II's subjects (``wander study
+--calibrate``, ``wander.evaluation.calibration``); the sensor's noise is
+averaged to the study's rate. Each evaluation trial is its own walk (the
+person varies from trial to trial) and lasts until the person has walked the
+whole path, however much they slowed.
 
 1. Tuning: the person walks the ``tuning`` path continuously while sets A
    (the best) and B (the candidate) are switched on the fly, each tried for
@@ -39,7 +43,7 @@ import math
 import sys
 import time
 from wander.evaluation.workers import worker_pool
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -54,6 +58,7 @@ from wander.evaluation.subject.replay import MeasuredSurface, ReplayPreference, 
 from wander.evaluation.table2 import TABLE_II
 from wander.config.optimizer import TUNING_LAP_S
 from wander.optimizer.preference_optimizer import PreferenceOptimizer
+from wander.sensor_bridge.person import MIN_PACE
 from wander.recorder.mcap_log import McapLog
 from wander.evaluation.recordings import file_metrics
 
@@ -67,7 +72,7 @@ class StudyConfig:
     comparisons: int = H_MAX
     trial_s: float = TUNING_LAP_S  # one lap of the tuning walk
     settle_s: float = 0.5
-    rate_hz: float = 250.0
+    rate_hz: float = 125.0  # the closed loop's step; the sensor averaged to it (calibration.py)
     evaluation_path: str = "evaluation"
     tuning_path: str = "tuning"
     workers: int = 2
@@ -84,8 +89,13 @@ class StudyConfig:
 PREFERENCES = ("table2", "model")
 
 
+def trial_seed(subject: int, condition: str) -> int:
+    """Each evaluation trial its own walk (the person varies from trial to trial)."""
+    return subject * 10 + 1 + ("LT1", "LT2", "PBO").index(condition)
+
+
 def _loop_config(base: WanderConfig, mass: float, path: str, rate_hz: float, seed: int,
-                 calibrated: bool = True) -> WanderConfig:
+                 calibrated: bool = True, physics: dict[str, float] | None = None) -> WanderConfig:
     cfg = base.model_copy(deep=True)
     cfg.sensor_bridge.rate_hz = rate_hz
     cfg.sensor_bridge.person.mass_kg = mass
@@ -93,7 +103,7 @@ def _loop_config(base: WanderConfig, mass: float, path: str, rate_hz: float, see
     cfg.sensor_bridge.person.seed = seed
     cfg.admittance.tare_samples = int(rate_hz)  # one second of the opening pause
     if calibrated:
-        calibrate(cfg, rate_hz)
+        calibrate(cfg, rate_hz, physics=physics)
     return cfg
 
 
@@ -119,6 +129,24 @@ def _run(loop: ClosedLoop, seconds: float, sink=None) -> tuple[np.ndarray, np.nd
     return np.array(forces).reshape(-1, 2), np.array(accs).reshape(-1, 3)
 
 
+# A slowed person's tuning trial is walked on in these steps until the lap is
+# done, at most the slowest pace's worth (MIN_PACE).
+TRIAL_STEP_S = 0.25
+MAX_TRIAL_PARTS = int(TUNING_LAP_S * (1.0 / MIN_PACE - 1.0) / TRIAL_STEP_S) + 2
+
+
+def walk_path(loop: ClosedLoop, sink=None, after_s: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Walk the loop's whole path, however slow the person's pace, and
+    ``after_s`` more; the same as ``_run`` for the path's duration when the
+    pace is the path's. At most as long as the slowest pace takes."""
+    duration = loop.path.duration
+    parts = [_run(loop, duration, sink)]
+    while loop.person.path_time < duration - 1e-9 and loop.t < duration / MIN_PACE + 10.0:
+        parts.append(_run(loop, 0.5, sink))
+    parts.append(_run(loop, after_s, sink))
+    return np.concatenate([f for f, _a in parts]), np.concatenate([a for _f, a in parts])
+
+
 class TrialWalk:
     """The tuning walk: the person walks the tuning path continuously while
     sets are switched on the fly; each trial is measured after settling."""
@@ -131,10 +159,17 @@ class TrialWalk:
         _run(self.loop, self.loop.path.intro_duration)
 
     def trial(self, point) -> tuple[float, float]:
-        """(effort, jerk) of a trial of ``point`` = (M, D)."""
+        """(effort, jerk) of a trial of ``point`` = (M, D): ``trial_s`` of the
+        path's time, one lap of the tuning walk, however slowly the person
+        walks it, so that A and B are judged on the same walk."""
         self.loop.set_params(*point)
         _run(self.loop, self.cfg.settle_s)
-        f, a = _run(self.loop, self.cfg.trial_s)
+        person, parts = self.loop.person, []
+        lap_end = person.path_time + self.cfg.trial_s
+        parts.append(_run(self.loop, self.cfg.trial_s))
+        while person.path_time < lap_end - 1e-9 and len(parts) < MAX_TRIAL_PARTS:
+            parts.append(_run(self.loop, TRIAL_STEP_S))
+        f, a = np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
         return trial_measurements(f, a[:, 0], a[:, 1:])
 
 
@@ -236,7 +271,8 @@ def evaluate(subject: int, pbo: list[float], cfg: StudyConfig, base: WanderConfi
     for cond in order:
         m, d = pbo if cond == "PBO" else CONDITIONS[cond]
         shift = offset  # conditions follow each other on one time line in the file
-        loop = ClosedLoop(_loop_config(base, mass, cfg.evaluation_path, cfg.rate_hz, subject, cfg.calibrated),
+        loop = ClosedLoop(_loop_config(base, mass, cfg.evaluation_path, cfg.rate_hz, trial_seed(subject, cond),
+                                       cfg.calibrated),
                           epoch=EPOCH + shift)
         loop.set_params(m, d)
         lags = []
@@ -251,7 +287,7 @@ def evaluate(subject: int, pbo: list[float], cfg: StudyConfig, base: WanderConfi
         # events logged on the simulated clock: the same seed writes the same file
         start = EPOCH + shift + 0.0005
         log.event("condition_start", {"condition": cond, "M": m, "D": d}, start, int(start * 1e9))
-        f, a = _run(loop, loop.path.duration + 1.0, sink)
+        f, a = walk_path(loop, sink)
         stop = EPOCH + loop.t + shift
         log.event("condition_stop", {"condition": cond}, stop, int(stop * 1e9))
         offset += loop.t + 5.0
@@ -329,6 +365,9 @@ def run_study(cfg: StudyConfig, base: WanderConfig | None = None, progress: bool
     if cfg.preferences not in PREFERENCES:
         raise ValueError(f"preferences must be one of {PREFERENCES}, not {cfg.preferences!r}")
     base = base or load_config(env={})
+    # one absolute folder for the workers and the report (the recordings' paths
+    # are made relative to it in study.json: ``portable``)
+    cfg = replace(cfg, out_dir=str(Path(cfg.out_dir).resolve()))
     out = Path(cfg.out_dir)
     (out / "recordings").mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()

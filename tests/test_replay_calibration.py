@@ -40,10 +40,12 @@ def test_the_evaluation_path_has_steady_segments_of_the_protocol():
     assert np.allclose(end[:2], 0.0, atol=1e-6)  # back where it started, after the figure-8
 
 
-def test_the_gait_oscillation_is_off_by_default_and_follows_the_walk():
-    assert PersonConfig().gait_fore_aft_m == 0.0 and PersonConfig().gait_lateral_m == 0.0
+def test_the_gait_oscillation_is_the_live_stacks_too_and_follows_the_walk():
+    # issue 31: the live stack's person walks with the study's gait (1 mm fore-aft, 2 mm sideways)
+    assert PersonConfig().gait_fore_aft_m == 0.001 and PersonConfig().gait_lateral_m == 0.002
     spec = {"name": "w", "loop": False, "segments": [{"move": [5.0, 0, 0], "duration": 10.0, "ramp": 1.0}]}
-    cfg = PersonConfig(gait_fore_aft_m=0.01, gait_lateral_m=0.02, gait_step_hz=2.0, gait_speed_m_s=0.5)
+    cfg = PersonConfig(gait_fore_aft_m=0.01, gait_lateral_m=0.02, gait_step_hz=2.0, gait_speed_m_s=0.5,
+                       trial_variability=0.0)
     person = SimulatedPerson(cfg, WalkingPath(spec))
     t = np.arange(2.0, 9.0, 0.001)  # cruising at 5 / 9 m/s > gait_speed: full amplitude
     base = [WalkingPath(spec).intent(x) for x in t]

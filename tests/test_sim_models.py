@@ -91,11 +91,15 @@ def test_person_pushes_forward_the_robot_follows_and_comes_to_rest():
 def test_robot_follows_every_built_in_path(path):
     cfg = load_config(env={}, overrides={"sensor_bridge": {"person": {"path": path, "loop": False}}})
     loop = ClosedLoop(cfg)
-    tr = loop.run(loop.path.period + 2.0, trace_every=10)
-    pos_err = np.abs(tr["pose"][-1] - loop.path.pose(loop.path.period))
+    lag = []
+    # the whole path, however much the person slows against the robot's damping (comfortable_push_n)
+    while loop.person.path_time < loop.path.duration and loop.t < 3 * loop.path.duration:
+        loop.step()
+        lag.append(np.hypot(*(loop.person.pose[:2] - loop.base.pose[:2])))
+    loop.run(2.0)
+    pos_err = np.abs(loop.base.pose - loop.path.pose(loop.path.duration))
     assert pos_err.max() < 0.05
-    lag = [np.hypot(*(loop.path.pose(t)[:2] - p[:2])) for t, p in zip(tr["t"], tr["pose"])]
-    assert max(lag) < 0.5
+    assert max(lag) < 0.5  # the robot stays with the person
 
 
 def test_a_person_held_still_by_the_robot_gives_way_stands_and_walks_on():

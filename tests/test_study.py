@@ -40,18 +40,30 @@ def _messages(path):
                 for _schema, ch, m in make_reader(fh).iter_messages(log_time_order=False)]
 
 
+def _result(changes: dict, p: dict | None = None) -> dict:
+    p = p or {}
+    return {"metrics": {m: {"change_vs_LT1_LT2": list(changes[m]),
+                            "wilcoxon": [{"pair": f"{b}-PBO", "p": p.get((m, b), 0.5)} for b in ("LT1", "LT2")]}
+                        for m in changes}}
+
+
 def test_the_report_names_where_the_simulation_departs_from_the_paper():
     # the paper's changes themselves: nothing departs
-    same = {"metrics": {m: {"change_vs_LT1_LT2": PAPER_CHANGE[m]} for m in PAPER_CHANGE}}
-    assert not [line for line in model_limits_lines(same) if line.startswith("- ") and "times" in line]
-    # E_A against LT2 reversed, J_mean against LT1 ten times the size
-    changed = {"metrics": {m: {"change_vs_LT1_LT2": list(PAPER_CHANGE[m])} for m in PAPER_CHANGE}}
-    changed["metrics"]["E_A"]["change_vs_LT1_LT2"][1] = -5.9
-    changed["metrics"]["J_mean"]["change_vs_LT1_LT2"][0] = -11.2
-    text = "\n".join(model_limits_lines(changed))
-    assert "E_A PBO vs LT2: opposite direction" in text
-    assert "J_mean PBO vs LT1: 10.0 times the paper's size" in text
-    assert "E_L PBO vs" not in text
+    assert "- nothing:" in "\n".join(model_limits_lines(_result(PAPER_CHANGE)))
+    # issue 31's bar: significant ones in direction and within twice the size; J_mean against LT1
+    # within +-10 %; E_A against LT2 not significant (its direction is no finding)
+    changed = {m: list(v) for m, v in PAPER_CHANGE.items()}
+    changed["E_L"][0] = -50.0
+    changed["E_A"][1] = -5.9
+    changed["J_mean"][0] = -11.2
+    text = "\n".join(model_limits_lines(_result(changed)))
+    assert "E_L PBO vs LT1: 2.84 times the paper's size" in text
+    assert "J_mean PBO vs LT1: -11.20 %, outside +-10 %" in text
+    assert "E_A PBO vs LT2" not in text and "E_L PBO vs LT2" not in text
+    significant = "\n".join(model_limits_lines(_result(PAPER_CHANGE, {("E_A", "LT2"): 0.01})))
+    assert "E_A PBO vs LT2: significant here (p = 0.0100), not in the paper" in significant
+    changed["E_L"][1] = +3.0
+    assert "E_L PBO vs LT2: opposite direction" in "\n".join(model_limits_lines(_result(changed)))
 
 
 def test_two_subject_study_reproduces_byte_for_byte(tmp_path):

@@ -24,8 +24,8 @@ PATHS = ("tuning", "evaluation")
 SECONDS = 30.0
 # A command within this share of a limit counts as at the limit.
 AT_LIMIT = 0.999
-# Issue 33's check of eq. 4 on the tuning walk: at this M the push at the box's
-# highest D is at least twice the push at its lowest.
+# Issue 33's check of eq. 4 on the tuning walk: at this M the push per walking
+# speed at the box's highest D is at least twice that at its lowest.
 RATIO_AT_M = 50.0
 
 
@@ -66,13 +66,16 @@ def trial(cfg: WanderConfig, path: str, m: float, d: float, seconds: float = SEC
         "jerk": mean_jerk(tr["t"][odom], tr["acc"][odom, :2]) or 0.0,
         "at_limit": float(np.mean(limited)),
         "speed_max": float(np.max(np.hypot(cmd[:, 0], cmd[:, 1]))),
+        "speed_mean": float(np.mean(np.hypot(tr["vel"][:, 0], tr["vel"][:, 1]))),
     }
 
 
 def bench_trials(cfg: WanderConfig | None = None, paths=PATHS, seconds: float = SECONDS, calibrated: bool = False,
                  progress=None) -> list[dict]:
-    """Every path by every set of ``box_sets()``; ``calibrated``: the study's
-    person and sensor (``wander.evaluation.calibration``), else the live stack's."""
+    """Every path by every set of ``box_sets()``; ``calibrated``: the sensor's
+    noise averaged to the loop's rate as the study has it
+    (``wander.evaluation.calibration``), else the live stack's 1 kHz noise per
+    sample. The person and base are the live stack's either way."""
     cfg = (cfg or load_config(env={})).model_copy(deep=True)
     if calibrated:
         calibrate(cfg, cfg.sensor_bridge.rate_hz)
@@ -97,16 +100,26 @@ def checks(rows: list[dict]) -> list[str]:
     mc = RATIO_AT_M
     low = next((r for r in tuning if r["M"] == mc and r["D"] == d0), None)
     high = next((r for r in tuning if r["M"] == mc and r["D"] == d1), None)
-    if low and high and high["push_n"] < 2.0 * low["push_n"]:
-        out.append(f"tuning, M = {mc:g}: push at D = {d1:g} is {high['push_n']:.1f} N, under twice the "
-                   f"{low['push_n']:.1f} N at D = {d0:g}")
+    if low and high and push_per_speed(high) < 2.0 * push_per_speed(low):
+        out.append(f"tuning, M = {mc:g}: push per walking speed at D = {d1:g} is {push_per_speed(high):.1f} N s/m, "
+                   f"under twice the {push_per_speed(low):.1f} N s/m at D = {d0:g}")
     return out
 
 
+def push_per_speed(row: dict) -> float:
+    """The mean push over the mean walking speed [N s/m]: on steady
+    stretches eq. 4's eta D. The person feels a higher D as more push, or,
+    past the comfortable push, as a slower walk (``comfortable_push_n``):
+    this counts both."""
+    return row["push_n"] / max(row["speed_mean"], 1e-6)
+
+
 def table(rows: list[dict]) -> str:
-    lines = ["| path | set | M [kg] | D [N s/m] | mean push [N] | J_mean [m/s^3] | at a limit | peak speed [m/s] |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = ["| path | set | M [kg] | D [N s/m] | mean push [N] | mean speed [m/s] | push per speed [N s/m] | "
+             "J_mean [m/s^3] | at a limit | peak speed [m/s] |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['path']} | {r['set']} | {r['M']:g} | {r['D']:g} | {r['push_n']:.1f} | {r['jerk']:.2f} | "
+        lines.append(f"| {r['path']} | {r['set']} | {r['M']:g} | {r['D']:g} | {r['push_n']:.1f} | "
+                     f"{r['speed_mean']:.2f} | {push_per_speed(r):.1f} | {r['jerk']:.2f} | "
                      f"{100 * r['at_limit']:.2f} % | {r['speed_max']:.2f} |")
     return "\n".join(lines)

@@ -1,10 +1,17 @@
 """A simulated omnidirectional base (SUMMIT-XL STEEL-like).
 
-Body-frame velocity tracks the command through a first-order lag (exact for
-a held command: v += (1 - e^{-dt/lag}) (cmd - v)), then the base's own
-acceleration limits; the pose integrates the world-frame velocity at the
-mid-step heading. A hard stop brakes at ``brake_xy``/``brake_w``, whatever
-is commanded.
+The drives' body-frame velocity tracks the command through the base's own
+velocity loop: a first-order lag (``loop_order = 1``; exact for a held
+command: v += (1 - e^{-dt/lag}) (cmd - v)) or two of them in series
+(``loop_order = 2``: a critically damped second-order loop, whose
+acceleration is continuous, so a noisy or stepped command reaches the
+wheels filtered twice), then the base's acceleration limits. The chassis
+moves at the drives' velocity with the rollers' ripple on it
+(``roller_ripple``): a mecanum wheel's contact passes from roller to roller
+``roller_passes_per_m`` times per metre, and the chassis' speed dips at each
+pass. The pose integrates the chassis' world-frame velocity at the mid-step
+heading. A hard stop brakes at ``brake_xy``/``brake_w``, whatever is
+commanded.
 """
 
 from __future__ import annotations
@@ -21,8 +28,11 @@ class OmniBase:
     def __init__(self, cfg: BaseModelConfig, pose=(0.0, 0.0, 0.0)):
         self.cfg = cfg
         self.pose = np.array(pose, dtype=float)
-        self.vel = np.zeros(3)  # body frame (vx, vy, wz)
+        self.vel = np.zeros(3)  # the chassis, body frame (vx, vy, wz): what odometry reports
         self.acc = np.zeros(3)
+        self.drive = np.zeros(3)  # the drives' velocity, before the rollers' ripple
+        self._inner = np.zeros(3)  # the second-order loop's first stage
+        self._roller_phase = 0.0
         self.braked = False  # the base's own hard stop (BaseDriver.hard_stop)
 
     def step(self, target, dt: float) -> None:
@@ -36,9 +46,13 @@ class OmniBase:
         c = self.cfg
         # scalar arithmetic, the same steps as on arrays: this runs at the base rate
         a_xy, alpha = c.a_xy_max * dt, c.alpha_max * dt
-        v0, v1, v2 = (float(v) for v in self.vel)
+        v0, v1, v2 = (float(v) for v in self.drive)
         t0, t1, t2 = (float(v) for v in target)
         g = -math.expm1(-dt / c.lag_s)
+        if c.loop_order == 2:
+            i0, i1, i2 = (float(v) for v in self._inner)
+            t0, t1, t2 = i0 + g * (t0 - i0), i1 + g * (t1 - i1), i2 + g * (t2 - i2)
+            self._inner = np.array([t0, t1, t2])
         d0, d1, d2 = (v0 + g * (t0 - v0)) - v0, (v1 + g * (t1 - v1)) - v1, (v2 + g * (t2 - v2)) - v2
         n = math.hypot(d0, d1)
         if n > a_xy:
@@ -51,18 +65,30 @@ class OmniBase:
         or friction alone on a base whose drives are off)."""
         if dt <= 0:
             return
-        v0, v1, v2 = (float(v) for v in self.vel)
+        v0, v1, v2 = (float(v) for v in self.drive)
+        self._inner = self.drive.copy()  # the loop restarts from the drives' state when they listen again
         n, cut = math.hypot(v0, v1), decel_xy * dt
         scale = 1.0 if n <= cut else cut / n
         d2 = min(max(-v2, -decel_w * dt), decel_w * dt)
         self._advance((-v0 * scale, -v1 * scale, d2), dt)
 
     def _advance(self, d, dt: float) -> None:
-        """Change the body velocity by ``d`` over ``dt``; the pose integrates
-        the mean velocity at the mid-step heading."""
+        """Change the drives' velocity by ``d`` over ``dt``; the chassis moves
+        at it with the rollers' ripple; the pose integrates the chassis' mean
+        velocity at the mid-step heading."""
         v0, v1, v2 = (float(v) for v in self.vel)
-        d0, d1, d2 = d
-        n0, n1, n2 = v0 + d0, v1 + d1, v2 + d2
+        w0, w1, w2 = (float(v) for v in self.drive)
+        m0, m1, m2 = w0 + d[0], w1 + d[1], w2 + d[2]
+        self.drive = np.array([m0, m1, m2])
+        n0, n1, n2 = m0, m1, m2
+        ripple = self.cfg.roller_ripple
+        if ripple > 0.0:
+            speed = math.hypot(m0, m1)
+            self._roller_phase = (self._roller_phase + 2.0 * math.pi * self.cfg.roller_passes_per_m * speed * dt) \
+                % (2.0 * math.pi)
+            k = 1.0 - ripple * 0.5 * (1.0 - math.cos(self._roller_phase))  # a dip at each roller pass
+            n0, n1 = m0 * k, m1 * k
+        d0, d1, d2 = n0 - v0, n1 - v1, n2 - v2
         x, y, yaw = (float(v) for v in self.pose)
         yaw_mid = yaw + 0.5 * dt * (v2 + n2) / 2.0
         a0, a1, a2 = 0.5 * (v0 + n0), 0.5 * (v1 + n1), 0.5 * (v2 + n2)

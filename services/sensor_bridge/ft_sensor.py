@@ -14,7 +14,9 @@ NOISE_BLOCK = 1024
 
 
 class FTSensorModel:
-    def __init__(self, cfg: SensorModelConfig, body_mass_kg: float, weight_support: float, seed: int = 0):
+    def __init__(self, cfg: SensorModelConfig, body_mass_kg: float, weight_support: float, seed: int = 0,
+                 rate_hz: float = 1000.0):
+        """``rate_hz``: how often measure() is called (the device filter's step)."""
         self.cfg = cfg
         self.rng = np.random.default_rng(seed)
         self.bias = np.array(cfg.bias_n + cfg.bias_nm)
@@ -27,6 +29,17 @@ class FTSensorModel:
         # fraction of the per-call cost.
         self._normals: list[list[float]] = []
         self._next = 0
+        self._filtered: list[float] | None = None  # the device filter's state
+        self.filter_hz = cfg.filter_hz
+        self._gain = -math.expm1(-2.0 * math.pi * cfg.filter_hz / rate_hz) if cfg.filter_hz else 1.0
+
+    def _filter(self, reading: list[float]) -> list[float]:
+        if self._filtered is None:
+            self._filtered = list(reading)
+        else:
+            g = self._gain
+            self._filtered = [y + g * (x - y) for x, y in zip(reading, self._filtered)]
+        return self._filtered
 
     def measure(self, wrench_world: np.ndarray, robot_yaw: float) -> tuple[np.ndarray, bool]:
         """The 6-D reading for a planar wrench (Fx, Fy, tau_z) on the robot in
@@ -41,5 +54,7 @@ class FTSensorModel:
         body = (c * fx + s * fy, -s * fx + c * fy, self.vertical_load, 0.0, 0.0, tz)
         # scalar arithmetic: this runs at the sensor rate
         reading = [x + b + k * e for x, b, k, e in zip(body, self._bias, self._noise, n)]
+        if self.filter_hz is not None:
+            reading = self._filter(reading)
         saturated = any(abs(x) >= r for x, r in zip(reading, self._range))
         return np.array([min(max(x, -r), r) for x, r in zip(reading, self._range)]), saturated

@@ -15,12 +15,22 @@ robot that holds still (a safety stop, the e-stop) gives way after
 so the force returns to zero (what the supervisor waits for after a fault),
 and the walk resumes where it was after ``stands_s``.
 
-Walking, the pelvis oscillates about the path (``gait_*``, off by default):
-fore-aft at the step frequency f and sideways at the stride frequency f / 2,
-with amplitudes scaled by the walking speed over ``gait_speed_m_s`` (none
+Walking, the pelvis oscillates about the path (``gait_*``): fore-aft at the
+step frequency f and sideways at the stride frequency f / 2, with
+amplitudes scaled by the walking speed over ``gait_speed_m_s`` (none
 standing), added to the intent with its velocity and acceleration so that
 the muscles drive it (the slow change of the scale is neglected in them).
-The robot feels it through the coupling. Integration is
+The robot feels it through the coupling. The gait also pushes on the
+interface itself, sideways at f / 2 (``sway_force_n``) and fore-aft at f
+(``step_force_n``), on the robot and back on the pelvis: a force the person
+spends whatever the robot's parameters. Against a robot that takes more
+than a comfortable push to move (``comfortable_push_n``; a twist counts as
+its torque over TWIST_ARM_M), the person slows: the path's intent is walked
+at a pace that falls while the push's recent mean is above the comfortable
+one and recovers below it. Each walk's gait amplitude and step frequency
+vary about the configured ones by ``trial_variability`` (seeded). All of
+these are the live stack's and the study's alike, fitted to Section V by
+``wander study --calibrate`` (issue 31). Integration is
 semi-implicit Euler at the sensor rate (1 kHz), well inside its stability
 region for the coupling's natural frequency (about 1 Hz).
 """
@@ -43,6 +53,14 @@ YAW_INERTIA_PER_KG = 0.017
 # A push the person notices, against a robot that does not move.
 HELD_PUSH_N = 30.0
 HELD_SPEED = 0.02  # m/s
+# The push the pace answers to is its mean over about a stride; the pace
+# follows the push's excess over the comfortable one within about as long.
+PUSH_MEMORY_S = 1.0
+PACE_ADAPT_S = 1.0
+MIN_PACE = 0.3
+# A twist is felt like a push at the hips: the yaw torque over half an
+# adult's hip breadth (about 0.3 m across).
+TWIST_ARM_M = 0.15
 
 
 def wrap(angle: float) -> float:
@@ -58,8 +76,16 @@ class SimulatedPerson:
         self.pose = path.pose(0.0).astype(float)
         self.vel = np.zeros(3)
         self.paused_s = 0.0  # path time spent standing: the walk resumes where it gave way
+        self.behind_s = 0.0  # path time lost to a slower pace (comfortable_push_n)
+        self.pace = 1.0  # of the path's
+        self.push_n = 0.0  # the push the person feels: |interface force| over the last PUSH_MEMORY_S
+        self.path_time = 0.0
         self.held_s = 0.0  # how long the robot has held still against a push
         self.standing_s: float | None = None  # while given way: for how long
+        # This walk's gait: the person's own, varied from walk to walk (seeded).
+        spread = np.random.default_rng((cfg.seed, 0x6A17)).standard_normal(2) * cfg.trial_variability
+        self.gait_scale = float(np.exp(spread[0] - 0.5 * cfg.trial_variability ** 2))  # mean 1
+        self.step_hz = cfg.gait_step_hz * float(np.exp(0.25 * spread[1]))
 
     def _gives_way(self, dt: float, push: float, robot_speed: float) -> bool:
         c = self.cfg
@@ -86,7 +112,8 @@ class SimulatedPerson:
         if scale <= 0.0:
             return None
         ex, ey = vx / speed, vy / speed
-        w = 2.0 * math.pi * c.gait_step_hz
+        w = 2.0 * math.pi * self.step_hz
+        scale *= self.gait_scale
         fa, lat = scale * c.gait_fore_aft_m, scale * c.gait_lateral_m
         # fore-aft at w, lateral at w / 2: position, velocity, acceleration of each
         s1, c1, s2, c2 = math.sin(w * t), math.cos(w * t), math.sin(0.5 * w * t), math.cos(0.5 * w * t)
@@ -95,6 +122,20 @@ class SimulatedPerson:
                      (-fa * w * w * s1, -0.25 * lat * w * w * s2)):
             out += (ex * a - ey * b, ey * a + ex * b)
         return tuple(out)
+
+    def _gait_force(self, t: float, vx: float, vy: float) -> tuple[float, float]:
+        """The gait's push on the robot (world frame: Fx, Fy), along and
+        across the walking direction (vx, vy); none standing."""
+        c = self.cfg
+        speed = math.hypot(vx, vy)
+        if speed <= 1e-6:
+            return 0.0, 0.0
+        scale = min(speed / c.gait_speed_m_s, 1.0) * self.gait_scale
+        ex, ey = vx / speed, vy / speed
+        w = 2.0 * math.pi * self.step_hz
+        along = scale * c.step_force_n * math.sin(w * t)
+        across = scale * c.sway_force_n * math.sin(0.5 * w * t)
+        return ex * along - ey * across, ey * along + ex * across
 
     def step(self, t: float, dt: float, robot_pose: np.ndarray, robot_vel_world: np.ndarray) -> np.ndarray:
         """Advance to time t (path time) by dt; returns the wrench the person
@@ -113,8 +154,18 @@ class SimulatedPerson:
             self.paused_s += dt
             pdx, pdy, pdyaw, vdx, vdy, vdw, adx, ady, adw = rx, ry, ryaw, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         else:
-            p_d, v_d, a_d = self.path.intent(t - self.paused_s)
+            if c.comfortable_push_n > 0.0:
+                # a push above the comfortable one slows the walk, below it the walk recovers
+                err = (c.comfortable_push_n - self.push_n) / c.comfortable_push_n
+                self.pace = min(max(self.pace + dt / PACE_ADAPT_S * err, MIN_PACE), 1.0)
+                self.behind_s += (1.0 - self.pace) * dt
+            pace = self.pace
+            self.path_time = t - self.paused_s - self.behind_s
+            p_d, v_d, a_d = self.path.intent(self.path_time)
             (pdx, pdy, pdyaw), (vdx, vdy, vdw), (adx, ady, adw) = p_d.tolist(), v_d.tolist(), a_d.tolist()
+            if pace != 1.0:
+                vdx, vdy, vdw = pace * vdx, pace * vdy, pace * vdw
+                adx, ady, adw = pace * pace * adx, pace * pace * ady, pace * pace * adw
             if c.gait_fore_aft_m > 0.0 or c.gait_lateral_m > 0.0:
                 add = self._gait_offsets(t - self.paused_s, vdx, vdy)
                 if add is not None:
@@ -123,6 +174,13 @@ class SimulatedPerson:
         fx = k * sx + b * (rvx - hvx)
         fy = k * sy + b * (rvy - hvy)
         fz = c.coupling_stiffness_nm_per_rad * syaw + c.coupling_damping_nms_per_rad * (rvw - hvw)
+        if (c.step_force_n > 0.0 or c.sway_force_n > 0.0) and self.standing_s is None:
+            # the gait's push on the interface: on the robot, and back on the pelvis
+            gx, gy = self._gait_force(t - self.paused_s, vdx, vdy)
+            fx, fy = fx - gx, fy - gy
+        if c.comfortable_push_n > 0.0:
+            felt = max(math.hypot(fx, fy), abs(fz) / TWIST_ARM_M)
+            self.push_n += (felt - self.push_n) * min(1.0, dt / PUSH_MEMORY_S)
         m, inertia = self.mass, self.inertia
         mx = m * (adx + KD * (vdx - hvx) + KP * (pdx - hx))
         my = m * (ady + KD * (vdy - hvy) + KP * (pdy - hy))

@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import Field
 
-from wander.config.section import Section
+from wander.config.section import Section, fitted
 
 
 # Simulated failures of the base (issue 29): its controller ignores zero
@@ -19,7 +19,18 @@ BaseFault = Literal["none", "ignores_zero", "keeps_last", "coasts", "odometry_fr
 
 class BaseModelConfig(Section):
     # SUMMIT-XL STEEL-like: velocity tracking with a ~50 ms first-order lag.
-    lag_s: float = Field(0.05, gt=0.0, le=1.0)
+    lag_s: float = Field(0.05, gt=0.0, le=1.0, description="s; the time constant of each stage of the base's "
+                                                         "velocity loop")
+    loop_order: Literal[1, 2] = Field(1, description="1: a first-order lag; 2: two in series (a critically damped "
+                                                     "second-order velocity loop)")
+    roller_ripple: float = Field(
+        0.0, ge=0.0, le=0.1,
+        description="the chassis' speed dip at each roller pass of its mecanum wheels, as a fraction of the speed",
+        json_schema_extra=fitted(0.0, 0.03, "a mecanum wheel's speed dip at a roller pass: a few per cent of the "
+                                            "speed (our statement, not a measurement)"))
+    roller_passes_per_m: float = Field(12.0, gt=0.0, le=100.0,
+                                       description="roller passes per metre travelled: rollers per wheel over the "
+                                                   "wheel's circumference")
     a_xy_max: float = Field(2.0, gt=0.0, le=10.0)
     alpha_max: float = Field(4.0, gt=0.0, le=20.0)
     v_xy_max: float = Field(3.0, gt=0.0, le=10.0, description="hardware speed; faster commands are invalid")

@@ -20,6 +20,13 @@ SECRET_FILE = {"secret": "file"}
 REDACTED = "<redacted>"
 
 
+def fitted(lo: float, hi: float, why: str) -> dict:
+    """A field's ``json_schema_extra``: a free parameter of the simulated
+    person or base that ``wander study --calibrate`` fits, within the range
+    [lo, hi] we state as physically plausible, for the reason ``why``."""
+    return {"fitted": {"plausible": [lo, hi], "why": why}}
+
+
 class Section(BaseModel):
     """Unknown fields are errors (a misspelt setting is never silently
     ignored), and NaN or infinity is never a valid value."""

@@ -7,7 +7,7 @@ from typing import Literal
 
 from pydantic import Field
 
-from wander.config.section import Section
+from wander.config.section import Section, fitted
 
 
 
@@ -32,18 +32,42 @@ class PersonConfig(Section):
                                                  "gives way and stands (0: pushes on for ever)")
     stands_s: float = Field(3.0, ge=0.0, le=60.0, description="then stands this long before walking on")
     # The pelvis does not glide: walking, it swings fore-aft once a step and
-    # sideways once a stride. Off by default (the live stack's person glides);
-    # the study's calibrated person walks with it (wander.evaluation.calibration).
-    gait_fore_aft_m: float = Field(0.0, ge=0.0, le=0.05,
+    # sideways once a stride. The interface's straps and soft tissue pass a
+    # fraction of the pelvis's centimetres to the rigid frame. The live
+    # stack's person and the study's are the same (issue 31): these defaults
+    # are what ``wander study --calibrate`` fitted or left (docs/study/calibration.md).
+    gait_fore_aft_m: float = Field(0.001, ge=0.0, le=0.05,
                                    description="fore-aft pelvis oscillation amplitude at the step frequency, "
                                                "at full walking speed")
-    gait_lateral_m: float = Field(0.0, ge=0.0, le=0.08,
+    gait_lateral_m: float = Field(0.002, ge=0.0, le=0.08,
                                   description="lateral pelvis sway amplitude at the stride frequency (half the step "
                                               "frequency), at full walking speed")
     gait_step_hz: float = Field(1.8, gt=0.5, le=3.0, description="steps per second")
     gait_speed_m_s: float = Field(0.6, gt=0.05, le=2.0,
                                   description="walking speed at which the oscillation has its full amplitude "
                                               "(below it, proportionally less; standing, none)")
+    # What the gait's muscles push on the interface besides carrying the
+    # pelvis along the path: a force the person spends whatever the robot's
+    # parameters, fore-aft at the step frequency and sideways at the stride
+    # frequency, scaled with the walking speed like the oscillation above.
+    sway_force_n: float = Field(
+        10.0, ge=0.0, le=100.0, description="lateral force amplitude at the stride frequency, at full walking speed",
+        json_schema_extra=fitted(0.0, 30.0, "the gait's lateral push on a pelvis-attached interface: up to tens of "
+                                            "newtons (our statement, not a measurement)"))
+    step_force_n: float = Field(
+        0.0, ge=0.0, le=100.0, description="fore-aft force amplitude at the step frequency, at full walking speed",
+        json_schema_extra=fitted(0.0, 20.0, "the same fore-aft, smaller than sideways (our statement)"))
+    comfortable_push_n: float = Field(
+        22.0, ge=0.0, le=200.0,
+        description="the person walks slower against a robot that takes more than this steady push (N, over the "
+                    "last second) to move, keeping the push near it, and back up to the path's pace below it; 0: "
+                    "the path's pace whatever the push",
+        json_schema_extra=fitted(14.0, 38.0, "a walker's steady push on a walking aid: tens of newtons; a resisted "
+                                             "walker slows (our statement, not a measurement)"))
+    trial_variability: float = Field(0.1, ge=0.0, le=0.5,  # stated, not fitted
+                                     description="the person's own variability between trials: the coefficient of "
+                                                 "variation of the gait's amplitude and step frequency, drawn once per "
+                                                 "walk from its seed")
     seed: int = 0
 
 
@@ -56,6 +80,9 @@ class SensorModelConfig(Section):
     bias_nm: tuple[float, float, float] = (0.1, -0.05, 0.05)
     range_n: tuple[float, float, float] = (4000.0, 1800.0, 1800.0)
     range_nm: tuple[float, float, float] = (150.0, 150.0, 150.0)
+    filter_hz: float | None = Field(None, gt=0.0, le=1000.0,
+                                    description="the sensor's own low-pass (first order) as configured on the "
+                                                "device; None: unfiltered")
 
 
 class NetFTConfig(Section):

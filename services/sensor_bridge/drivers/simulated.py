@@ -34,7 +34,7 @@ class SimulatedPersonSource:
         self.period = 1.0 / cfg.rate_hz
         self.path = WalkingPath(load_path_spec(p.path), loop=p.loop)
         self.person = SimulatedPerson(p, self.path)
-        self.sensor = FTSensorModel(cfg.sensor, p.mass_kg, p.body_weight_support, p.seed)
+        self.sensor = FTSensorModel(cfg.sensor, p.mass_kg, p.body_weight_support, p.seed, rate_hz=cfg.rate_hz)
         self.lock = threading.Lock()  # odometry arrives on another thread
         self.odom: Odometry | None = None
         self.t_path = 0.0
