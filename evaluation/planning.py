@@ -1,6 +1,6 @@
 """What a lab plans a study with, from per-subject values of the three
-conditions (pure): the percent change of PBO against a baseline with its
-interval over subject draws (a bootstrap of the subjects), and the power of
+conditions (pure): the interval of the percent change of PBO against a
+baseline (``report.percent_change``) over subject draws (a bootstrap of the subjects), and the power of
 the paired Wilcoxon test at a number of subjects, with the fewest subjects
 that reach 80 %. ``values`` is {metric: {condition: [value per subject]}}.
 """
@@ -15,11 +15,6 @@ SIZES = (6, 8, 10, 12, 16, 20, 24, 32, 40)  # subjects, for the power table
 POWER_DRAWS = 200  # the power to +-3 points at 80 %
 BOOTSTRAP_DRAWS = 2000
 TARGET_POWER = 0.8
-
-
-def change(pbo, base) -> float:
-    """Section V's percent change of the means, 100 (PBO - base) / base."""
-    return float(100.0 * (np.mean(pbo) - np.mean(base)) / np.mean(base))
 
 
 def bootstrap_interval(values: dict, metric: str, base: str, draws: int = BOOTSTRAP_DRAWS, seed: int = 0,

@@ -431,7 +431,7 @@ def planning_lines(result: dict, simulated: bool) -> list[str]:
     this effect and spread (``wander.evaluation.planning``)."""
     from wander.evaluation import planning
 
-    values = {m: {c: [v for v in result["metrics"][m]["values"][c]] for c in CONDS} for m in METRICS}
+    values = {m: result["metrics"][m]["values"] for m in METRICS}
     lines = ["## How far to trust it, and the subjects a study needs", "",
              "| relation | paper | here | 95 % interval over subject draws | subjects for p < 0.05 at 80 % power |",
              "|---|---|---|---|---|"]

@@ -21,7 +21,6 @@ from pathlib import Path
 import numpy as np
 
 from wander.config import load_config
-from wander.evaluation import metrics
 from wander.evaluation.closed_loop import ClosedLoop
 from wander.evaluation.table2 import TABLE_II
 from wander.params import CONDITIONS
@@ -54,7 +53,7 @@ FACTORS: list[tuple[str, str, dict]] = [
 def trial_metrics(m: float, d: float, body_mass: float, settings: dict, subject: int = 1) -> dict:
     """E_L, E_A, J_mean of one evaluation trial with (m, d) (true bias removed)."""
     from wander.evaluation.calibration import calibrate
-    from wander.evaluation.study import _loop_config
+    from wander.evaluation.study import _loop_config, path_metrics
 
     base = load_config(env={})
     cfg = _loop_config(base, body_mass, "evaluation", RATE_HZ, subject, calibrated=False)
@@ -68,16 +67,7 @@ def trial_metrics(m: float, d: float, body_mass: float, settings: dict, subject:
     path = WalkingPath(OLD_PATH) if settings.get("path") == "old" else None
     loop = ClosedLoop(cfg, path)
     loop.set_params(m, d)
-    bias = loop.sensor.bias
-    wr, od = [], []
-    for _ in range(int(round((loop.path.duration + 1.0) / loop.dt))):
-        reading, _state = loop.step()
-        wr.append((loop.t, *(reading - bias)))
-        if loop.odom_due:
-            od.append((loop.t, *loop.base.pose, loop.base.acc[0], loop.base.acc[1]))
-    w, o = np.array(wr), np.array(od)
-    r = metrics.compute(w[:, 0], w[:, 1:3], w[:, 6], o[:, 0], o[:, 1:4], o[:, 4:6])
-    return {"E_L": r.E_L, "E_A": r.E_A, "J_mean": r.J_mean}
+    return path_metrics(loop)
 
 
 def _job(args):

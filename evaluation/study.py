@@ -129,10 +129,25 @@ def _run(loop: ClosedLoop, seconds: float, sink=None) -> tuple[np.ndarray, np.nd
     return np.array(forces).reshape(-1, 2), np.array(accs).reshape(-1, 3)
 
 
-# A slowed person's tuning trial is walked on in these steps until the lap is
-# done, at most the slowest pace's worth (MIN_PACE).
+# A slowed person's trial (a tuning lap, an evaluation path) is walked on in
+# these steps until it is done, at most as long as the slowest pace takes.
 TRIAL_STEP_S = 0.25
-MAX_TRIAL_PARTS = int(TUNING_LAP_S * (1.0 / MIN_PACE - 1.0) / TRIAL_STEP_S) + 2
+PATH_STEP_S = 0.5
+
+
+def _walk_for(loop: ClosedLoop, path_s: float, step_s: float, limit_s: float, sink=None) -> list:
+    """Run ``path_s``, then on in ``step_s`` until the person has walked
+    ``path_s`` of the path's time from here, or ``limit_s`` have passed:
+    the same as ``_run`` for ``path_s`` at the path's pace. The parts run."""
+    start_t, end = loop.t, loop.person.path_time + path_s
+    parts = [_run(loop, path_s, sink)]
+    while loop.person.path_time < end - 1e-9 and loop.t - start_t < limit_s:
+        parts.append(_run(loop, step_s, sink))
+    return parts
+
+
+def _joined(parts: list) -> tuple[np.ndarray, np.ndarray]:
+    return np.concatenate([f for f, _a in parts]), np.concatenate([a for _f, a in parts])
 
 
 def walk_path(loop: ClosedLoop, sink=None, after_s: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
@@ -140,11 +155,27 @@ def walk_path(loop: ClosedLoop, sink=None, after_s: float = 1.0) -> tuple[np.nda
     ``after_s`` more; the same as ``_run`` for the path's duration when the
     pace is the path's. At most as long as the slowest pace takes."""
     duration = loop.path.duration
-    parts = [_run(loop, duration, sink)]
-    while loop.person.path_time < duration - 1e-9 and loop.t < duration / MIN_PACE + 10.0:
-        parts.append(_run(loop, 0.5, sink))
-    parts.append(_run(loop, after_s, sink))
-    return np.concatenate([f for f, _a in parts]), np.concatenate([a for _f, a in parts])
+    parts = _walk_for(loop, duration, PATH_STEP_S, duration / MIN_PACE + 10.0, sink)
+    return _joined(parts + [_run(loop, after_s, sink)])
+
+
+def path_metrics(loop: ClosedLoop) -> dict:
+    """E_L, E_A, J_mean of the loop's whole path walked (``walk_path``), from
+    its wrench (true bias removed) and odometry samples."""
+    from wander.evaluation import metrics
+
+    bias = loop.sensor.bias
+    wrench, odom = [], []
+
+    def sink(w, od):
+        wrench.append((w.stamp - loop.epoch, w.force.x - bias[0], w.force.y - bias[1], w.torque.z - bias[5]))
+        if od is not None:
+            odom.append((od.stamp - loop.epoch, od.x, od.y, od.yaw, od.ax, od.ay))
+
+    walk_path(loop, sink)
+    w, o = np.array(wrench), np.array(odom)
+    r = metrics.compute(w[:, 0], w[:, 1:3], w[:, 3], o[:, 0], o[:, 1:4], o[:, 4:6])
+    return {"E_L": r.E_L, "E_A": r.E_A, "J_mean": r.J_mean}
 
 
 class TrialWalk:
@@ -164,12 +195,7 @@ class TrialWalk:
         walks it, so that A and B are judged on the same walk."""
         self.loop.set_params(*point)
         _run(self.loop, self.cfg.settle_s)
-        person, parts = self.loop.person, []
-        lap_end = person.path_time + self.cfg.trial_s
-        parts.append(_run(self.loop, self.cfg.trial_s))
-        while person.path_time < lap_end - 1e-9 and len(parts) < MAX_TRIAL_PARTS:
-            parts.append(_run(self.loop, TRIAL_STEP_S))
-        f, a = np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+        f, a = _joined(_walk_for(self.loop, self.cfg.trial_s, TRIAL_STEP_S, self.cfg.trial_s / MIN_PACE))
         return trial_measurements(f, a[:, 0], a[:, 1:])
 
 

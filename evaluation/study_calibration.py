@@ -32,12 +32,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
 
 from wander.evaluation.calibration import BEFORE, CALIBRATED, PLAUSIBLE
-from wander.evaluation.planning import SIZES, bootstrap_interval, change, subjects_needed
+from wander.evaluation.planning import SIZES, bootstrap_interval, subjects_needed
 from wander.evaluation.study import StudyConfig
-from wander.evaluation.report import METRICS, PAPER_CHANGE, PAPER_SIGNIFICANT, relation_holds
+from wander.evaluation.report import (CONDS, METRICS, PAPER_CHANGE, PAPER_SIGNIFICANT, percent_change, relation_holds,
+                                      wilcoxon_pairs)
 from wander.evaluation.table2 import TABLE_II
 from wander.evaluation.workers import worker_pool
 from wander.params import CONDITIONS
@@ -59,9 +59,8 @@ def trial_metrics(subject: int, condition: str, values: dict[str, float], rate_h
     """E_L, E_A, J_mean of one evaluation trial of ``condition`` (LT1, LT2 or
     PBO = the subject's Table II set), its person and base set to ``values``."""
     from wander.config import load_config
-    from wander.evaluation import metrics
-    from wander.evaluation.closed_loop import EPOCH, ClosedLoop
-    from wander.evaluation.study import _loop_config, trial_seed, walk_path
+    from wander.evaluation.closed_loop import ClosedLoop
+    from wander.evaluation.study import _loop_config, path_metrics, trial_seed
 
     _h, mass, m_pbo, d_pbo = TABLE_II[subject]
     m, d = (m_pbo, d_pbo) if condition == "PBO" else CONDITIONS[condition]
@@ -69,20 +68,7 @@ def trial_metrics(subject: int, condition: str, values: dict[str, float], rate_h
                        calibrated=True, physics=values)
     loop = ClosedLoop(cfg)
     loop.set_params(m, d)
-    bias = loop.sensor.bias
-    wrench, odom = [], []
-
-    def sink(w, od):
-        wrench.append((w.stamp - EPOCH, w.force.x - bias[0], w.force.y - bias[1], w.torque.z - bias[5]))
-        if od is not None:
-            odom.append((od.stamp - EPOCH, od.x, od.y, od.yaw, od.ax, od.ay))
-
-    walk_path(loop, sink)
-    if loop.faults:
-        raise RuntimeError(f"S{subject} {condition}: the standstill monitor stopped the trial ({loop.faults[0].detail})")
-    w, o = np.array(wrench), np.array(odom)
-    r = metrics.compute(w[:, 0], w[:, 1:3], w[:, 3], o[:, 0], o[:, 1:4], o[:, 4:6])
-    return {"E_L": r.E_L, "E_A": r.E_A, "J_mean": r.J_mean}
+    return path_metrics(loop)  # a standstill fault in the trial raises there, never silently
 
 
 def _job(args):
@@ -92,19 +78,12 @@ def _job(args):
 
 def measure(values: dict[str, float], subjects, pool, rate_hz: float = RATE_HZ) -> dict:
     """{metric: {condition: [value per subject]}} for these subjects."""
-    jobs = [(s, c, values, rate_hz) for s in subjects for c in ("LT1", "LT2", "PBO")]
+    jobs = [(s, c, values, rate_hz) for s in subjects for c in CONDS]
     got = {(s, c): r for s, c, r in pool.map(_job, jobs)}
-    return {m: {c: [got[(s, c)][m] for s in subjects] for c in ("LT1", "LT2", "PBO")} for m in METRICS}
+    return {m: {c: [got[(s, c)][m] for s in subjects] for c in CONDS} for m in METRICS}
 
 
-# --- the pure part: relations, objective, intervals, power ---------------
-
-def wilcoxon_p(pbo, base) -> float:
-    pbo, base = np.asarray(pbo, dtype=float), np.asarray(base, dtype=float)
-    if np.allclose(pbo, base):
-        return 1.0
-    return float(stats.wilcoxon(pbo, base).pvalue)
-
+# --- the pure part: relations and objective -----------------------------
 
 @dataclass(frozen=True)
 class Relation:
@@ -129,11 +108,16 @@ class Relation:
 
 
 def relations(values: dict) -> list[Relation]:
+    """Each relation as the study's report computes it (``percent_change``,
+    ``wilcoxon_pairs``; no test possible counts as p = 1)."""
     out = []
     for m in METRICS:
+        changes = percent_change(values[m])
+        tests = {w["pair"]: w["p"] for w in wilcoxon_pairs(values[m])}
         for k, base in enumerate(BASES):
-            out.append(Relation(m, base, PAPER_CHANGE[m][k], PAPER_SIGNIFICANT[m][k],
-                                change(values[m]["PBO"], values[m][base]), wilcoxon_p(values[m]["PBO"], values[m][base])))
+            p = tests[f"{base}-PBO"]
+            out.append(Relation(m, base, PAPER_CHANGE[m][k], PAPER_SIGNIFICANT[m][k], changes[k],
+                                1.0 if p is None else p))
     return out
 
 

@@ -15,7 +15,7 @@ from wander.config.sensor_bridge import PersonConfig, SensorModelConfig
 from wander.evaluation import planning
 from wander.evaluation import study_calibration as sc
 from wander.evaluation.calibration import CALIBRATED, PLAUSIBLE, apply_physics
-from wander.evaluation.report import PAPER_CHANGE
+from wander.evaluation.report import PAPER_CHANGE, percent_change
 from wander.sensor_bridge.ft_sensor import FTSensorModel
 from wander.sensor_bridge.paths import WalkingPath, load_path_spec
 from wander.sensor_bridge.person import SimulatedPerson
@@ -162,7 +162,7 @@ def test_bootstrap_and_power_follow_the_spread_of_the_subjects():
     loose = _values({"E_L": (-20.0, -10.0)}, n=12, spread=3.0, seed=1)
     lo_t, hi_t = planning.bootstrap_interval(tight, "E_L", "LT1")
     lo_l, hi_l = planning.bootstrap_interval(loose, "E_L", "LT1")
-    assert lo_t < planning.change(tight["E_L"]["PBO"], tight["E_L"]["LT1"]) < hi_t
+    assert lo_t < percent_change(tight["E_L"])[0] < hi_t
     assert hi_l - lo_l > 3 * (hi_t - lo_t)
     assert planning.power(tight, "E_L", "LT1", 8) > 0.95
     assert planning.power(loose, "E_L", "LT1", 8) < planning.power(loose, "E_L", "LT1", 32)
