@@ -308,6 +308,27 @@ def test_the_evaluation_protocol_with_nasa_tlx(stack, browser, tmp_path):
     shot(browser, tmp_path, "6-protocol-done")
 
 
+def test_connected_means_the_page_knows_its_role(stack, browser):
+    # CI once saw "connected" with an empty role: the pill went up when the socket
+    # opened, before the console's hello said who this page is. An observer put in
+    # every new document notes the role at the moment the pill says connected.
+    watch = browser.execute_cdp_cmd("Page.addScriptToEvaluateOnNewDocument", {"source": """
+      window.roleAtConnect = [];
+      document.addEventListener('DOMContentLoaded', () => {
+        const conn = document.getElementById('conn'), role = document.getElementById('role');
+        new MutationObserver(() => { if (conn.dataset.up === '1') window.roleAtConnect.push(role.textContent); })
+          .observe(conn, {attributes: true, attributeFilter: ['data-up']});
+      });"""})
+    try:
+        for i in range(20):
+            token = TOKEN if i % 2 else None
+            open_page(browser, stack, token=token)
+            seen = browser.execute_script("return window.roleAtConnect")
+            assert seen and seen[0] == ("operator" if token else "read-only (viewer)"), (i, seen)
+    finally:
+        browser.execute_cdp_cmd("Page.removeScriptToEvaluateOnNewDocument", {"identifier": watch["identifier"]})
+
+
 def test_a_page_without_the_token_is_read_only(stack, browser, tmp_path):
     open_page(browser, stack, token=None)
     browser.execute_script("sessionStorage.clear()")

@@ -58,7 +58,7 @@
   function connect() {
     const url = (location.protocol === "https:" ? "wss://" : "ws://") + location.host + "/ws";
     ws = new WebSocket(url);
-    ws.onopen = () => { retryMs = 500; setConn(true); };
+    ws.onopen = () => { retryMs = 500; };  // "connected" waits for the hello: the role and state
     ws.onclose = () => { setConn(false); setTimeout(connect, retryMs); retryMs = Math.min(4000, retryMs * 2); };
     ws.onerror = () => ws.close();
     ws.onmessage = (ev) => {
@@ -79,6 +79,7 @@
         for (let i = 0; i < 9; i++) data[i].length = 0;
         for (const p of m.history) addPoint(p);
         state = m.state; render(); draw();
+        setConn(true);
       } else if (m.t === "reply") {
         const el = $("last-reply");
         el.textContent = (m.ok ? "" : "REFUSED: ") + m.text;
