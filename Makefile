@@ -14,10 +14,12 @@ run: $(VENV)/.installed
 	$(VENV)/bin/wander up --tune demo
 
 test: $(VENV)/.installed
+	$(VENV)/bin/ruff check .
 	$(PY) -m pytest -q
 
 # The suite on a busy machine: two CPU-bound processes beside it the whole time.
 test-loaded: $(VENV)/.installed
+	$(VENV)/bin/ruff check .
 	@pids=""; for i in 1 2; do python3 -c 'while True: pass' & pids="$$pids $$!"; done; \
 	$(PY) -m pytest -q; rc=$$?; kill $$pids; exit $$rc
 

@@ -276,7 +276,7 @@ def _start_tuning(stack: LocalStack, args, stop: threading.Event) -> threading.T
         thread.tune_args = tune_args
         try:
             code = cmd_tune(tune_args)
-        except Exception as exc:  # reported, and the stack is stopped
+        except Exception as exc:  # noqa: BLE001 - reported, and the stack is stopped
             print(f"tuning failed: {exc}", file=sys.stderr)
             code = 1
         thread.failed = code != 0
@@ -311,7 +311,7 @@ class _Monitor:
         while True:
             try:
                 sample = self._channel.try_recv()
-            except Exception:
+            except Exception:  # noqa: BLE001 - the channel closed: the subscriber was undeclared
                 return
             if sample is None:
                 break

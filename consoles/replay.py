@@ -103,7 +103,7 @@ def replay(path: Path, publish: Callable[[str, bytes], None], target: Keys, rate
                 sleep(min(delay, STOP_CHECK_S))
             if stop():
                 break
-            publish(key, shift_stamps(rec.data, lambda s: wall0 + (s - t0) / rate))
+            publish(key, shift_stamps(rec.data, lambda s: wall0 + (s - t0) / rate))  # noqa: B023 - called here, at once
             counts["published"] += 1
         counts["passes"] += 1
         if not loop or t0 is None:

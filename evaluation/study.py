@@ -303,7 +303,7 @@ def evaluate(subject: int, pbo: list[float], cfg: StudyConfig, base: WanderConfi
         loop.set_params(m, d)
         lags = []
 
-        def sink(w, odom, loop=loop):
+        def sink(w, odom, loop=loop, lags=lags):
             log.write(keys.wrench, w.to_bytes(), int(w.stamp * 1e9))
             if odom is not None:
                 log.write(keys.odom, odom.to_bytes(), int(odom.stamp * 1e9))

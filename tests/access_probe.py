@@ -44,7 +44,7 @@ def _outcome(session, key, payload, model, timeout_s=1.5) -> str:
     try:
         request(session, key, payload, model, timeout_s=timeout_s)
         return "ok"
-    except Exception as exc:  # refused (error reply) or nothing reached
+    except Exception as exc:  # noqa: BLE001 - refused (error reply) or nothing reached
         return type(exc).__name__
 
 

@@ -54,7 +54,7 @@ class Bus:
             while True:
                 try:
                     s = channel.recv()
-                except Exception:
+                except Exception:  # noqa: BLE001 - the channel closed: the subscriber was undeclared
                     return
                 try:
                     m = model.from_bytes(s.payload.to_bytes())
@@ -98,7 +98,7 @@ class Bus:
         for s in self._subs:
             try:
                 s.undeclare()
-            except Exception:
+            except Exception:  # noqa: BLE001 - closing: an entity already gone is fine
                 pass
         for t in self._threads:
             t.join(1.0)

@@ -77,13 +77,13 @@ def test_cospar_posterior_on_the_tested_points_is_the_full_grid_laplace_posterio
     r = np.zeros(n)
     for _ in range(40):  # Newton on the whole grid
         grad, hess = kinv @ r, kinv.copy()
-        for w, l in model.pairs:
-            z = (r[w] - r[l]) / scale
+        for w, lo in model.pairs:  # winner, loser
+            z = (r[w] - r[lo]) / scale
             ratio = np.exp(-0.5 * z * z - 0.5 * np.log(2 * np.pi) - log_ndtr(z))
             grad[w] -= ratio / scale
-            grad[l] += ratio / scale
+            grad[lo] += ratio / scale
             c = ratio * (z + ratio) / scale ** 2
-            hess[w, w] += c; hess[l, l] += c; hess[w, l] -= c; hess[l, w] -= c
+            hess[w, w] += c; hess[lo, lo] += c; hess[w, lo] -= c; hess[lo, w] -= c
         r -= np.linalg.solve(hess, grad)
     assert np.max(np.abs(r - model.mean)) < 1e-6 * np.max(np.abs(r))
     assert ndtr(0) == 0.5

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from wander.bus.errors import RequestRejected
-from wander.bus.messages import AdmittanceParams, ProfileList, RecordStatus, SessionState
+from wander.bus.messages import ProfileList, RecordStatus, SessionState
 from wander.bus.session import request
 from wander.consoles.tuning import TuningConsole
 from wander.evaluation.subject.comfort import ComfortModel

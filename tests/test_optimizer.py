@@ -441,7 +441,7 @@ def test_a_pair_asked_twice_ends_with_the_person_followed_or_the_model_saying_wh
     opt = PreferenceOptimizer(BOX, max_evals=16, seed=4)
     rng = np.random.default_rng(4)  # random answers that make it doubt answer 14 (found by search)
     for _ in range(14):
-        a, b = opt.best, opt.ask()
+        opt.ask()
         opt.tell(-1 if rng.random() < 0.5 else 1)
         d = opt.doubt
         if d is not None and d.retest:

@@ -59,7 +59,7 @@ def test_odometry_round_trip_and_layout():
     back = ros2.decode_odometry(data)
     assert back.stamp == pytest.approx(o.stamp) and (back.x, back.y, back.vx, back.vy, back.wz) == (1.5, -2.0, 0.3, -0.1, 0.4)
     assert back.yaw == pytest.approx(2.9)
-    with pytest.raises(Exception):
+    with pytest.raises(Exception):  # noqa: B017 - rosbags' CDR reader raises what its parser hit
         ros2.decode_odometry(data[:40])
 
 

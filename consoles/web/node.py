@@ -170,7 +170,7 @@ class ConsoleNode(Service):
                 while True:
                     try:
                         sample = channel.try_recv()
-                    except Exception:  # undeclared
+                    except Exception:  # noqa: BLE001 - undeclared
                         return
                     if sample is None:
                         break
@@ -259,7 +259,7 @@ class ConsoleNode(Service):
     def _draw_surrogate(self, session_id: str, k: int) -> None:
         try:
             self._draw(session_id, k)
-        except Exception:  # noqa: BLE001 - a picture that fails is said, the console goes on
+        except Exception:  # a picture that fails is said, the console goes on
             self.log.exception("the surrogate picture failed")
         finally:
             self._drawing = False
@@ -545,7 +545,7 @@ class ConsoleNode(Service):
             # a field of the wrong type that a parser let through: the page's error, said in one line
             self.log.warning("request %s refused: malformed (%s)", op, type(exc).__name__)
             reply = {"t": "reply", "id": rid, "op": op, "ok": False, "text": f"{op}: malformed request"}
-        except Exception as exc:  # noqa: BLE001 - a page's request must never take the console down
+        except Exception as exc:  # a page's request must never take the console down
             self.log.exception("request %s failed", op)
             reply = {"t": "reply", "id": rid, "op": op, "ok": False, "text": f"internal error: {exc!r}"}
         finally:

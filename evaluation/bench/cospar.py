@@ -124,8 +124,8 @@ class CoSpar:
         obs = sorted({i for p in self.pairs for i in p})
         where = {g: k for k, g in enumerate(obs)}
         diff = np.zeros((len(self.pairs), len(obs)))
-        for h, (w, l) in enumerate(self.pairs):
-            diff[h, where[w]], diff[h, where[l]] = 1.0 / self.scale, -1.0 / self.scale
+        for h, (winner, loser) in enumerate(self.pairs):
+            diff[h, where[winner]], diff[h, where[loser]] = 1.0 / self.scale, -1.0 / self.scale
         k_oo = self.k[np.ix_(obs, obs)]
         chol = cholesky(k_oo, lower=True)
         a = diff @ chol  # z = a u, r_obs = L u

@@ -88,7 +88,7 @@ class Observer:
             while True:
                 try:
                     sample = channel.recv()
-                except Exception:
+                except Exception:  # noqa: BLE001 - the channel closed: the subscriber was undeclared
                     return
                 try:
                     msg = model.from_bytes(sample.payload.to_bytes())
@@ -135,7 +135,7 @@ class Observer:
         for s in self._subs:
             try:
                 s.undeclare()
-            except Exception:
+            except Exception:  # noqa: BLE001 - closing: an entity already gone is fine
                 pass
         for t in self._threads:
             t.join(1.0)
@@ -402,7 +402,7 @@ def _measure(row: Row, fault: Fault, cfg: WanderConfig, tmp: Path) -> None:
         _judge(row, obs, t_fault, t_end, c.base_bridge.accel_xy_max)
         if lab is not None:
             _judge_lab(row, lab, t_fault, t_end)
-    except Exception as exc:  # a row that could not be measured says why
+    except Exception as exc:  # noqa: BLE001 - a row that could not be measured says why
         row.note = f"not measured: {exc}"
     finally:
         if obs is not None:

@@ -55,7 +55,7 @@ def _throughput(cfg: WanderConfig, seconds_per_rate: float, progress: bool) -> d
         pub = session.declare_publisher(keys.wrench, congestion_control=zenoh.CongestionControl.BLOCK)
         time.sleep(0.5)
         seq = 0
-        for k, rate in enumerate(RATES):
+        for rate in RATES:
             request(session, keys.record_start, RecordStart(name=f"rate-{rate}"), RecordStatus)
             n = int(rate * seconds_per_rate)
             payloads = []

@@ -117,7 +117,7 @@ def bench_standstill(cfg: WanderConfig, names: list[str] | None, tmp: Path, prog
         row = StandstillRow(fault, where.rstrip(")"))
         try:
             _measure(row, cfg, tmp / f"standstill-{len(rows):02d}")
-        except Exception as exc:  # a row that could not be measured says why
+        except Exception as exc:  # noqa: BLE001 - a row that could not be measured says why
             row.note = f"not measured: {exc}"
         rows.append(asdict(row))
         if progress:

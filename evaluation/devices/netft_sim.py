@@ -49,7 +49,7 @@ class SimulatedNetFT:
         doc = netft.config_xml(self.cal).encode()
 
         class Handler(BaseHTTPRequestHandler):
-            def do_GET(self):  # noqa: N802 - the http.server API
+            def do_GET(self):  # the http.server API names it
                 if self.path.rstrip("/") != "/netftapi2.xml":
                     self.send_error(404)
                     return

@@ -102,7 +102,7 @@ class FoxgloveBridgeNode(Service):
             sample = None
             try:
                 sample = channel.try_recv()
-            except Exception:
+            except Exception:  # noqa: BLE001 - the channel closed: the subscriber was undeclared
                 return
             if sample is None:
                 self.stop.wait(POLL_S)

@@ -251,7 +251,7 @@ class OptimizerNode(Service):
                 self.tuning = TuningSession.create(self.sessions_dir, req.subject, req.body_mass_kg, req.height_m,
                                                     oc.bounds, req.max_evals, req.seed, dict(req.hyperparameters),
                                                     first_point=first, request_id=req.request_id)
-            except Exception as exc:
+            except Exception as exc:  # noqa: BLE001 - any failure to start is the request's refusal, said to the console
                 raise RequestRejected(f"cannot start the session: {exc}") from None
             self.note = ""
             self.log.info("session %s started for %s (%.0f kg)%s", self.tuning.session_id, req.subject,

@@ -126,7 +126,7 @@ class Doubt:
     def words(self, fmt: Callable[[list[float]], str]) -> str:
         why = (f"answer{'s' if len(self.supporting) > 1 else ''} {_numbers(self.supporting)} preferred "
                f"{fmt(self.best)}" if self.supporting else f"the answers together favour {fmt(self.best)}")
-        then = (f"next: the same two again, one more answer on the two" if self.retest
+        then = ("next: the same two again, one more answer on the two" if self.retest
                 else f"no more re-tests of these two: A stays {fmt(self.best)}, the model's choice")
         return (f"doubts answer {self.answer}, which preferred {fmt(self.preferred)}: {why}, and the model puts the "
                 f"chance that {fmt(self.preferred)} is better at {100 * self.chance:.0f} %; {then}")

@@ -110,11 +110,11 @@ def _solve_highs(phi, prefs, lam_n, a, lo, hi) -> np.ndarray:
     n, h = phi.shape[1], len(prefs)
     a_lp = np.hstack([a[:, :n], -a[:, :n], a[:, n:]])
     rows_ub, rhs_ub = [], []
-    for row, l, u in zip(a_lp, lo, hi):
-        if np.isfinite(u):
-            rows_ub.append(row); rhs_ub.append(u)
-        if np.isfinite(l):
-            rows_ub.append(-row); rhs_ub.append(-l)
+    for row, low, high in zip(a_lp, lo, hi):
+        if np.isfinite(high):
+            rows_ub.append(row); rhs_ub.append(high)
+        if np.isfinite(low):
+            rows_ub.append(-row); rhs_ub.append(-low)
     c = np.concatenate([np.full(2 * n, max(lam_n, 1e-9)), np.ones(h)])
     res = linprog(c, A_ub=np.array(rows_ub), b_ub=np.array(rhs_ub), bounds=(0, None), method="highs")
     if res.x is None:

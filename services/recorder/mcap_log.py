@@ -156,7 +156,7 @@ def recover(src: Path, dst: Path) -> dict:
                 elif type(record).__name__ == "Metadata":
                     writer.add_metadata(record.name, dict(record.metadata))
                 kept["bytes_read"] = fh.tell()
-        except Exception as exc:  # any failure to parse is the damage: keep what came before
+        except Exception as exc:  # noqa: BLE001 - any failure to parse is the damage: keep what came before
             kept["stopped_at"] = type(exc).__name__
         writer.finish()
     return kept

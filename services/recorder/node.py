@@ -117,7 +117,7 @@ class RecorderNode(Service):
             sample = payload = None  # not kept alive while waiting: it may be a large payload
             try:
                 sample = channel.try_recv()
-            except Exception:
+            except Exception:  # noqa: BLE001 - the channel closed: the subscriber was undeclared
                 return
             if sample is None:
                 self.stop.wait(POLL_S)
@@ -144,7 +144,7 @@ class RecorderNode(Service):
                     continue
                 try:
                     self._auto_event(key, payload)
-                except Exception as exc:  # recorded as it came; only the event mark is lost
+                except Exception as exc:  # noqa: BLE001 - recorded as it came; only the event mark is lost
                     self.counters.reject("events", RejectKind.INVALID, f"{key}: no event from it: {exc!r}")
 
     def _auto_event(self, key: str, payload: bytes) -> None:

@@ -263,7 +263,7 @@ class Service:
         def guarded() -> None:
             try:
                 target()
-            except BaseException:  # noqa: BLE001 - any escape means the service no longer works
+            except BaseException:  # any escape means the service no longer works
                 self.log.critical("thread %s died; the process exits (code %d) so that it is seen and "
                                   "restarted, and the others' watchdogs act", name, THREAD_DIED_EXIT, exc_info=True)
                 logging.shutdown()
@@ -300,7 +300,7 @@ class Service:
                     return model(sample.payload.to_bytes(), attachment)
                 except InputRejected:
                     raise
-                except Exception as exc:  # a foreign encoding: any decoding failure is an invalid sample
+                except Exception as exc:  # noqa: BLE001 - a foreign encoding: any decoding failure is an invalid sample
                     raise InputRejected(RejectKind.INVALID, f"cannot decode: {exc!r}") from None
         sub = self.session.declare_subscriber(key, zenoh.handlers.FifoChannel(capacity))
         self._entities.append(sub)
@@ -311,7 +311,7 @@ class Service:
                 sample = msg = None  # not kept alive while waiting: it may be a large payload
                 try:
                     sample = channel.recv()
-                except Exception:  # channel closed: the subscriber was undeclared
+                except Exception:  # noqa: BLE001 - channel closed: the subscriber was undeclared
                     return
                 received_at = time.time()
                 if len(sample.payload) > max_bytes:
@@ -366,7 +366,7 @@ class Service:
                 query = payload = None  # not kept alive while waiting
                 try:
                     query = channel.recv()
-                except Exception:
+                except Exception:  # noqa: BLE001 - the channel closed: the queryable was undeclared
                     return
                 self.counters.add("received", label)
                 try:
@@ -533,7 +533,7 @@ class Service:
         for ent in reversed(entities):
             try:
                 ent.undeclare()
-            except Exception:
+            except Exception:  # noqa: BLE001 - closing: an entity already gone is fine
                 pass
 
     def _set_priority(self) -> None:

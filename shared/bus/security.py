@@ -148,9 +148,9 @@ def identity_table() -> str:
                 parts.append(f"{verb} {', '.join(acts[verb])}")
         return "; ".join(parts)
 
-    from wander.bus.keys import REPLAYED, Keys as _K
+    from wander.bus.keys import REPLAYED
 
-    replay = ("publish and read " + ", ".join(f"`{getattr(_K, n).suffix}`" for n in REPLAYED)
+    replay = ("publish and read " + ", ".join(f"`{getattr(Keys, n).suffix}`" for n in REPLAYED)
               + " under a replay id (`wander/replay.../`) only; watch `alive/*`")
     rows = [
         "| identity (config) | from the lab: TLS, its certificate and its password | on the robot PC: loopback TCP, "

@@ -31,7 +31,7 @@ from wander.config.optimizer import OptimizerConfig
 from wander.config.recorder import RecorderConfig
 from wander.config.section import SECRET, SECRET_FILE, Section, secret_kind, validate_robot_id
 from wander.config.sensor_bridge import SensorBridgeConfig
-from wander.defaults import DEFAULT_ROUTER_PORT
+from wander.defaults import DEFAULT_ROUTER_PORT as DEFAULT_ROUTER_PORT  # re-exported
 from wander.ready import READY_FILE_ENV
 
 ENV_PREFIX = "WANDER_"
