@@ -25,6 +25,7 @@ from wander.consoles.failures import UsageError, explain
 from wander.consoles.services import SERVICES
 from wander.defaults import DEFAULT_ROUTER_PORT as DEFAULT_PORT
 from wander.defaults import TUNING_LAP_S
+from wander.params import H_MAX
 
 
 def _set_path(data: dict, dotted: str, raw: str) -> None:
@@ -867,7 +868,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--foxglove", action="store_true",
                    help="also run the Foxglove live bridge (ws://127.0.0.1:8765; the lab profile runs it anyway)")
     p.add_argument("--tune", metavar="SUBJECT", type=subject_arg, help="also run the optimizer and the simulated subject, and tune SUBJECT "
-                   "in a 15-comparison session; stops when it is done")
+                   f"in a {H_MAX}-comparison session; stops when it is done")
     add_common(p)
     p.set_defaults(fn=cmd_up)
 
@@ -903,7 +904,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--subject", type=subject_arg, help="subject id (letters, digits, _ . -)")
     p.add_argument("--mass", type=float, help="body mass in kg (default: the simulated person's)")
     p.add_argument("--height", type=float, help="height in m")
-    p.add_argument("--max-evals", type=int, default=16, help="sets compared (16 = 15 comparisons, the paper's H_max)")
+    p.add_argument("--max-evals", type=int, default=H_MAX + 1,
+                   help=f"sets compared ({H_MAX + 1} = {H_MAX} comparisons, the paper's H_max)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-prior", action="store_true", help="do not start from the population's fit")
     mode = p.add_mutually_exclusive_group()
@@ -985,7 +987,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="study", help="output folder")
     p.add_argument("--subjects", type=int, nargs="+", help="Table II subject numbers (default all 12)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--comparisons", type=int, default=15)
+    p.add_argument("--comparisons", type=int, default=H_MAX)
     p.add_argument("--trial-s", type=float, default=TUNING_LAP_S,
                    help=f"seconds on each set during tuning (default {TUNING_LAP_S:g}: one lap of the tuning walk)")
     p.add_argument("--workers", type=int, default=2)
@@ -1021,7 +1023,8 @@ def build_parser() -> argparse.ArgumentParser:
     b = bsub.add_parser("pbo", help="the preference optimizer against the reference glis on test problems")
     from wander.evaluation.bench.oracle_names import ORACLES as PBO_ORACLES
     b.add_argument("--seeds", type=int, default=40, help="seeds per problem, budget and oracle (0 to N-1)")
-    b.add_argument("--budgets", type=int, nargs="+", default=[16, 31], help="evaluations per run")
+    b.add_argument("--budgets", type=int, nargs="+", default=[H_MAX + 1, 2 * H_MAX + 1],
+                   help="evaluations per run")
     b.add_argument("--oracle", nargs="+", choices=list(PBO_ORACLES), default=["exact", "wrong10", "wrong20", "wrong20-ties", "wrong30"],
                    help="exact; wrongP: a share P %% of answers on random pairs wrong (probit); -ties: close calls answered 0")
     b.add_argument("--problems", metavar="FILE.py", help="a file defining PROBLEMS (name, bounds, f)")
@@ -1082,7 +1085,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = bsub.add_parser("prior", help="does the population prior reach the same gap in fewer comparisons?")
     b.add_argument("--seeds", type=int, default=5)
-    b.add_argument("--budget", type=int, default=16)
+    b.add_argument("--budget", type=int, default=H_MAX + 1)
     b.add_argument("--target-gap", type=float, default=0.05)
     b.set_defaults(fn=cmd_bench_prior)
 

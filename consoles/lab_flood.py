@@ -30,7 +30,7 @@ from wander.config import SecurityConfig, TlsConfig, WanderConfig, ZenohConfig
 from wander.consoles.certs import make_certs
 from wander.consoles.robot import engage_estop, release_estop
 from wander.evaluation.bench.faults import WALK
-from wander.processes import LocalStack, robot_tuned, with_zenoh
+from wander.processes import CONTROL_LOOP, LocalStack, robot_tuned, with_zenoh
 
 LAB_FLOOD = "lab flood"  # its name for wander bench faults --only
 FLOOD_S = 5.0
@@ -95,7 +95,7 @@ def bench_lab_flood(cfg: WanderConfig, seconds: float = FLOOD_S, rate_hz: float 
     # shares this computer's two cores, where a workstation would have its own.
     c = robot_tuned(c)
     # Port 0: the router binds ports the system chooses and says which.
-    stack = LocalStack(c, 0, ("base_bridge", "admittance", "sensor_bridge"),
+    stack = LocalStack(c, 0, CONTROL_LOOP,
                        router_listen=["tcp/127.0.0.1:0", "tls/localhost:0"],
                        output=open(tmp / "stack.log", "w"))
     keys = Keys(c.robot_id)

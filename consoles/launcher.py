@@ -16,6 +16,7 @@ from wander.bus.keys import Keys
 from wander.bus.messages import AdmittanceValues, BaseBridgeValues, Diagnostics
 from wander.bus.session import open_session, wait_alive
 from wander.config import DEFAULT_ROUTER_PORT, WanderConfig
+from wander.params import H_MAX
 from wander.processes import PROFILES, LocalStack, PortTaken, StartFailed, robot_tuned
 
 # Services that ``wander up`` restarts after a crash: they are off the control
@@ -268,7 +269,7 @@ def _start_tuning(stack: LocalStack, args, stop: threading.Event) -> threading.T
         finally:
             probe.close()
         print(f"tuning {args.tune} with the simulated subject: {stack.cfg.optimizer.trial_s:g} s on each set, "
-              "15 comparisons\n", flush=True)
+              f"{H_MAX} comparisons\n", flush=True)
         tune_args = build_parser().parse_args(
             ["tune", "--subject", args.tune, "--simulated", "--connect", stack.endpoint,
              "--robot-id", stack.cfg.robot_id] + (["--config", args.config] if args.config else []))

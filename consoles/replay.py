@@ -30,10 +30,11 @@ from mcap.reader import make_reader
 
 from wander.bus.keys import REPLAYED, Keys
 from wander.config.section import REPLAY_ID_PREFIX
+from wander.processes import CONTROL_LOOP
 
 DEFAULT_REPLAY_ID = REPLAY_ID_PREFIX
 # A replay stops where any of these is alive under the target id: they would act on it.
-CONTROL_SERVICES = ("admittance", "base_bridge", "sensor_bridge")
+CONTROL_SERVICES = CONTROL_LOOP
 _REPLAYED_SUFFIXES = frozenset(getattr(Keys, n).suffix for n in REPLAYED)
 SHIFTED_FIELDS = ("stamp", "wrench_stamp")
 STOP_CHECK_S = 0.1  # how often a wait between two messages looks at the stop condition

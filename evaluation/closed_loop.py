@@ -94,7 +94,7 @@ class ClosedLoop:
             if reported is not None:
                 self._escalate(self.monitor.observe(reported, self.t), wall)
             self._escalate(self.monitor.step(self.t, out.target, out.stopping), wall)
-        return reading, self.pipeline.safety_key()[0]
+        return reading, self.pipeline.safety_key().name
 
     def _escalate(self, found: Detected | None, wall: float) -> None:
         if found is None:

@@ -11,6 +11,7 @@ import numpy as np
 from scipy import stats
 
 from wander.evaluation.planning import ALPHA
+from wander.params import H_MAX
 
 METRICS = ("E_L", "E_A", "J_mean")
 CONDS = ("LT1", "LT2", "PBO")
@@ -208,7 +209,7 @@ def _figures(study: dict, result: dict, out: Path) -> dict[str, str]:
         ax.set_xticks([100 * r for r in rates], [f"{100 * r:.0f}" for r in rates])
         ax.set_xlabel("wrong answers on close calls [%]")
         ax.set_ylabel("recovery error [box units]")
-        ax.set_title("PBO (15 answers) against Table II's sets")
+        ax.set_title(f"PBO ({H_MAX} answers) against Table II's sets")
         ax.legend()
         fig.tight_layout()
         figs["robustness"] = "fig_robustness.png"

@@ -47,6 +47,8 @@ ORDERS: list[tuple[str, ...]] = list(itertools.permutations([*CONDITIONS, "PBO"]
 TLX = ("mental", "physical", "temporal", "performance", "effort", "frustration")
 
 
-def planned(m: float, d: float) -> tuple[float, float, float]:
-    """(Jz, Dz, eta) that Table I plans for a translational (M, D)."""
-    return JZ_PER_M * m, DZ_PER_D * d, ETA
+def planned(m: float, d: float, jz_per_m: float = JZ_PER_M, dz_per_d: float = DZ_PER_D,
+            eta: float = ETA) -> tuple[float, float, float]:
+    """(Jz, Dz, eta) planned for a translational (M, D): Table I's rule, or
+    the controller's configured ratios (the one rule for both)."""
+    return jz_per_m * m, dz_per_d * d, eta

@@ -273,11 +273,13 @@ def robot_tuned(cfg: WanderConfig) -> WanderConfig:
     return cfg.model_copy(update=update, deep=True)
 
 
+# The control loop's services, in the order they start: the one list every stack and check uses.
+CONTROL_LOOP: tuple[str, ...] = ("base_bridge", "admittance", "sensor_bridge")
 # What ``wander up --profile`` starts, mirroring docker-compose.yml's profiles.
 # The browser console (``console``) runs where the operator is: the sim host, the lab workstation.
 PROFILES: dict[str, tuple[str, ...]] = {
-    "sim": ("base_bridge", "admittance", "sensor_bridge", "optimizer", "recorder", "console"),
-    "robot": ("base_bridge", "admittance", "sensor_bridge"),
+    "sim": CONTROL_LOOP + ("optimizer", "recorder", "console"),
+    "robot": CONTROL_LOOP,
     "lab": ("optimizer", "recorder", "console", "foxglove"),
 }
 # Added to any profile by ``wander up --foxglove`` (the lab profile has it already).
@@ -294,7 +296,7 @@ class LocalStack:
 
     cfg: WanderConfig
     port: int
-    services: tuple[str, ...] = ("base_bridge", "admittance", "sensor_bridge")
+    services: tuple[str, ...] = CONTROL_LOOP
     output: IO | None = None
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
     router_listen: list[str] | None = None  # default: loopback only

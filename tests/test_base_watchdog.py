@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from wander.base_bridge.watchdog import MAX_STEP_S, BaseMode, BaseWatchdog
+from wander.base_bridge.watchdog import MAX_RAMP_STEP_S, BaseMode, BaseWatchdog
 from wander.bus.errors import InputRejected, RejectKind
 from wander.bus.messages import VelocityCommand
 from wander.config.base_bridge import BaseBridgeConfig
@@ -150,5 +150,5 @@ def test_a_stalled_step_is_not_integrated_whole():
     wd.step(0.0)
     run(wd, 0.0, 1.2, command=(1.0, 0.0, 0.0))
     s = wd.step(6.2)  # the thread stalled for 5 s
-    assert s.dt == MAX_STEP_S and s.mode is BaseMode.SILENT
-    assert s.target[0] == pytest.approx(1.0 - CFG.accel_xy_max * MAX_STEP_S)
+    assert s.dt == MAX_RAMP_STEP_S and s.mode is BaseMode.SILENT
+    assert s.target[0] == pytest.approx(1.0 - CFG.accel_xy_max * MAX_RAMP_STEP_S)

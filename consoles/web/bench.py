@@ -27,7 +27,7 @@ from wander.bus.keys import Keys
 from wander.bus.messages import Diagnostics
 from wander.bus.session import open_session, wait_alive
 from wander.config import WanderConfig
-from wander.processes import LocalStack
+from wander.processes import CONTROL_LOOP, LocalStack
 
 TOKEN = "bench-console-token"
 SLOW_READ_S = 0.5
@@ -87,7 +87,7 @@ def bench_console(cfg: WanderConfig, seconds: float = 20.0, pages: int = 1, slow
     cfg.sensor_bridge.person.path = "demo"
     cfg.optimizer.data_dir = tempfile.mkdtemp(prefix="wander-bench-console-")
     log = open(Path(cfg.optimizer.data_dir) / "stack.log", "w")
-    stack = LocalStack(cfg, 0, ("base_bridge", "admittance", "sensor_bridge", "console"), output=log)
+    stack = LocalStack(cfg, 0, CONTROL_LOOP + ("console",), output=log)
     keys = Keys(cfg.robot_id)
     try:
         stack.start()

@@ -28,7 +28,7 @@ import time
 from pathlib import Path
 
 from wander.config import WanderConfig
-from wander.processes import LocalStack, robot_tuned
+from wander.processes import CONTROL_LOOP, LocalStack, robot_tuned
 
 # name -> (arguments, the line that shows the effect, whether the effect is whole only at exit).
 COMMANDS = {
@@ -42,7 +42,7 @@ COMMANDS = {
     "record status": (["record", "status"], '"recording": false', True),
 }
 # The stack the consoles talk to: the control loop, and what profiles and record ask.
-STACK = ("base_bridge", "admittance", "sensor_bridge", "optimizer", "recorder")
+STACK = CONTROL_LOOP + ("optimizer", "recorder")
 # (command, load) -> seconds from Enter to effect: each row says whether its median and its worst run met it.
 TARGETS = {("--help", "idle"): 0.3, ("status", "idle"): 0.6, ("estop", "idle"): 0.5, ("estop", "two hogs"): 1.5}
 HOGS = 2

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from wander.params import ETA
+from wander.params import ETA, H_MAX
 from wander.params import MD_BOX as BOX
 from wander.evaluation.subject.comfort import ComfortModel
 from wander.evaluation.table2 import TABLE_II
@@ -30,7 +30,7 @@ def static_cost(model: ComfortModel, m, d):
     return model.cost(effort, jerk, m, d)
 
 
-def bench_prior(seeds: int = 5, budget: int = 16, target_gap: float = 0.05) -> dict:
+def bench_prior(seeds: int = 5, budget: int = H_MAX + 1, target_gap: float = 0.05) -> dict:
     mm, dd = np.meshgrid(np.linspace(*BOX[0], 181), np.linspace(*BOX[1], 321))
     subjects = {}
     for sid, (_h, mass, _m, _d) in TABLE_II.items():

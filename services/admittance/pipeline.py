@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -49,6 +50,25 @@ class TareOutcome:
     samples: int
 
 
+class MeasuredVelocity(NamedTuple):
+    """The base's measured velocity (body frame) from odometry, and its stamp."""
+
+    stamp: float
+    vx: float
+    vy: float
+    wz: float
+
+
+class SafetyKey(NamedTuple):
+    """What the safety state depends on: a change of any is a new state to publish."""
+
+    name: str  # "estop", "fault", "ok" or "waiting"
+    faults: tuple[str, ...]
+    estop: bool
+    need_rest: bool
+    tared: bool
+
+
 class AdmittancePipeline:
     def __init__(self, cfg: AdmittanceConfig, source: str = "admittance"):
         self.cfg = cfg
@@ -63,7 +83,7 @@ class AdmittancePipeline:
         self.last_wall: float | None = None
         self.last_rx: float | None = None
         self.last_seen_rx: float | None = None  # the last call of any kind: stalls show as gaps here
-        self.measured: tuple[float, float, float, float] | None = None  # (stamp, vx, vy, wz) from odometry
+        self.measured: MeasuredVelocity | None = None
         self._order_drops: list[float] = []  # receipt times of recent out-of-order wrenches
         self.last_tick_rx: float | None = None
         self.last_idle_pub_rx = -math.inf
@@ -94,15 +114,16 @@ class AdmittancePipeline:
 
     def observe_odometry(self, stamp: float, vx: float, vy: float, wz: float) -> None:
         """The base's measured velocity (body frame), for resuming after a gap."""
-        if self.measured is None or stamp > self.measured[0]:
-            self.measured = (stamp, vx, vy, wz)
+        if self.measured is None or stamp > self.measured.stamp:
+            self.measured = MeasuredVelocity(stamp, vx, vy, wz)
 
     def _resync(self, wall: float) -> None:
         """After a gap, continue from what the base does, not from what this
         controller last asked: zero when nothing fresh is known (the base
         bridge's own acceleration limit then ramps the base)."""
         m = self.measured
-        self.v = np.array(m[1:]) if m is not None and abs(wall - m[0]) <= ODOM_FRESH_S else np.zeros(3)
+        fresh = m is not None and abs(wall - m.stamp) <= ODOM_FRESH_S
+        self.v = np.array([m.vx, m.vy, m.wz]) if fresh else np.zeros(3)
 
     def on_wrench(self, w: Wrench, rx: float, wall: float) -> VelocityCommand:
         try:
@@ -298,11 +319,11 @@ class AdmittancePipeline:
         """Faults raised or cleared since the last call, in order."""
         return self.supervisor.drain_events()
 
-    def safety_key(self) -> tuple:
+    def safety_key(self) -> SafetyKey:
         """What the safety state depends on, cheaply (checked at 1 kHz)."""
         sup = self.supervisor
         name = "estop" if sup.estop else "fault" if sup.faults else "ok" if self.allowed else "waiting"
-        return (name, tuple(sorted(sup.faults)), sup.estop, sup.need_rest, self.filter.tare.done)
+        return SafetyKey(name, tuple(sorted(sup.faults)), sup.estop, sup.need_rest, self.filter.tare.done)
 
     def safety_state(self, wall: float, seq: int) -> SafetyState:
         return self.supervisor.state(wall, seq, tared=self.filter.tare.done, allowed=self.allowed,

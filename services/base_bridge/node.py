@@ -124,8 +124,7 @@ class BaseBridgeNode(Service):
     def base_state(self) -> BaseState:
         with self.lock:
             wd, fault = self.watchdog, self.monitor.latched
-            mode = "estop" if wd.estop else "silent" if wd.timed_out or wd.last_cmd_at is None else "ok"
-            return BaseState(stamp=time.time(), estop_latched=wd.estop, mode=mode, cmd_timeout=wd.timed_out,
+            return BaseState(stamp=time.time(), estop_latched=wd.estop, mode=wd.mode.value, cmd_timeout=wd.timed_out,
                              standstill_fault="" if fault is None else fault.fault.value,
                              standstill_detail="" if fault is None else fault.detail,
                              hard_stop=self.hard_stopped, hard_stop_available=self.driver.has_hard_stop,

@@ -24,8 +24,8 @@ from wander.bus.stamps import StampBounds, check_stamp
 from wander.config.base_bridge import BaseBridgeConfig
 from wander.motion import StopLimits, limit_command
 
-# A step longer than this (a stalled thread) is not integrated whole.
-MAX_STEP_S = 0.05
+# The stop ramp's longest step: after a stalled thread the ramp is not integrated whole.
+MAX_RAMP_STEP_S = 0.05
 
 
 class BaseMode(str, enum.Enum):
@@ -85,9 +85,16 @@ class BaseWatchdog:
         changed, self.estop = self.estop, False
         return changed
 
+    @property
+    def mode(self) -> BaseMode:
+        """What the base is doing as of the last step (the one rule for the step and the base's state)."""
+        if self.estop:
+            return BaseMode.ESTOP
+        return BaseMode.SILENT if self.timed_out or self.last_cmd_at is None else BaseMode.OK
+
     # ----- the step ------------------------------------------------------------------
     def step(self, now: float) -> WatchdogStep:
-        dt = 0.0 if self._last_step_at is None else min(max(now - self._last_step_at, 0.0), MAX_STEP_S)
+        dt = 0.0 if self._last_step_at is None else min(max(now - self._last_step_at, 0.0), MAX_RAMP_STEP_S)
         self._last_step_at = now
         silent = self.last_cmd_at is None or now - self.last_cmd_at > self.timeout_s
         if self.estop:
@@ -101,6 +108,6 @@ class BaseWatchdog:
         if silent != self.timed_out and self.last_cmd_at is not None:
             self.timed_out = silent
             changed = silent
-        mode = BaseMode.ESTOP if self.estop else BaseMode.SILENT if silent else BaseMode.OK
+        mode = self.mode  # timed_out is silent now (or no command ever came)
         stopping = mode is not BaseMode.OK or (self.last_cmd is not None and self.last_cmd.stopping)
         return WatchdogStep(self.target, mode, dt, changed, stopping)

@@ -105,7 +105,7 @@ class AdmittanceConfig(Section):
 
     def planned(self, m: float, d: float) -> tuple[float, float, float]:
         """(Jz, Dz, eta) for a translational (M, D), by the rule above."""
-        return self.jz_ratio * m, self.dz_ratio * d, self.eta
+        return paper.planned(m, d, self.jz_ratio, self.dz_ratio, self.eta)
 
     @model_validator(mode="after")
     def _initial_inside_bounds(self):

@@ -21,8 +21,8 @@ from wander.sensor_bridge.person import SimulatedPerson
 
 # Odometry older than this is not extrapolated further (seconds).
 MAX_EXTRAPOLATION_S = 0.05
-# A step longer than this (a stalled thread) is not simulated whole.
-MAX_STEP_S = 0.02
+# The simulated person's longest step: after a stalled thread the walk is not simulated whole.
+MAX_PERSON_STEP_S = 0.02
 
 
 class SimulatedPersonSource:
@@ -78,7 +78,7 @@ class SimulatedPersonSource:
         self._next += self.period
         if mono - self._next > 5 * self.period:
             self._next = mono
-        dt = 0.0 if self._last is None else min(mono - self._last, MAX_STEP_S)
+        dt = 0.0 if self._last is None else min(mono - self._last, MAX_PERSON_STEP_S)
         self._last = mono
         self.t_path += dt
         pose, vel = self._robot_state(time.time())
