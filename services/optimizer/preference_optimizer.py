@@ -1,14 +1,14 @@
 """Preference-based optimisation (GLISp, paper Section III) that expects
 wrong answers, behind an ask/tell API.
 
-    opt = PreferenceOptimizer(bounds, max_evals=16, seed=0)
+    opt = PreferenceOptimizer(bounds, max_evals=H_MAX + 1, seed=0)
     opt.best                      # the reference point x0 (set "A")
-    while opt.remaining:          # 15 comparisons for 16 evaluations
+    while opt.remaining:          # H_MAX comparisons for H_MAX + 1 evaluations
         x = opt.ask()             # set "B", to compare with opt.best (same until told)
         opt.tell(pi)              # pi = pi(candidate, best), eq. 6
 
-``max_evals`` counts evaluations, so 16 are 15 comparisons (the paper's
-H_max = 15). ``best`` is, of the sets the person preferred in some
+``max_evals`` counts evaluations, so H_MAX + 1 are the paper's H_max
+comparisons (``wander.params.H_MAX``). ``best`` is, of the sets the person preferred in some
 comparison, the one of lowest posterior mean under the noisy-answer model
 (preference_model.py, whose noise level is learnt from the answers), so a
 wrong answer that the other answers contradict does not promote a set. With

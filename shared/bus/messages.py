@@ -22,6 +22,7 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
 from wander.names import SUBJECT_PATTERN, SUBJECT_RULE
 from wander.bus.errors import ErrorCode
+from wander.params import H_MAX
 
 
 class Message(BaseModel):
@@ -292,7 +293,7 @@ class SessionStart(Message):
     subject: str = _text(f"subject id ({SUBJECT_RULE})", min_length=1, max_length=64, pattern=SUBJECT_PATTERN)
     body_mass_kg: float = Field(ge=20.0, le=250.0, description="the subject's body mass [kg]")
     height_m: float = Field(ge=1.0, le=2.3, description="the subject's height [m]")
-    max_evals: int = _text("points compared; 16 = the paper's H_max 15 + 1", 16, ge=2, le=100)
+    max_evals: int = _text(f"points compared; {H_MAX + 1} = the paper's H_max {H_MAX} + 1", H_MAX + 1, ge=2, le=100)
     seed: int = _text("the optimizer's random seed", 0)
     use_prior: bool = _text("first point from the stored population's fit, when there is one", True)
     hyperparameters: dict[str, float | int | str | list[float] | list[int]] = _text(
