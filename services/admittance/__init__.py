@@ -1,5 +1,6 @@
 """The direction-based variable admittance controller and its safety supervisor.
 
-The maths (``law``, ``limits``, ``wrench_filter``, ``supervisor``, ``pipeline``)
-is plain numpy with no I/O; ``node`` wraps it for Zenoh.
+The maths (``law``, ``wrench_filter``, ``supervisor``, ``pipeline``; the
+velocity and acceleration limits are ``wander.motion``'s) is plain numpy
+with no I/O; ``node`` wraps it for Zenoh.
 """
