@@ -11,7 +11,6 @@ unfinished.
 from __future__ import annotations
 
 import json
-import re
 import threading
 import time
 from importlib.metadata import PackageNotFoundError, version
@@ -23,12 +22,12 @@ from wander.config.section import redacted
 from wander.bus.errors import RejectKind, RequestRejected
 from wander.bus.messages import AdmittanceParams, Mark, RecordStart, RecordStatus
 from wander.recorder.mcap_log import McapLog, is_complete, recover
+from wander.recorder.rules import AutoEvents, GapCount
 from wander.bus.runtime import Service
 from wander.bus.session import Unreachable, request
 
 
 POLL_S = 0.02
-_SEQ = re.compile(rb'"seq":(\d+)')
 
 
 def software_version() -> str:
@@ -50,11 +49,9 @@ class RecorderNode(Service):
         self.folder = Path(rc.folder).expanduser()
         self.lock = threading.Lock()
         self.log_file: McapLog | None = None
-        self.last_seq: dict[str, int] = {}
-        self.dropped = 0  # since the service started (its statistics)
-        self.recording_dropped = 0  # in the open (or the last) recording: what RecordStatus says
+        self.gaps = GapCount()  # lost samples: in the open (or last) recording, and since the start
+        self.auto_events = AutoEvents(self.keys.estop, self.keys.estop_released, self.keys.session_state)
         self.received = 0
-        self._answers_seen: dict[str, int] = {}
         self._max_bytes: dict[str, int] = {}
         self._recover_leftovers()
         for expr in rc.keys:
@@ -95,8 +92,7 @@ class RecorderNode(Service):
             "configuration": json.dumps(redacted(self.cfg)), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         } | req.metadata
         rc = self.cfg.recorder
-        self.last_seq.clear()  # the streams' seq before this recording are no gap in it
-        self.recording_dropped = 0
+        self.gaps.start_recording()
         self.log_file = McapLog(self.folder, name, self.keys.prefix, meta, rc.compression, rc.chunk_size,
                                 int(rc.rotate_mb * 1e6) if rc.rotate_mb else None, rc.rotate_s)
         self.log.info("recording to %s", self.log_file.files[0])
@@ -107,7 +103,7 @@ class RecorderNode(Service):
             return RecordStatus(recording=f is not None, name=None if f is None else f.name,
                                 files=[] if f is None else [str(p) for p in f.files],
                                 messages=0 if f is None else f.messages,
-                                dropped=0 if f is None else self.recording_dropped)
+                                dropped=0 if f is None else self.gaps.recording)
 
     # ----- input --------------------------------------------------------------------
     def _drain(self, channel) -> None:
@@ -136,42 +132,17 @@ class RecorderNode(Service):
                     continue
                 # gaps count while recording only: what a recording lacks
                 # (a stream's start-up while idle was counted against the trial)
-                self._count_gaps(key, payload)
+                self.gaps.see(key, payload)
                 try:
                     self.log_file.write(key, payload, now)
                 except ValueError as exc:
                     self.counters.reject("bus", RejectKind.INVALID, str(exc))
                     continue
                 try:
-                    self._auto_event(key, payload)
+                    for kind, detail, stamp in self.auto_events.events(key, payload):
+                        self.log_file.event(kind, detail, stamp)
                 except Exception as exc:  # noqa: BLE001 - recorded as it came; only the event mark is lost
                     self.counters.reject("events", RejectKind.INVALID, f"{key}: no event from it: {exc!r}")
-
-    def _auto_event(self, key: str, payload: bytes) -> None:
-        """E-stops and answers also go to /events, where a study looks for them."""
-        if key in (self.keys.estop, self.keys.estop_released):
-            doc = json.loads(payload)
-            self.log_file.event("estop" if key == self.keys.estop else "estop_release", doc, doc.get("stamp"))
-        elif key == self.keys.session_state:
-            doc = json.loads(payload)
-            n = len(doc.get("answers", []))
-            if n > self._answers_seen.get(doc.get("session_id"), 0):
-                self._answers_seen[doc.get("session_id")] = n
-                self.log_file.event("answer", {"session_id": doc.get("session_id"), **doc["answers"][-1]},
-                                    doc.get("stamp"))
-
-    def _count_gaps(self, key: str, payload: bytes) -> None:
-        # every stamped message has a top-level seq: a scan in C, not a parse
-        m = _SEQ.search(payload)
-        if m is None:
-            return
-        seq = int(m.group(1))
-        last = self.last_seq.get(key)
-        if last is not None and seq > last + 1:
-            self.dropped += seq - last - 1
-            self.recording_dropped += seq - last - 1
-        if last is None or seq > last:
-            self.last_seq[key] = seq
 
     def _flush(self) -> None:
         with self.lock:
@@ -196,7 +167,7 @@ class RecorderNode(Service):
             self.log_file = None
         self.log.info("recording stopped: %s", ", ".join(files))
         return RecordStatus(recording=False, name=name, files=files, messages=messages,
-                            dropped=self.recording_dropped)
+                            dropped=self.gaps.recording)
 
     def on_mark(self, mark: Mark) -> RecordStatus:
         with self.lock:
@@ -206,7 +177,7 @@ class RecorderNode(Service):
         return self._status()
 
     def values(self) -> dict:
-        return {"received": self.received, "dropped": self.dropped,
+        return {"received": self.received, "dropped": self.gaps.total,
                 "messages": self.log_file.messages if self.log_file else 0}
 
     def teardown(self) -> None:
