@@ -27,8 +27,9 @@ spends whatever the robot's parameters. Against a robot that takes more
 than a comfortable push to move (``comfortable_push_n``; a twist counts as
 its torque over TWIST_ARM_M), the person slows: the path's intent is walked
 at a pace that falls while the push's recent mean is above the comfortable
-one and recovers below it. Each walk's gait amplitude and step frequency
-vary about the configured ones by ``trial_variability`` (seeded). All of
+one and recovers below it. Each walk's gait amplitude varies about the
+configured one by ``trial_variability`` (a coefficient of variation; a
+quarter of it for the step frequency), seeded. All of
 these are the live stack's and the study's alike, fitted to Section V by
 ``wander study --calibrate`` (issue 31). Integration is
 semi-implicit Euler at the sensor rate (1 kHz), well inside its stability
@@ -102,18 +103,23 @@ class SimulatedPerson:
             return True
         return False
 
+    def _gait_frame(self, vx: float, vy: float, speed: float) -> tuple[float, float, float, float]:
+        """The gait at walking velocity (vx, vy) of ``speed`` > 0: its
+        amplitude scale (with the walking speed, up to gait_speed_m_s, and
+        this walk's own), the walking direction (ex, ey) and the step's
+        angular frequency. The oscillation and the push share it."""
+        scale = min(speed / self.cfg.gait_speed_m_s, 1.0) * self.gait_scale
+        return scale, vx / speed, vy / speed, 2.0 * math.pi * self.step_hz
+
     def _gait_offsets(self, t: float, vx: float, vy: float) -> tuple[float, ...] | None:
         """What the gait's pelvis oscillation adds to the intent's planar
         position, velocity and acceleration, along and across the walking
         direction (vx, vy): (px, py, vx, vy, ax, ay), or None standing."""
         c = self.cfg
         speed = math.hypot(vx, vy)
-        scale = min(speed / c.gait_speed_m_s, 1.0)
-        if scale <= 0.0:
+        if speed <= 0.0:
             return None
-        ex, ey = vx / speed, vy / speed
-        w = 2.0 * math.pi * self.step_hz
-        scale *= self.gait_scale
+        scale, ex, ey, w = self._gait_frame(vx, vy, speed)
         fa, lat = scale * c.gait_fore_aft_m, scale * c.gait_lateral_m
         # fore-aft at w, lateral at w / 2: position, velocity, acceleration of each
         s1, c1, s2, c2 = math.sin(w * t), math.cos(w * t), math.sin(0.5 * w * t), math.cos(0.5 * w * t)
@@ -130,9 +136,7 @@ class SimulatedPerson:
         speed = math.hypot(vx, vy)
         if speed <= 1e-6:
             return 0.0, 0.0
-        scale = min(speed / c.gait_speed_m_s, 1.0) * self.gait_scale
-        ex, ey = vx / speed, vy / speed
-        w = 2.0 * math.pi * self.step_hz
+        scale, ex, ey, w = self._gait_frame(vx, vy, speed)
         along = scale * c.step_force_n * math.sin(w * t)
         across = scale * c.sway_force_n * math.sin(0.5 * w * t)
         return ex * along - ey * across, ey * along + ex * across

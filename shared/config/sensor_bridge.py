@@ -66,8 +66,8 @@ class PersonConfig(Section):
                                              "walker slows (our statement, not a measurement)"))
     trial_variability: float = Field(0.1, ge=0.0, le=0.5,  # stated, not fitted
                                      description="the person's own variability between trials: the coefficient of "
-                                                 "variation of the gait's amplitude and step frequency, drawn once per "
-                                                 "walk from its seed")
+                                                 "variation of the gait's amplitude (a quarter of it for the step "
+                                                 "frequency), drawn once per walk from its seed")
     seed: int = 0
 
 
