@@ -24,7 +24,8 @@ import numpy as np
 import zenoh
 
 from wander.bus.keys import Keys
-from wander.bus.messages import Diagnostics, ParamsRequest
+from wander.bus.inputs import Fifo, Inputs
+from wander.bus.messages import Diagnostics, ParamsRequest, VelocityCommand
 from wander.bus.session import open_session, wait_alive
 from wander.config import SecurityConfig, TlsConfig, WanderConfig, ZenohConfig
 from wander.consoles.certs import make_certs
@@ -119,23 +120,18 @@ def bench_lab_flood(cfg: WanderConfig, seconds: float = FLOOD_S, rate_hz: float 
         received: list[tuple[float, float | None]] = []
         lock = threading.Lock()
 
-        def on_cmd(sample) -> None:  # cheap: the receive time and the wrench's stamp
-            now = time.time()
-            try:
-                stamp = json.loads(sample.payload.to_bytes()).get("wrench_stamp")
-            except ValueError:
-                return
+        def on_cmd(cmd: VelocityCommand, received_at: float) -> None:  # the receive time and the wrench's stamp
             with lock:
-                received.append((now, stamp))
+                received.append((received_at, cmd.wrench_stamp))
 
-        sub = robot.declare_subscriber(keys.cmd_vel, on_cmd)
+        inputs = Inputs(robot, keys, name="lab-flood")
+        inputs.subscribe(keys.cmd_vel, "cmd_vel", VelocityCommand, on_cmd, Fifo(100_000), with_receipt=True)
         diag: dict = {}
-        diag_sub = robot.declare_subscriber(keys.diagnostics("admittance"),
-                                            lambda s: diag.__setitem__("d", s.payload.to_bytes()))
+        inputs.subscribe(keys.diagnostics("admittance"), "diagnostics", Diagnostics,
+                         lambda d: diag.__setitem__("d", d))
 
         def reached(label: str) -> int:  # what the controller received on a key, by its diagnostics
-            raw = diag.get("d")
-            d = Diagnostics.from_bytes(raw) if raw else None
+            d = diag.get("d")
             return 0 if d is None else (d.received.get(label, 0) + d.dropped_invalid.get(label, 0)
                                         + d.dropped_stale.get(label, 0))
         time.sleep(3.0)  # the person starts walking
@@ -176,8 +172,7 @@ def bench_lab_flood(cfg: WanderConfig, seconds: float = FLOOD_S, rate_hz: float 
                       f"{row['estop_confirmed_s']} s", file=sys.stderr, flush=True)
             release_estop(console, keys, "bench", "lab flood over")
             time.sleep(1.0)
-        sub.undeclare()
-        diag_sub.undeclare()
+        inputs.close()
     finally:
         for session in (console, robot):
             if session is not None:

@@ -12,6 +12,7 @@ import time
 
 from pydantic import ValidationError
 
+from wander.bus.inputs import Inputs
 from wander.bus.keys import Keys
 from wander.bus.messages import AdmittanceValues, BaseBridgeValues, Diagnostics
 from wander.bus.session import open_session, wait_alive
@@ -304,23 +305,14 @@ class _Monitor:
     def __init__(self, stack: LocalStack):
         self.session = open_session(stack.peer_config().zenoh)
         self.latest: dict[str, Diagnostics] = {}
-        self._sub = self.session.declare_subscriber(Keys(stack.cfg.robot_id).diagnostics("*"))
-        self._channel = self._sub.handler
+        keys = Keys(stack.cfg.robot_id)
+        self._inputs = Inputs(self.session, keys, name="launcher")
+        self._diagnostics = self._inputs.mailbox(keys.diagnostics("*"), "diagnostics", Diagnostics)
         self._last_print = 0.0
 
     def show(self, elapsed: float) -> None:
-        while True:
-            try:
-                sample = self._channel.try_recv()
-            except Exception:  # noqa: BLE001 - the channel closed: the subscriber was undeclared
-                return
-            if sample is None:
-                break
-            try:
-                d = Diagnostics.from_bytes(sample.payload.to_bytes())
-                self.latest[d.service] = d
-            except ValueError:
-                pass
+        for d in self._diagnostics.take():
+            self.latest[d.service] = d
         if elapsed - self._last_print < 1.0:
             return
         self._last_print = elapsed
@@ -346,6 +338,6 @@ class _Monitor:
 
     def close(self) -> None:
         try:
-            self._sub.undeclare()
+            self._inputs.close()
         finally:
             self.session.close()

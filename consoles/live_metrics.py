@@ -8,12 +8,12 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Callable
 
 import zenoh
 
+from wander.bus.inputs import Fifo, Inputs
 from wander.bus.keys import Keys
-from wander.bus.messages import Message, Odometry, Wrench
+from wander.bus.messages import Odometry, Wrench
 from wander.evaluation.recordings import metrics_of
 from wander.recorder.reading import arrays, odom_row, wrench_row
 
@@ -26,13 +26,6 @@ class Window:
     wrench: list[tuple] = field(default_factory=list)
     odom: list[tuple] = field(default_factory=list)
     invalid: int = 0
-
-    def add(self, model: type[Message], row: Callable[[dict], tuple], rows: list[tuple], payload: bytes) -> None:
-        """A payload validated by its message model, kept as the recording's row of it."""
-        try:
-            rows.append(row(model.from_bytes(payload).model_dump()))
-        except ValueError:
-            self.invalid += 1
 
     def metrics(self, jerk_filter_hz: float | None = None) -> dict:
         counts = {"wrench_samples": len(self.wrench), "odom_samples": len(self.odom), "invalid": self.invalid}
@@ -47,24 +40,27 @@ class Window:
 def live_windows(session: zenoh.Session, keys: Keys, seconds: float, windows: int,
                  jerk_filter_hz: float | None = None):
     """Yield one metrics dict per window of ``seconds`` (``windows`` of them; 0: until interrupted)."""
-    subs = [session.declare_subscriber(keys.wrench, zenoh.handlers.FifoChannel(QUEUE)),
-            session.declare_subscriber(keys.odom, zenoh.handlers.FifoChannel(QUEUE))]
-    try:
+    with Inputs(session, keys, name="metrics-live") as inputs:
+        streams = ((inputs.mailbox(keys.wrench, "wrench", Wrench, Fifo(QUEUE)), wrench_row, "wrench"),
+                   (inputs.mailbox(keys.odom, "odom", Odometry, Fifo(QUEUE)), odom_row, "odom"))
         done = 0
         while windows == 0 or done < windows:
             w = Window()
+            invalid_before = _invalid(inputs)
             end = time.monotonic() + seconds
             while time.monotonic() < end:
                 idle = True
-                for sub, model, row, rows in ((subs[0], Wrench, wrench_row, w.wrench),
-                                              (subs[1], Odometry, odom_row, w.odom)):
-                    while (sample := sub.handler.try_recv()) is not None:
-                        w.add(model, row, rows, sample.payload.to_bytes())
+                for box, row, name in streams:
+                    for msg in box.take():
+                        getattr(w, name).append(row(msg.model_dump()))
                         idle = False
                 if idle:
                     time.sleep(0.01)
             done += 1
+            w.invalid = _invalid(inputs) - invalid_before
             yield {"window": done, "seconds": seconds, **w.metrics(jerk_filter_hz)}
-    finally:
-        for sub in subs:
-            sub.undeclare()
+
+
+def _invalid(inputs: Inputs) -> int:
+    """Samples dropped so far as invalid (too large, or not their model)."""
+    return sum(inputs.counters.snapshot()["dropped_invalid"].values())

@@ -28,6 +28,7 @@ from typing import Callable, Iterator
 
 from mcap.reader import make_reader
 
+from wander.bus.inputs import Inputs
 from wander.bus.keys import REPLAYED, Keys
 from wander.config.section import REPLAY_ID_PREFIX
 from wander.processes import CONTROL_LOOP
@@ -116,13 +117,13 @@ def replay(path: Path, publish: Callable[[str, bytes], None], target: Keys, rate
 class ControlWatch:
     """Whether a control-loop service is alive under the replay's target id,
     checked all along: a liveliness subscriber (a token that appears is seen
-    at once) and a query at start (tokens declared before it). The callback
-    only sets a field: nothing blocks in it."""
+    at once) and a query at start (tokens declared before it)."""
 
     def __init__(self, session, target: Keys):
         self.target = target
         self._seen: set[str] = set()
-        self._sub = session.liveliness().declare_subscriber(target.alive("*"), self._on_token, history=True)
+        self._inputs = Inputs(session, target, name="replay-watch")
+        self._inputs.liveliness(target.alive("*"), self._note, history=True)
         for reply in session.liveliness().get(target.alive("*"), timeout=1.0):
             if reply.ok is not None:
                 self._note(str(reply.ok.key_expr), True)
@@ -132,11 +133,6 @@ class ControlWatch:
         deadline = time.monotonic() + SETTLE_S
         while not self._seen and time.monotonic() < deadline:
             time.sleep(0.05)
-
-    def _on_token(self, sample) -> None:
-        import zenoh
-
-        self._note(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
 
     def _note(self, key: str, alive: bool) -> None:
         name = key.rsplit("/", 1)[-1]
@@ -151,4 +147,4 @@ class ControlWatch:
                 "would act on it. Replay under another replay id (--robot-id replay-2).")
 
     def close(self) -> None:
-        self._sub.undeclare()
+        self._inputs.close()

@@ -314,6 +314,7 @@ class OdometryWatch:
     """The robot's odometry as the host sees it over the published port."""
 
     def __init__(self, endpoint: str, zenoh_cfg=None) -> None:
+        from wander.bus.inputs import Fifo, Inputs
         from wander.bus.keys import Keys
         from wander.bus.messages import Odometry
 
@@ -322,12 +323,13 @@ class OdometryWatch:
         self.session = wait_until(f"a Zenoh client session to {endpoint}", lambda: self._open(endpoint, zenoh_cfg),
                                   30, 1.0)
 
-        def on_sample(sample) -> None:
-            odom = Odometry.from_bytes(sample.payload.to_bytes())
+        def on_odom(odom: Odometry) -> None:
             with self.lock:
                 self.samples.append((time.monotonic(), odom))
 
-        self.sub = self.session.declare_subscriber(Keys(ROBOT_ID).odom, on_sample)
+        keys = Keys(ROBOT_ID)
+        self.inputs = Inputs(self.session, keys, name="compose-check")
+        self.inputs.subscribe(keys.odom, "odom", Odometry, on_odom, Fifo(100_000))
 
     @staticmethod
     def _open(endpoint: str, zenoh_cfg):
@@ -346,7 +348,7 @@ class OdometryWatch:
 
     def close(self) -> None:
         with contextlib.suppress(Exception):
-            self.sub.undeclare()
+            self.inputs.close()
         with contextlib.suppress(Exception):
             self.session.close()
 

@@ -17,6 +17,7 @@ import zenoh
 
 from wander.config import load_config
 from wander.processes import ROBOT_RT_PRIORITY, LocalStack
+from wander.bus.inputs import Fifo, Inputs
 from wander.bus.messages import Message
 from wander.bus.session import open_session, wait_alive
 
@@ -34,8 +35,8 @@ class Bus:
         self.stack = stack
         self.keys = stack_keys(stack)
         self.session = open_session(stack.peer_config().zenoh)
-        self._subs = []
-        self._threads = []
+        self.inputs = Inputs(self.session, self.keys, name="test-bus")
+        self._pubs = []
         self.heard: dict[str, list[Heard]] = {}
         self.lock = threading.Lock()
         self.wait_alive(stack.services)
@@ -44,34 +45,19 @@ class Bus:
         wait_alive(self.session, self.keys.alive(), services, timeout)
 
     def record(self, key: str, model: type[Message], name: str | None = None) -> list[Heard]:
-        name = name or key
-        sub = self.session.declare_subscriber(key, zenoh.handlers.FifoChannel(100_000))
-        self._subs.append(sub)
-        out: list[Heard] = self.heard.setdefault(name, [])
-        channel = sub.handler
+        out: list[Heard] = self.heard.setdefault(name or key, [])
 
-        def drain():
-            while True:
-                try:
-                    s = channel.recv()
-                except Exception:  # noqa: BLE001 - the channel closed: the subscriber was undeclared
-                    return
-                try:
-                    m = model.from_bytes(s.payload.to_bytes())
-                except ValueError:
-                    continue
-                with self.lock:
-                    out.append(Heard(time.monotonic(), m))
+        def keep(m: Message) -> None:
+            with self.lock:
+                out.append(Heard(time.monotonic(), m))
 
-        t = threading.Thread(target=drain, daemon=True)
-        t.start()
-        self._threads.append(t)
+        self.inputs.subscribe(key, name or key, model, keep, Fifo(100_000))
         return out
 
     def publisher(self, key: str, **qos):
         qos = qos or dict(congestion_control=zenoh.CongestionControl.BLOCK)
         pub = self.session.declare_publisher(key, **qos)
-        self._subs.append(pub)
+        self._pubs.append(pub)
         return pub
 
     def wait_for(self, predicate, timeout: float, what: str, poll: float = 0.01):
@@ -95,13 +81,10 @@ class Bus:
             return ""
 
     def close(self):
-        for s in self._subs:
-            try:
-                s.undeclare()
-            except Exception:  # noqa: BLE001 - closing: an entity already gone is fine
-                pass
-        for t in self._threads:
-            t.join(1.0)
+        self.inputs.close()
+        for p in self._pubs:
+            with contextlib.suppress(Exception):  # closing: an entity already gone is fine
+                p.undeclare()
         self.session.close()
 
 

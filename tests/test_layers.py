@@ -61,3 +61,55 @@ def test_a_forbidden_import_breaks_it(tmp_path, module, line, broken):
     out = lint(staged)
     assert out.returncode != 0
     assert "BROKEN" in out.stdout and broken in out.stdout
+
+
+# --- one way to listen (wander.bus.inputs) ---------------------------------------------------------------
+# The runtime's input module declares every subscriber and queryable; the
+# runtime alone holds a service's entities and threads.
+INPUTS_MODULE = ROOT / "shared" / "bus" / "inputs.py"
+RUNTIME_MODULE = ROOT / "shared" / "bus" / "runtime.py"
+DECLARING = {"declare_subscriber", "declare_queryable"}
+PRIVATE = {"_entities", "_thread"}
+
+
+def our_sources() -> list[Path]:
+    """Every module of the package (as pyproject maps it), deploy's checks,
+    and the tests' recording bus. Tests that play a foreign party (an
+    attacker's probe, a ROS node, a service that never answers) use Zenoh as
+    that party would, and are not ours to route through the runtime."""
+    mapping = tomllib.loads(PYPROJECT.read_text())["tool"]["setuptools"]["package-dir"]
+    files = {p for folder in mapping.values() for p in (ROOT / folder).rglob("*.py")}
+    return sorted(files | set((ROOT / "deploy").rglob("*.py")) | {ROOT / "tests" / "conftest.py"})
+
+
+def reaching_past_the_runtime(path: Path) -> list[str]:
+    """``file:line name`` of each Zenoh input declared, or runtime private used, outside the runtime."""
+    import ast
+
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Attribute):
+            if node.attr in DECLARING and path != INPUTS_MODULE:
+                found.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.attr}")
+            elif node.attr in PRIVATE and path not in (INPUTS_MODULE, RUNTIME_MODULE):
+                found.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.attr}")
+    return found
+
+
+def test_only_the_runtime_declares_zenoh_inputs_or_holds_a_services_threads():
+    found = [hit for path in our_sources() for hit in reaching_past_the_runtime(path)]
+    assert not found, "use wander.bus.inputs (Inputs / Service.subscribe, tap, serve, mailbox, liveliness):\n" + \
+        "\n".join(found)
+
+
+@pytest.mark.parametrize("line, name", [("session.declare_subscriber(key, print)", "declare_subscriber"),
+                                        ("self.session.declare_queryable(key)", "declare_queryable"),
+                                        ("self._entities.append(sub)", "_entities"),
+                                        ("self._thread(run, 'rx')", "_thread")])
+def test_a_subscriber_declared_by_hand_is_caught(tmp_path, line, name, monkeypatch):
+    fake_root = tmp_path / "repo"
+    planted = fake_root / "services" / "x" / "node.py"
+    planted.parent.mkdir(parents=True)
+    planted.write_text(f"def setup(self, session, key, run, sub):\n    {line}\n")
+    monkeypatch.setattr(sys.modules[__name__], "ROOT", fake_root)
+    assert reaching_past_the_runtime(planted) == [f"services/x/node.py:2 {name}"]

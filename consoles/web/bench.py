@@ -23,6 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from wander.bus.inputs import Inputs
 from wander.bus.keys import Keys
 from wander.bus.messages import Diagnostics
 from wander.bus.session import open_session, wait_alive
@@ -129,17 +130,14 @@ def bench_console(cfg: WanderConfig, seconds: float = 20.0, pages: int = 1, slow
 
 def _diag(session, keys: Keys) -> Diagnostics | None:
     """The console's own counters, from its next 1 Hz diagnostics."""
-    sub = session.declare_subscriber(keys.diagnostics("console"))
-    try:
+    with Inputs(session, keys, name="bench-console") as inputs:
+        box = inputs.mailbox(keys.diagnostics("console"), "diagnostics", Diagnostics)
         deadline = time.monotonic() + 3.0
         while time.monotonic() < deadline:
-            s = sub.handler.try_recv()
-            if s is not None:
-                return Diagnostics.from_bytes(s.payload.to_bytes())
+            if got := box.take():
+                return got[0]
             time.sleep(0.02)
         return None
-    finally:
-        sub.undeclare()
 
 
 def table(r: dict) -> str:

@@ -27,14 +27,12 @@ from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-import zenoh
 from aiohttp import WSMsgType, web
 
 from wander.bus.errors import RejectKind, RequestRejected
 from wander.bus.messages import (
     AdmittanceParams,
     BaseState,
-    Message,
     Odometry,
     SafetyState,
     SessionState,
@@ -42,6 +40,7 @@ from wander.bus.messages import (
     VelocityCommand,
     Wrench,
 )
+from wander.bus.inputs import Latest
 from wander.bus.runtime import Service
 from wander.bus.session import Unreachable, request
 from wander.consoles.robot import engage_estop, read_latches, release_estop
@@ -140,16 +139,19 @@ class ConsoleNode(Service):
         self.protocol = ProtocolRun(self.session, self.keys, self.cfg, self.stop, self._changed)
         self.picture_dir = Path(tempfile.mkdtemp(prefix="wander-console-"))
         k = self.keys
-        self._ring(k.wrench, "wrench", Wrench, self._on_wrench)
-        self._ring(k.odom, "odom", Odometry, self._on_odom)
-        self._ring(k.cmd_vel, "cmd_vel", VelocityCommand, self._on_cmd)
+        # The plots' streams in rings polled every DRAIN_S: a thousand
+        # wake-ups a second cost more than the samples; a frame is 40 ms anyway.
+        plotted = Latest(RING, DRAIN_S)
+        self.subscribe(k.wrench, "wrench", Wrench, self._on_wrench, plotted)
+        self.subscribe(k.odom, "odom", Odometry, self._on_odom, plotted)
+        self.subscribe(k.cmd_vel, "cmd_vel", VelocityCommand, self._on_cmd, plotted)
         self.subscribe(k.safety, "safety", SafetyState, self._on_safety)
         self.subscribe(k.params, "params", AdmittanceParams, lambda m: self._set("params", m))
         self.subscribe(k.session_state, "session_state", SessionState, self._on_session)
         self.every(cc.latch_poll_s, self._poll, "poll")
         self.http_ready = threading.Event()
         self.url: str | None = None
-        self._thread(self._serve_http, "http")
+        self.thread(self._serve_http, "http")
         if not self.http_ready.wait(10.0) or self.url is None:
             raise RuntimeError(f"the console's HTTP server did not start on {cc.host}:{cc.port}")
 
@@ -157,37 +159,6 @@ class ConsoleNode(Service):
         return {"port": self.http_port}
 
     # ----- the bus side (input threads) ----------------------------------------------------------------------
-    def _ring(self, key: str, label: str, model: type[Message], handler) -> None:
-        sub = self.session.declare_subscriber(key, zenoh.handlers.RingChannel(RING))
-        self._entities.append(sub)
-        channel = sub.handler
-        max_bytes = self.keys.max_bytes(key)
-
-        def drain() -> None:
-            # Polled, not woken per sample: a thousand wake-ups a second cost
-            # more than the samples themselves; a frame is 40 ms anyway.
-            while not self.stop.wait(DRAIN_S):
-                while True:
-                    try:
-                        sample = channel.try_recv()
-                    except Exception:  # noqa: BLE001 - undeclared
-                        return
-                    if sample is None:
-                        break
-                    take(sample)
-
-        def take(sample) -> None:
-            if len(sample.payload) > max_bytes:
-                self.counters.reject(label, RejectKind.INVALID, "payload too large", settled=True)
-                return
-            try:
-                handler(model.from_bytes(sample.payload.to_bytes()))
-                self.counters.add("accepted", label, settled=True)
-            except ValueError as exc:  # pydantic's ValidationError is one
-                self.counters.reject(label, RejectKind.INVALID, str(exc).splitlines()[0], settled=True)
-
-        self._thread(drain, label)
-
     def _on_wrench(self, w: Wrench) -> None:
         with self.lock:
             self.decimator.add_wrench(w)

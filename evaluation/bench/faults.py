@@ -29,6 +29,7 @@ from typing import Callable
 
 import zenoh
 
+from wander.bus.inputs import Fifo, Inputs
 from wander.bus.keys import Keys
 from wander.bus.messages import Diagnostics, Odometry, Vector3, VelocityCommand, Wrench
 from wander.bus.session import open_session, wait_alive
@@ -73,34 +74,19 @@ class Observer:
         self.diag: dict[str, Diagnostics] = {}
         self.lock = threading.Lock()
         self.lab: LabHost | None = None  # the partition row's lab host
-        self._subs, self._threads = [], []
+        self.inputs = Inputs(self.session, self.keys, name="bench-faults")
         self._record(self.keys.odom, Odometry, self.odom.append)
         self._record(self.keys.cmd_vel, VelocityCommand, self.cmds.append)
         self._record(self.keys.diagnostics("*"), Diagnostics, lambda d: self.diag.__setitem__(d[1].service, d[1]))
         wait_alive(self.session, self.keys.alive(), stack.services, 30.0)
 
     def _record(self, key, model, keep) -> None:
-        """Samples on ``key`` drained on a thread of ours (no Python in Zenoh's callbacks)."""
-        sub = self.session.declare_subscriber(key, zenoh.handlers.FifoChannel(100_000))
-        channel = sub.handler
+        """Samples on ``key``, stamped with their arrival, kept under the lock."""
+        def take(msg) -> None:
+            with self.lock:
+                keep((time.monotonic(), msg))
 
-        def drain():
-            while True:
-                try:
-                    sample = channel.recv()
-                except Exception:  # noqa: BLE001 - the channel closed: the subscriber was undeclared
-                    return
-                try:
-                    msg = model.from_bytes(sample.payload.to_bytes())
-                except ValueError:
-                    continue
-                with self.lock:
-                    keep((time.monotonic(), msg))
-
-        t = threading.Thread(target=drain, daemon=True)
-        t.start()
-        self._subs.append(sub)
-        self._threads.append(t)
+        self.inputs.subscribe(key, key, model, take, Fifo(100_000))
 
     def speed(self) -> float:
         with self.lock:
@@ -132,13 +118,7 @@ class Observer:
             return out
 
     def close(self) -> None:
-        for s in self._subs:
-            try:
-                s.undeclare()
-            except Exception:  # noqa: BLE001 - closing: an entity already gone is fine
-                pass
-        for t in self._threads:
-            t.join(1.0)
+        self.inputs.close()
         self.session.close()
 
 

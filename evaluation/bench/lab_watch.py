@@ -15,9 +15,10 @@ import sys
 import threading
 import time
 
-import zenoh
 
+from wander.bus.inputs import Fifo, Inputs
 from wander.bus.keys import Keys
+from wander.bus.messages import Odometry
 from wander.bus.session import open_session
 from wander.config import ZenohConfig
 
@@ -31,18 +32,19 @@ def main(argv: list[str]) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    sub = session.declare_subscriber(Keys(robot_id).odom, zenoh.handlers.FifoChannel(10_000))
+    keys = Keys(robot_id)
+    inputs = Inputs(session, keys, name="lab-watch")
+    odom = inputs.mailbox(keys.odom, "odom", Odometry, Fifo(10_000))
     last = 0.0
     while not stop.is_set():
-        sample = sub.handler.try_recv()
-        if sample is None:
+        if not odom.take():
             time.sleep(0.002)
             continue
         now = time.monotonic()
         if now - last >= LINE_EVERY_S:
             print(f"{now:.6f}", flush=True)
             last = now
-    sub.undeclare()
+    inputs.close()
     session.close()
     return 0
 

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from wander.config import WanderConfig
+from wander.bus.inputs import Inputs
 from wander.bus.keys import Keys
 from wander.processes import free_port, robot_tuned, spawn_service, stop_processes, wait_for_port, with_zenoh
 from wander.bus.messages import Diagnostics
@@ -55,12 +56,11 @@ def bench_loop(cfg: WanderConfig, seconds: float, rate_hz: float, progress: bool
     keys = Keys(cfg.robot_id)
     session = open_session(leaf.zenoh)
     diags: dict[str, Diagnostics] = {}
-    sub = session.declare_subscriber(keys.diagnostics("*"))
-    channel = sub.handler
+    inputs = Inputs(session, keys, name="bench-loop")
+    box = inputs.mailbox(keys.diagnostics("*"), "diagnostics", Diagnostics)
 
     def poll_diags() -> None:
-        while (s := channel.try_recv()) is not None:
-            d = Diagnostics.from_bytes(s.payload.to_bytes())
+        for d in box.take():
             diags[d.service] = d
 
     try:
@@ -83,7 +83,7 @@ def bench_loop(cfg: WanderConfig, seconds: float, rate_hz: float, progress: bool
         if progress:
             print(file=sys.stderr)
     finally:
-        sub.undeclare()
+        inputs.close()
         session.close()
         stop_processes([procs[n] for n in ("sensor_bridge", "admittance", "base_bridge") if n in procs], grace_s=5.0)
         out.close()

@@ -31,6 +31,7 @@ import zenoh
 from wander.base_bridge.base_faults import MOTION_FAULTS, ODOMETRY_FAULTS
 from wander.base_bridge.drivers import ros2_wire as ros2
 from wander.base_bridge.standstill import StandstillFault
+from wander.bus.inputs import Fifo, Inputs
 from wander.bus.keys import Keys
 from wander.bus.messages import BaseState, Diagnostics, EStop, FaultEvent, Odometry
 from wander.bus.session import CONTROL, open_session, request, wait_alive
@@ -76,28 +77,21 @@ class _Watch:
         self.faults: list[FaultEvent] = []
         self.diag: dict[str, list[Diagnostics]] = {}
         self.hard_stops: list[float] = []
-        self._subs = [
-            session.declare_subscriber(keys.odom, self._on(Odometry, lambda t, m: self.odom.append((t, m)))),
-            session.declare_subscriber(keys.fault, self._on(FaultEvent, lambda t, m: self.faults.append(m))),
-            session.declare_subscriber(keys.diagnostics("*"), self._on(
-                Diagnostics, lambda t, m: self.diag.setdefault(m.service, []).append(m))),
-        ]
-        if hard_stop_key:
-            def on_bool(sample):
-                if ros2.decode_bool(sample.payload.to_bytes()):
-                    with self.lock:
-                        self.hard_stops.append(time.time())
-            self._subs.append(session.declare_subscriber(hard_stop_key, on_bool))
+        self.inputs = Inputs(session, keys, name="bench-standstill")
+        for key, label, model, keep in (
+                (keys.odom, "odom", Odometry, lambda t, m: self.odom.append((t, m))),
+                (keys.fault, "fault", FaultEvent, lambda t, m: self.faults.append(m)),
+                (keys.diagnostics("*"), "diagnostics", Diagnostics,
+                 lambda t, m: self.diag.setdefault(m.service, []).append(m)),
+                (hard_stop_key, "hard_stop", lambda payload, _attachment: ros2.decode_bool(payload),
+                 lambda t, engaged: engaged and self.hard_stops.append(t))):
+            if key:
+                self.inputs.subscribe(key, label, model, self._kept(keep), Fifo(100_000), with_receipt=True)
 
-    def _on(self, model, keep):
-        # The bench's own process: a parse in Zenoh's callback costs the stack nothing here.
-        def handler(sample):
-            try:
-                msg = model.from_bytes(sample.payload.to_bytes())
-            except ValueError:
-                return
+    def _kept(self, keep):
+        def handler(msg, received_at: float) -> None:
             with self.lock:
-                keep(time.time(), msg)
+                keep(received_at, msg)
         return handler
 
     def latest(self, service: str) -> Diagnostics | None:
@@ -106,8 +100,7 @@ class _Watch:
             return got[-1] if got else None
 
     def close(self) -> None:
-        for s in self._subs:
-            s.undeclare()
+        self.inputs.close()
 
 
 def bench_standstill(cfg: WanderConfig, names: list[str] | None, tmp: Path, progress: bool = True) -> list[dict]:

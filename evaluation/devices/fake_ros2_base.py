@@ -17,7 +17,6 @@ import threading
 import time
 
 import numpy as np
-import zenoh
 
 from wander.base_bridge.drivers import ros2_wire as ros2
 from wander.base_bridge.base_faults import FaultyBase
@@ -73,13 +72,7 @@ class FakeRos2BaseNode(Service):
             # from a timed query whose replies a busy machine may deliver late.
             self.tokens: set[str] = set()
             self.own_zid = zid
-            self.graph_sub = self.session.liveliness().declare_subscriber(
-                ros2.graph_query(rc), self.on_token, history=True)
-
-    def teardown(self) -> None:
-        sub = getattr(self, "graph_sub", None)
-        if sub is not None:
-            sub.undeclare()
+            self.inputs.liveliness(ros2.graph_query(rc), self.on_token, history=True)
 
     def on_twist(self, twist) -> None:
         with self.lock:
@@ -113,14 +106,13 @@ class FakeRos2BaseNode(Service):
         else:
             self.odom_pub.put_bytes(data)
 
-    def on_token(self, sample) -> None:
-        """A token appeared or went (a Zenoh callback: a set update, no more)."""
-        key = str(sample.key_expr)
+    def on_token(self, key: str, alive: bool) -> None:
+        """A token appeared (alive) or went."""
         with self.lock:
-            if sample.kind == zenoh.SampleKind.DELETE:
-                self.tokens.discard(key)
-            else:
+            if alive:
                 self.tokens.add(key)
+            else:
+                self.tokens.discard(key)
 
     def read_graph(self) -> str:
         """The other sessions' endpoints, as ``ros2 topic info -v`` lists them."""

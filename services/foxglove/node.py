@@ -20,16 +20,16 @@ import threading
 import time
 
 import foxglove
-import zenoh
 from foxglove.channels import FrameTransformChannel, PoseInFrameChannel, PosesInFrameChannel
 from foxglove.websocket import Capability, Parameter, ParameterType
 
-from wander.bus.errors import RejectKind, RequestRejected
+from wander.bus.errors import InputRejected, RejectKind, RequestRejected
+from wander.bus.inputs import Latest
 from wander.bus.messages import AdmittanceParams, Odometry, ParamsRequest
 from wander.bus.runtime import Service
-from wander.bus.schemas import MESSAGE_ENCODING, SCHEMA_ENCODING, channel_schema, key_suffix, leading_stamp, schema_bytes
+from wander.bus.schemas import MESSAGE_ENCODING, SCHEMA_ENCODING, schema_bytes
 from wander.bus.session import Unreachable, request
-from wander.foxglove.decimation import Decimator, rate_for
+from wander.foxglove.forwarding import Forwarding, PathThrottle
 from wander.foxglove.standard import PathTrail, frame_transform, pose_in_frame
 
 POLL_S = 0.01
@@ -52,10 +52,8 @@ class FoxgloveBridgeNode(Service):
         fc = self.cfg.foxglove
         self.fc = fc
         self.context = foxglove.Context()
-        self.channels: dict[str, foxglove.Channel | None] = {}
-        self.decimators: dict[str, Decimator] = {}
-        self._max_bytes: dict[str, int] = {}
-        self.forwarded = 0
+        self.channels: dict[str, foxglove.Channel] = {}
+        self.rules = Forwarding(self.keys.prefix, self.keys.params, self.keys.odom, fc.max_hz, fc.default_max_hz)
         self.lock = threading.Lock()
         self.params: AdmittanceParams | None = None
         self.refusal = ""
@@ -64,16 +62,14 @@ class FoxgloveBridgeNode(Service):
         self.tf_channel = FrameTransformChannel(f"{prefix}/{TF_SUFFIX}", context=self.context)
         self.path_channel = PosesInFrameChannel(f"{prefix}/{PATH_SUFFIX}", context=self.context)
         self.trail = PathTrail()
-        self._path_sent_at: float | None = None
+        self.path_due = PathThrottle(PATH_PERIOD_S)
         self.server = foxglove.start_server(
             name=f"WANDER {self.cfg.robot_id}", host=fc.host, port=fc.port, capabilities=[Capability.Parameters],
             server_listener=_Listener(self), context=self.context)
         self.log.info("Foxglove WebSocket server on ws://%s:%d", fc.host, self.server.port)
         for expr in fc.keys:
-            sub = self.session.declare_subscriber(f"{prefix}/{expr}", zenoh.handlers.RingChannel(fc.queue))
-            self._entities.append(sub)
-            self._thread(lambda ch=sub.handler: self._drain(ch), f"rx-{expr}")
-        self._thread(self._first_params, "params-get")
+            self.tap(f"{prefix}/{expr}", "bus", self._forward, Latest(fc.queue, POLL_S))
+        self.thread(self._first_params, "params-get")
 
     @property
     def port(self) -> int:
@@ -83,56 +79,24 @@ class FoxgloveBridgeNode(Service):
         return {"port": self.server.port}
 
     # ----- the bus to Foxglove ---------------------------------------------------------
-    def _channel(self, key: str) -> foxglove.Channel | None:
-        if key in self.channels:
-            return self.channels[key]
-        schema = channel_schema(key, self.keys.prefix)
-        ch = None
-        if schema is not None:  # a key of ours (a foreign key has no schema to show it by)
-            ch = foxglove.Channel(key, message_encoding=MESSAGE_ENCODING, context=self.context,
-                                  schema=foxglove.Schema(name=schema[0], encoding=SCHEMA_ENCODING,
-                                                         data=schema_bytes(schema[1])))
-        self.channels[key] = ch
-        suffix = key_suffix(key, self.keys.prefix) or key
-        self.decimators[key] = Decimator(rate_for(suffix, self.fc.max_hz, self.fc.default_max_hz))
+    def _channel(self, key: str, schema: tuple[str, dict]) -> foxglove.Channel:
+        ch = self.channels.get(key)
+        if ch is None:
+            ch = self.channels[key] = foxglove.Channel(
+                key, message_encoding=MESSAGE_ENCODING, context=self.context,
+                schema=foxglove.Schema(name=schema[0], encoding=SCHEMA_ENCODING, data=schema_bytes(schema[1])))
         return ch
 
-    def _drain(self, channel) -> None:
-        while not self.stop.is_set():
-            sample = None
-            try:
-                sample = channel.try_recv()
-            except Exception:  # noqa: BLE001 - the channel closed: the subscriber was undeclared
-                return
-            if sample is None:
-                self.stop.wait(POLL_S)
-                continue
-            key, now = str(sample.key_expr), time.time()
-            limit = self._max_bytes.get(key)
-            if limit is None:
-                limit = self._max_bytes[key] = self.keys.max_bytes(key)
-            if len(sample.payload) > limit:
-                self.counters.reject("bus", RejectKind.INVALID, f"{key}: payload of {len(sample.payload)} bytes > {limit}",
-                                     settled=True)
-                continue
-            payload = sample.payload.to_bytes()
-            ch = self._channel(key)
-            if ch is None:
-                self.counters.reject("bus", RejectKind.INVALID, f"{key}: not a key of ours", settled=True)
-                continue
-            stamp = leading_stamp(payload)
-            t = stamp if stamp is not None and 0.0 < stamp < 4.1e9 else now
-            if key == self.keys.params:
-                self._on_params(payload)
-            if not self.decimators[key].keep(t):
-                self.counters.add("accepted", "bus", settled=True)
-                continue
-            log_ns = int(t * 1e9)
-            ch.log(payload, log_time=log_ns)
-            self.forwarded += 1
-            if key == self.keys.odom:
-                self._odom_standard(payload, log_ns)
-            self.counters.add("accepted", "bus", settled=True)
+    def _forward(self, key: str, payload: bytes, received_ns: int) -> None:
+        fate = self.rules.route(key, payload, received_ns / 1e9)
+        if fate is None:
+            raise InputRejected(RejectKind.INVALID, f"{key}: not a key of ours")
+        if fate.params:
+            self._on_params(payload)
+        if fate.send:
+            self._channel(key, self.rules.schema(key)).log(payload, log_time=fate.log_ns)
+        if fate.odom:
+            self._odom_standard(payload, fate.log_ns)
 
     def _odom_standard(self, payload: bytes, log_ns: int) -> None:
         try:
@@ -142,10 +106,7 @@ class FoxgloveBridgeNode(Service):
             return
         self.pose_channel.log(pose_in_frame(odom), log_time=log_ns)
         self.tf_channel.log(frame_transform(odom), log_time=log_ns)
-        changed = self.trail.add(odom)
-        last = self._path_sent_at
-        if changed and (last is None or odom.stamp < last or odom.stamp - last >= PATH_PERIOD_S):
-            self._path_sent_at = odom.stamp
+        if self.path_due.due(odom.stamp, self.trail.add(odom)):
             self.path_channel.log(self.trail.message(odom.stamp), log_time=log_ns)
 
     # ----- parameters -----------------------------------------------------------------
@@ -215,7 +176,7 @@ class FoxgloveBridgeNode(Service):
         return params
 
     def values(self) -> dict:
-        return {"forwarded": self.forwarded, "channels": sum(1 for c in self.channels.values() if c is not None),
+        return {"forwarded": self.rules.forwarded, "channels": len(self.channels),
                 "port": self.server.port if getattr(self, "server", None) else 0}
 
     def teardown(self) -> None:

@@ -16,13 +16,12 @@ import time
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
-import zenoh
-
 from wander.config.section import redacted
-from wander.bus.errors import RejectKind, RequestRejected
+from wander.bus.errors import InputRejected, RejectKind, RequestRejected
 from wander.bus.messages import AdmittanceParams, Mark, RecordStart, RecordStatus
 from wander.recorder.mcap_log import McapLog, is_complete, recover
 from wander.recorder.rules import AutoEvents, GapCount
+from wander.bus.inputs import Latest
 from wander.bus.runtime import Service
 from wander.bus.session import Unreachable, request
 
@@ -51,13 +50,9 @@ class RecorderNode(Service):
         self.log_file: McapLog | None = None
         self.gaps = GapCount()  # lost samples: in the open (or last) recording, and since the start
         self.auto_events = AutoEvents(self.keys.estop, self.keys.estop_released, self.keys.session_state)
-        self.received = 0
-        self._max_bytes: dict[str, int] = {}
         self._recover_leftovers()
         for expr in rc.keys:
-            sub = self.session.declare_subscriber(f"{self.keys.prefix}/{expr}", zenoh.handlers.RingChannel(rc.queue))
-            self._entities.append(sub)
-            self._thread(lambda ch=sub.handler: self._drain(ch), f"rx-{expr}")
+            self.tap(f"{self.keys.prefix}/{expr}", "bus", self._take, Latest(rc.queue, POLL_S))
         k = self.keys
         self.serve(k.record_start, "record_start", self.on_start, RecordStart)
         self.serve(k.record_stop, "record_stop", self.on_stop)
@@ -106,43 +101,22 @@ class RecorderNode(Service):
                                 dropped=0 if f is None else self.gaps.recording)
 
     # ----- input --------------------------------------------------------------------
-    def _drain(self, channel) -> None:
-        # Polled in batches: waking once per sample (2,000+ a second with the
-        # stack running) would cost more than writing them.
-        while not self.stop.is_set():
-            sample = payload = None  # not kept alive while waiting: it may be a large payload
-            try:
-                sample = channel.try_recv()
-            except Exception:  # noqa: BLE001 - the channel closed: the subscriber was undeclared
+    def _take(self, key: str, payload: bytes, received_ns: int) -> None:
+        with self.lock:
+            if self.log_file is None:
                 return
-            if sample is None:
-                self.stop.wait(POLL_S)
-                continue
-            key, now = str(sample.key_expr), time.time_ns()
-            self.received += 1
-            limit = self._max_bytes.get(key)
-            if limit is None:
-                limit = self._max_bytes[key] = self.keys.max_bytes(key)
-            if len(sample.payload) > limit:  # not even copied
-                self.counters.reject("bus", RejectKind.INVALID, f"{key}: payload of {len(sample.payload)} bytes > {limit}")
-                continue
-            payload = sample.payload.to_bytes()
-            with self.lock:
-                if self.log_file is None:
-                    continue
-                # gaps count while recording only: what a recording lacks
-                # (a stream's start-up while idle was counted against the trial)
-                self.gaps.see(key, payload)
-                try:
-                    self.log_file.write(key, payload, now)
-                except ValueError as exc:
-                    self.counters.reject("bus", RejectKind.INVALID, str(exc))
-                    continue
-                try:
-                    for kind, detail, stamp in self.auto_events.events(key, payload):
-                        self.log_file.event(kind, detail, stamp)
-                except Exception as exc:  # noqa: BLE001 - recorded as it came; only the event mark is lost
-                    self.counters.reject("events", RejectKind.INVALID, f"{key}: no event from it: {exc!r}")
+            # gaps count while recording only: what a recording lacks
+            # (a stream's start-up while idle was counted against the trial)
+            self.gaps.see(key, payload)
+            try:
+                self.log_file.write(key, payload, received_ns)
+            except ValueError as exc:
+                raise InputRejected(RejectKind.INVALID, str(exc)) from None
+            try:
+                for kind, detail, stamp in self.auto_events.events(key, payload):
+                    self.log_file.event(kind, detail, stamp)
+            except Exception as exc:  # noqa: BLE001 - recorded as it came; only the event mark is lost
+                self.counters.reject("events", RejectKind.INVALID, f"{key}: no event from it: {exc!r}")
 
     def _flush(self) -> None:
         with self.lock:
@@ -177,7 +151,7 @@ class RecorderNode(Service):
         return self._status()
 
     def values(self) -> dict:
-        return {"received": self.received, "dropped": self.gaps.total,
+        return {"received": self.counters.snapshot()["received"].get("bus", 0), "dropped": self.gaps.total,
                 "messages": self.log_file.messages if self.log_file else 0}
 
     def teardown(self) -> None:

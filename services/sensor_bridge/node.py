@@ -39,7 +39,7 @@ class SensorBridgeNode(Service):
         self.wrench_pub = self.publisher(self.keys.wrench, "wrench", CONTROL)
         if self.source.follows_robot:
             self.subscribe(self.keys.odom, "odom", Odometry, self.source.observe_robot)
-        self._thread(self._stream, "sensor")
+        self.thread(self._stream, "sensor")
         self.log.info("%s", self.source.describe())
 
     def _stream(self) -> None:

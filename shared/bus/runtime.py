@@ -1,10 +1,6 @@
-"""The service runtime: a Zenoh session, a liveliness token, inputs drained
-on the service's own threads, counted rejections, Diagnostics at ~1 Hz, timed
-loops, and a clean shutdown on SIGINT/SIGTERM.
-
-Zenoh delivers samples and queries into FIFO channels (in Rust); a thread of
-ours per input drains the channel. So no Python code and no Zenoh call ever
-runs inside a Zenoh callback, and a slow handler only backs up its own input.
+"""The service runtime: a Zenoh session, a liveliness token, its inputs
+(wander.bus.inputs: drained on the service's own threads, bounded, counted),
+Diagnostics at ~1 Hz, timed loops, and a clean shutdown on SIGINT/SIGTERM.
 """
 
 from __future__ import annotations
@@ -17,34 +13,22 @@ import statistics
 import threading
 import time
 from collections import defaultdict, deque
-from typing import Callable, TypeVar
+from typing import Callable
 
 import zenoh
-from pydantic import ValidationError
 
 from wander.config import WanderConfig
 from wander.config.section import REPLAY_ID_PREFIX, is_replay_id
 from wander.ready import announce
-from wander.bus.errors import ErrorCode, InputRejected, RejectKind, RequestRejected
+from wander.bus.inputs import EVERY_SAMPLE, Counters, Decoder, Inputs, Queue, R, guarded_thread
 from wander.bus.keys import Keys
-from wander.bus.messages import Diagnostics, LoopTiming, Message, Rejection, ServiceValues
+from wander.bus.messages import Diagnostics, LoopTiming, Message, ServiceValues
 from wander.bus.session import STATE, TELEMETRY, open_session
 
 JOIN_TIMEOUT_S = 1.0
-# Exit code of a service whose thread died: it must not live on saying it works.
-THREAD_DIED_EXIT = 70
-# Samples queued per input. The bound in bytes is this times the key's
-# max_bytes (4 KiB for a control key: 1 MiB queued at the most); 256 samples
-# are a quarter of a second of the 1 kHz wrench.
-INPUT_CAPACITY = 256
-QUERY_CAPACITY = 64
 # A periodic loop failing on every call for this long takes the process down.
 LOOP_FAILING_S = 2.0
 
-R = TypeVar("R", bound=Message)
-# A decoder for a foreign encoding (ROS 2 CDR): (payload, attachment) -> the
-# value its handler takes; any exception means an invalid sample.
-Decoder = Callable[[bytes, bytes | None], object]
 
 
 # glibc's malloc: allocations from this size up are mapped and unmapped one by
@@ -123,53 +107,8 @@ def setup_logging(level: str) -> None:
             handler.addFilter(RepeatSummary())
 
 
-def _first_error(exc: ValidationError) -> tuple[str | None, str]:
-    """(the dotted field, "field: message") of a validation error's first problem."""
-    first = exc.errors()[0]
-    where = ".".join(str(p) for p in first["loc"]) or None
-    return where, f"{where}: {first['msg']}" if where else first["msg"]
-
-
 def _as_dict(values: ServiceValues | dict) -> dict:
     return values.model_dump() if isinstance(values, ServiceValues) else values
-
-
-class Counters:
-    def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self.received: dict[str, int] = defaultdict(int)
-        self.dropped_invalid: dict[str, int] = defaultdict(int)
-        self.dropped_stale: dict[str, int] = defaultdict(int)
-        self.published: dict[str, int] = defaultdict(int)
-        self.accepted: dict[str, int] = defaultdict(int)
-        self.last_rejection = ""
-
-    def add(self, table: str, label: str, settled: bool = False) -> None:
-        """``settled``: also count the sample as received, under the same lock,
-        so a snapshot never sees a sample received but not yet settled."""
-        with self._lock:
-            getattr(self, table)[label] += 1
-            if settled:
-                self.received[label] += 1
-
-    def reject(self, label: str, kind: RejectKind, reason: str, settled: bool = False) -> None:
-        table = "dropped_stale" if kind is RejectKind.STALE else "dropped_invalid"
-        with self._lock:
-            getattr(self, table)[label] += 1
-            if settled:
-                self.received[label] += 1
-            self.last_rejection = f"{label}: {reason}"[:300]
-
-    def snapshot(self) -> dict:
-        with self._lock:
-            return dict(
-                received=dict(self.received),
-                dropped_invalid=dict(self.dropped_invalid),
-                dropped_stale=dict(self.dropped_stale),
-                published=dict(self.published),
-                accepted=dict(self.accepted),
-                last_rejection=self.last_rejection,
-            )
 
 
 class Timing:
@@ -240,6 +179,7 @@ class Service:
         self.timings: dict[str, Timing] = {}
         self.stop = threading.Event()
         self.session: zenoh.Session | None = None
+        self.inputs: Inputs | None = None
         self._threads: list[threading.Thread] = []
         self._entities: list = []
         self._started = time.monotonic()
@@ -259,143 +199,22 @@ class Service:
     def timing(self, label: str) -> Timing:
         return self.timings.setdefault(label, Timing())
 
-    def _thread(self, target: Callable, name: str) -> None:
-        def guarded() -> None:
-            try:
-                target()
-            except BaseException:  # any escape means the service no longer works
-                self.log.critical("thread %s died; the process exits (code %d) so that it is seen and "
-                                  "restarted, and the others' watchdogs act", name, THREAD_DIED_EXIT, exc_info=True)
-                logging.shutdown()
-                os._exit(THREAD_DIED_EXIT)
+    def thread(self, target: Callable[[], None], name: str) -> None:
+        """Run ``target`` on a thread of this service; if it ever raises, the process exits."""
+        self._threads.append(guarded_thread(target, f"{self.name}-{name}", self.log))
 
-        t = threading.Thread(target=guarded, name=f"{self.name}-{name}", daemon=True)
-        self._threads.append(t)
-        t.start()
+    def subscribe(self, key: str, label: str, model: type[Message] | Decoder, handler: Callable[..., None],
+                  queue: Queue = EVERY_SAMPLE, with_receipt: bool = False) -> None:
+        """See Inputs.subscribe."""
+        self.inputs.subscribe(key, label, model, handler, queue, with_receipt)
 
-    def subscribe(
-        self,
-        key: str,
-        label: str,
-        model: type[Message] | Decoder,
-        handler: Callable[..., None],
-        capacity: int = INPUT_CAPACITY,
-        with_receipt: bool = False,
-    ) -> None:
-        """Parse every sample on ``key`` as ``model`` (a message model, or a
-        Decoder for a foreign encoding) and pass it to ``handler`` on a thread
-        of its own. A sample that fails to parse, or that the handler refuses
-        with InputRejected, is counted and dropped; no exception escapes.
-        ``with_receipt``: the handler also gets the wall time at which the
-        sample left the channel, before it was parsed. A payload over the
-        key's ``max_bytes`` is dropped unread."""
-        max_bytes = self.keys.max_bytes(key)
-        if isinstance(model, type):
-            def parse(sample):
-                return model.from_bytes(sample.payload.to_bytes())
-        else:
-            def parse(sample):
-                attachment = sample.attachment.to_bytes() if sample.attachment is not None else None
-                try:
-                    return model(sample.payload.to_bytes(), attachment)
-                except InputRejected:
-                    raise
-                except Exception as exc:  # noqa: BLE001 - a foreign encoding: any decoding failure is an invalid sample
-                    raise InputRejected(RejectKind.INVALID, f"cannot decode: {exc!r}") from None
-        sub = self.session.declare_subscriber(key, zenoh.handlers.FifoChannel(capacity))
-        self._entities.append(sub)
-        channel = sub.handler
+    def tap(self, key_expr: str, label: str, handler: Callable[[str, bytes, int], None], queue: Queue) -> None:
+        """See Inputs.tap."""
+        self.inputs.tap(key_expr, label, handler, queue)
 
-        def drain() -> None:
-            while True:
-                sample = msg = None  # not kept alive while waiting: it may be a large payload
-                try:
-                    sample = channel.recv()
-                except Exception:  # noqa: BLE001 - channel closed: the subscriber was undeclared
-                    return
-                received_at = time.time()
-                if len(sample.payload) > max_bytes:
-                    self.counters.reject(label, RejectKind.INVALID,
-                                         f"payload of {len(sample.payload)} bytes > {max_bytes}", settled=True)
-                    continue
-                try:
-                    msg = parse(sample)
-                    if with_receipt:
-                        handler(msg, received_at)
-                    else:
-                        handler(msg)
-                    self.counters.add("accepted", label, settled=True)
-                except ValidationError as exc:
-                    self.counters.reject(label, RejectKind.INVALID, _first_error(exc)[1], settled=True)
-                except InputRejected as exc:
-                    self.counters.reject(label, exc.kind, exc.reason, settled=True)
-                except Exception as exc:  # a bug must not kill the input thread
-                    self.counters.reject(label, RejectKind.INVALID, f"handler error: {exc!r}", settled=True)
-                    self.log.exception("handler for %s failed", label)
-
-        self._thread(drain, label)
-
-    def serve(
-        self,
-        key: str,
-        label: str,
-        handler: Callable[..., Message],
-        request: type[R] | None = None,
-    ) -> None:
-        """Answer queries on ``key``. With a ``request`` model, the payload is
-        parsed as it (an empty payload is the model's defaults, where it has
-        them) and ``handler(request)`` gets the parsed request; without one,
-        ``handler()`` takes nothing. The handler returns the reply or raises
-        RequestRejected; that and a validation error become an error reply
-        (``Rejection``) with the reason and its code."""
-        qbl = self.session.declare_queryable(key, zenoh.handlers.FifoChannel(QUERY_CAPACITY))
-        max_bytes = self.keys.max_bytes(key)
-        self._entities.append(qbl)
-        channel = qbl.handler
-
-        def parse(payload: bytes | None):
-            if payload:
-                return request.from_bytes(payload)
-            try:
-                return request()
-            except ValidationError:
-                raise RequestRejected(f"a {request.__name__} payload is required", code=ErrorCode.INVALID_REQUEST) from None
-
-        def drain() -> None:
-            while True:
-                query = payload = None  # not kept alive while waiting
-                try:
-                    query = channel.recv()
-                except Exception:  # noqa: BLE001 - the channel closed: the queryable was undeclared
-                    return
-                self.counters.add("received", label)
-                try:
-                    if str(query.key_expr) != key:
-                        # The second check behind the router's exact-key
-                        # allow-list: "estop/*" must not reach estop/release.
-                        raise RequestRejected(f"answers only a query on exactly {key}, not on {query.key_expr}",
-                                              code=ErrorCode.FORBIDDEN)
-                    if query.payload is not None and len(query.payload) > max_bytes:
-                        raise RequestRejected(f"payload of {len(query.payload)} bytes > {max_bytes}",
-                                              code=ErrorCode.INVALID_REQUEST)
-                    payload = query.payload.to_bytes() if query.payload is not None else None
-                    reply = handler(parse(payload)) if request is not None else handler()
-                    query.reply(key, reply.to_bytes())
-                except RequestRejected as exc:
-                    self.counters.reject(label, RejectKind.INVALID, exc.reason)
-                    query.reply_err(Rejection(reason=exc.reason, field=exc.field, code=exc.code).to_bytes())
-                except ValidationError as exc:
-                    where, reason = _first_error(exc)
-                    self.counters.reject(label, RejectKind.INVALID, reason)
-                    query.reply_err(Rejection(reason=f"invalid request: {reason}", field=where,
-                                              code=ErrorCode.INVALID_REQUEST).to_bytes())
-                except Exception as exc:
-                    self.log.exception("query handler for %s failed", label)
-                    query.reply_err(Rejection(reason=f"internal error: {exc!r}", code=ErrorCode.INTERNAL).to_bytes())
-                finally:
-                    query.drop()
-
-        self._thread(drain, label)
+    def serve(self, key: str, label: str, handler: Callable[..., Message], request: type[R] | None = None) -> None:
+        """See Inputs.serve."""
+        self.inputs.serve(key, label, handler, request)
 
     def every(self, period_s: float, fn: Callable[[], None], label: str) -> None:
         """Call ``fn`` every ``period_s`` on absolute deadlines (no drift). A
@@ -433,7 +252,7 @@ class Service:
                 if delay > 0:
                     self.stop.wait(delay)
 
-        self._thread(loop, label)
+        self.thread(loop, label)
 
     # ----- lifecycle -----------------------------------------------------------
     def setup(self) -> None:
@@ -473,6 +292,7 @@ class Service:
         while True:
             try:
                 self.session = open_session(self.cfg.zenoh, self.keys)
+                self.inputs = Inputs(self.session, self.keys, self.counters, self.log, self.name, spawn=self.thread)
                 return True
             except zenoh.ZError as exc:
                 if self.cfg.zenoh.mode != "client":
@@ -515,8 +335,10 @@ class Service:
         # finished: a sample being handled as the stop comes still publishes its
         # result into a declared publisher.
         outputs = [e for e in self._entities if isinstance(e, (Publisher, zenoh.Publisher))]
-        inputs = [e for e in self._entities if not isinstance(e, (Publisher, zenoh.Publisher))]
-        self._undeclare(inputs)
+        tokens = [e for e in self._entities if not isinstance(e, (Publisher, zenoh.Publisher))]
+        self._undeclare(tokens)
+        if self.inputs is not None:
+            self.inputs.close()
         for t in self._threads:
             t.join(JOIN_TIMEOUT_S)
         self._undeclare(outputs)
