@@ -25,7 +25,6 @@ from wander.bus.messages import (
     Wrench,
 )
 from wander.bus.runtime import Service, Timing
-from wander.bus.session import CONTROL, STATE
 
 SAFETY_REPEAT_S = 1.0
 
@@ -43,11 +42,11 @@ class AdmittanceNode(Service):
         self._last_state: tuple | None = None
         self._tare_done = threading.Condition(self.lock)
 
-        self.cmd_pub = self.publisher(k.cmd_vel, "cmd_vel", CONTROL)
-        self.params_pub = self.publisher(k.params, "params", STATE)
-        self.safety_pub = self.publisher(k.safety, "safety", STATE)
-        self.fault_pub = self.publisher(k.fault, "fault", STATE)
-        self.released_pub = self.publisher(k.estop_released, "estop_released", CONTROL)
+        self.cmd_pub = self.publisher(k.cmd_vel, "cmd_vel")
+        self.params_pub = self.publisher(k.params, "params")
+        self.safety_pub = self.publisher(k.safety, "safety")
+        self.fault_pub = self.publisher(k.fault, "fault")
+        self.released_pub = self.publisher(k.estop_released, "estop_released")
 
         self.subscribe(k.wrench, "wrench", Wrench, self.on_wrench)
         self.subscribe(k.estop, "estop", EStop, self.on_estop)

@@ -27,7 +27,7 @@ from wander.base_bridge.watchdog import BaseWatchdog, WatchdogStep
 from wander.bus.errors import InputRejected, RejectKind
 from wander.bus.messages import BaseBridgeValues, BaseState, EStop, FaultEvent, Odometry, VelocityCommand
 from wander.bus.runtime import Service
-from wander.bus.session import CONTROL, STATE
+from wander.bus.session import CONTROL
 from wander.config.base_bridge import BaseBridgeConfig
 
 DRIVERS: dict[str, type] = {"mock": SimulatedBase, "ros2": Ros2Base}
@@ -55,12 +55,12 @@ class BaseBridgeNode(Service):
         self._escalated_at: float | None = None
         self._hard_stop_sent = float("-inf")  # sent at the first step: a restarted bridge says "released"
         self.latencies: list[tuple[int, float]] = []
-        self.odom_pub = self.publisher(self.keys.odom, "odom", STATE)
-        self.fault_pub = self.publisher(self.keys.fault, "fault", STATE)
+        self.odom_pub = self.publisher(self.keys.odom, "odom")
+        self.fault_pub = self.publisher(self.keys.fault, "fault")
         self.wire_pub = self.publisher(self.driver.command_key, "twist", CONTROL) if self.driver.command_key else None
         self.hard_stop_pub = (self.publisher(self.driver.hard_stop_key, "hard_stop", CONTROL)
                               if self.driver.hard_stop_key else None)
-        self.estop_pub = self.publisher(self.keys.estop, "estop", CONTROL)
+        self.estop_pub = self.publisher(self.keys.estop, "estop")
         self.subscribe(self.keys.cmd_vel, "cmd_vel", VelocityCommand, self.on_cmd, with_receipt=True)
         self.subscribe(self.keys.estop, "estop", EStop, self.on_estop)
         self.subscribe(self.keys.estop_released, "estop_released", EStop, self.on_released)

@@ -38,7 +38,7 @@ from wander.bus.messages import (
 from wander.optimizer.profiles import ProfileStore
 from wander.optimizer.session import TuningSession, latest_open_session
 from wander.bus.runtime import Service
-from wander.bus.session import STATE, Unreachable, request
+from wander.bus.session import Unreachable, request
 
 # Parameters equal within this are the same set (the controller echoes ours).
 SAME_PARAMS_REL = 1e-9
@@ -78,7 +78,7 @@ class OptimizerNode(Service):
             self.log.info("resumed session %s (%s): %d of %d comparisons answered; %s", self.tuning.session_id,
                           self.tuning.start["subject"], self.tuning.iteration, self.tuning.max_comparisons, self.note)
         k = self.keys
-        self.state_pub = self.publisher(k.session_state, "session_state", STATE)
+        self.state_pub = self.publisher(k.session_state, "session_state")
         self.serve(k.session_start, "session_start", self.on_start, SessionStart)
         self.serve(k.session_status, "session_status", self._state)
         self.serve(k.session_apply, "session_apply", self.on_apply, ApplySet)

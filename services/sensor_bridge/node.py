@@ -12,7 +12,6 @@ import time
 
 from wander.bus.messages import Odometry, Wrench
 from wander.bus.runtime import Service
-from wander.bus.session import CONTROL
 from wander.config.sensor_bridge import SensorBridgeConfig
 from wander.sensor_bridge.drivers import WrenchSource
 from wander.sensor_bridge.drivers.netft import NetFTSource
@@ -36,7 +35,7 @@ class SensorBridgeNode(Service):
         self.source = make_source(sb)
         self.seq = 0
         self.streaming = False
-        self.wrench_pub = self.publisher(self.keys.wrench, "wrench", CONTROL)
+        self.wrench_pub = self.publisher(self.keys.wrench, "wrench")
         if self.source.follows_robot:
             self.subscribe(self.keys.odom, "odom", Odometry, self.source.observe_robot)
         self.thread(self._stream, "sensor")

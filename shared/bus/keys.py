@@ -1,4 +1,5 @@
-"""Every Zenoh key expression of the stack, in one place.
+"""The bus contract: every channel of the stack (its key, kind, message
+models, QoS, byte bound, owner and lab grants), in one place.
 
 All keys live under ``wander/<robot_id>/`` so that several robots can share
 one network. Each key is a class attribute of ``Keys``, defined once: on an
@@ -13,24 +14,74 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import overload
 
+from wander.bus import messages as m
 from wander.config.section import REPLAY_ID_PREFIX, validate_robot_id
+
+
+# What a lab identity may do with a channel (wander.bus.security makes the
+# router's allow-lists of these):
+#   publish   put samples on it
+#   read      receive its samples (pub keys) or ask it (query keys)
+#   serve     answer queries on it (declare the queryable)
+#   token     declare its liveliness token
+PUBLISH, READ, SERVE, TOKEN = "publish", "read", "serve", "token"
+_READ, _NONE, _SEND = frozenset({READ}), frozenset(), frozenset({PUBLISH, READ})
+
+# How a publisher sends (wander.bus.session.QOS gives each its Zenoh
+# congestion control and priority): control data never dropped and first,
+# state never dropped, telemetry dropped under a burst.
+CONTROL_QOS, STATE_QOS, TELEMETRY_QOS = "control", "state", "telemetry"
+
+# Lab links' rate limits, per link and key, applied by the router before
+# anything reaches a robot service: a flood from any identity is cut to this
+# (Zenoh downsampling keeps the first message of each period).
+ESTOP_MAX_HZ = 50.0
+QUERY_MAX_HZ = 50.0  # reading queries (a console confirming an e-stop asks at 10 Hz)
+# Queries that act on the robot: a person asks a few a second at most, and
+# each takes the controller's lock beside the 1 kHz loop.
+ACTING_QUERY_MAX_HZ = 5.0
+PUBLISH_MAX_HZ = 50.0  # session state and the lab services' diagnostics
 
 
 @dataclass(frozen=True)
 class KeySpec:
-    """One key: on the ``Keys`` class the spec itself, on an instance its
-    full key expression. A suffix with ``{service}`` is a family, reached
-    through ``Keys.diagnostics(service)`` and ``Keys.alive(service)``."""
+    """One channel of the bus contract: on the ``Keys`` class the spec
+    itself, on an instance its full key expression. A suffix with
+    ``{service}`` is a family, reached through ``Keys.diagnostics(service)``
+    and ``Keys.alive(service)``; its lab grants are per member (by which
+    services a lab identity may host: wander.bus.security)."""
 
     suffix: str
     kind: str  # "pub" (publish/subscribe), "query" (queryable), "liveliness"
-    message: str
     owner: str
     description: str
+    model: type[m.Message] | None  # pub: the message; query: the reply
+    request: type[m.Message] | None = None  # query: the request (None: it takes no payload)
+    qos: str = STATE_QOS  # pub: how its publisher sends
     # Payloads larger than this are dropped unread (counted): a control
     # message is a few hundred bytes; sessions and surrogate grids are larger.
     max_bytes: int = 4096
+    operator: frozenset[str] = _READ  # the operator's grants (a query: ask; +serve where the lab hosts its owner)
+    viewer: frozenset[str] | None = None  # the viewer's (default: read a pub key, nothing of a query)
+    lab_max_hz: float | None = None  # the router's rate limit on lab links (default by kind)
     name: str = field(default="", compare=False)
+
+    @property
+    def viewer_grants(self) -> frozenset[str]:
+        if self.viewer is not None:
+            return self.viewer
+        return _READ if self.kind == "pub" else _NONE
+
+    @property
+    def lab_rate_hz(self) -> float:
+        return self.lab_max_hz or (QUERY_MAX_HZ if self.kind == "query" else PUBLISH_MAX_HZ)
+
+    @property
+    def message(self) -> str:
+        """The message in words, for the key table: ``Request -> Reply`` for a query."""
+        if self.kind == "query":
+            return f"{self.request.__name__ + ' ' if self.request else ''}-> {self.model.__name__}"
+        return self.model.__name__ if self.model else "-"
 
     def __set_name__(self, owner, name: str) -> None:
         object.__setattr__(self, "name", name)
@@ -48,39 +99,39 @@ class KeySpec:
 class Keys:
     """The key expressions of one robot."""
 
-    wrench = KeySpec("sensor/wrench", "pub", "Wrench", "sensor_bridge", "FT samples, sensor frame, 1 kHz")
-    cmd_vel = KeySpec("admittance/cmd_vel", "pub", "VelocityCommand", "admittance", "base velocity command, body frame")
-    odom = KeySpec("base/odom", "pub", "Odometry", "base_bridge", "pose, velocity, acceleration, >= 100 Hz")
-    params = KeySpec("admittance/params", "pub", "AdmittanceParams", "admittance", "current parameters, on change")
-    params_set = KeySpec("admittance/params/set", "query", "ParamsRequest -> AdmittanceParams", "admittance", "change parameters, whole or not at all")
-    params_get = KeySpec("admittance/params/get", "query", "-> AdmittanceParams", "admittance", "current parameters")
-    tare = KeySpec("admittance/tare", "query", "TareRequest -> TareReply", "admittance", "re-zero the FT sensor at rest")
-    safety = KeySpec("safety/state", "pub", "SafetyState", "admittance", "supervisor state, on change and at 1 Hz")
-    safety_get = KeySpec("safety/state/get", "query", "-> SafetyState", "admittance", "supervisor state on request")
-    fault = KeySpec("safety/fault", "pub", "FaultEvent", "any service", "a fault raised or cleared")
-    estop = KeySpec("estop", "pub", "EStop", "any console; supervisor; base bridge (a failed standstill check)", "engage (engaged=true); an engaged=false here is ignored and counted")
-    estop_released = KeySpec("estop/released", "pub", "EStop", "admittance", "the release, announced by the controller after an explicit release; the base bridge's latch follows it")
-    base_state_get = KeySpec("base/state/get", "query", "-> BaseState", "base_bridge", "the base bridge's latch and watchdog")
-    estop_release = KeySpec("estop/release", "query", "EStopRelease -> SafetyState", "admittance", "explicit release of the latched e-stop")
-    session_start = KeySpec("optimizer/session/start", "query", "SessionStart -> SessionState", "optimizer", "start a tuning session", max_bytes=1 << 20)
-    session_status = KeySpec("optimizer/session/status", "query", "-> SessionState", "optimizer", "the session's state", max_bytes=1 << 20)
-    session_apply = KeySpec("optimizer/session/apply", "query", "ApplySet -> SessionState", "optimizer", "put set A (best) or B (candidate) on the robot, confirmed by the controller", max_bytes=1 << 20)
-    session_answer = KeySpec("optimizer/session/answer", "query", "Answer -> SessionState", "optimizer", "answer the current comparison (idempotent by answer_id)", max_bytes=1 << 20)
-    session_undo = KeySpec("optimizer/session/undo", "query", "-> SessionState", "optimizer", "take back the last answer", max_bytes=1 << 20)
-    session_finish = KeySpec("optimizer/session/finish", "query", "-> SessionState", "optimizer", "end the session; the best goes to the subject's profile", max_bytes=1 << 20)
-    session_abandon = KeySpec("optimizer/session/abandon", "query", "-> SessionState", "optimizer", "close the open session without a result", max_bytes=1 << 20)
-    session_surrogate = KeySpec("optimizer/session/surrogate", "query", "-> SurrogateGrid", "optimizer", "the learnt surrogate on a grid, for the picture", max_bytes=1 << 20)
-    session_state = KeySpec("optimizer/session/state", "pub", "SessionState", "optimizer", "the session's state, on change", max_bytes=1 << 20)
-    profiles_list = KeySpec("optimizer/profiles/list", "query", "-> ProfileList", "optimizer", "stored subject profiles", max_bytes=1 << 20)
-    profiles_apply = KeySpec("optimizer/profiles/apply", "query", "ProfileRequest -> AdmittanceParams", "optimizer", "put a subject's stored parameters on the robot", max_bytes=1 << 20)
-    record_start = KeySpec("recorder/start", "query", "RecordStart -> RecordStatus", "recorder", "start a recording (files are written where the recorder runs)")
-    record_stop = KeySpec("recorder/stop", "query", "-> RecordStatus", "recorder", "stop the recording")
-    record_mark = KeySpec("recorder/mark", "query", "Mark -> RecordStatus", "recorder", "a session event on the recording's /events channel")
-    record_status = KeySpec("recorder/status", "query", "-> RecordStatus", "recorder", "what is being recorded")
+    wrench = KeySpec("sensor/wrench", "pub", "sensor_bridge", "FT samples, sensor frame, 1 kHz", model=m.Wrench, qos=CONTROL_QOS)
+    cmd_vel = KeySpec("admittance/cmd_vel", "pub", "admittance", "base velocity command, body frame", model=m.VelocityCommand, qos=CONTROL_QOS)
+    odom = KeySpec("base/odom", "pub", "base_bridge", "pose, velocity, acceleration, >= 100 Hz", model=m.Odometry)
+    params = KeySpec("admittance/params", "pub", "admittance", "current parameters, on change", model=m.AdmittanceParams)
+    params_set = KeySpec("admittance/params/set", "query", "admittance", "change parameters, whole or not at all", request=m.ParamsRequest, model=m.AdmittanceParams, lab_max_hz=ACTING_QUERY_MAX_HZ)
+    params_get = KeySpec("admittance/params/get", "query", "admittance", "current parameters", model=m.AdmittanceParams, viewer=_READ)
+    tare = KeySpec("admittance/tare", "query", "admittance", "re-zero the FT sensor at rest", request=m.TareRequest, model=m.TareReply, lab_max_hz=ACTING_QUERY_MAX_HZ)
+    safety = KeySpec("safety/state", "pub", "admittance", "supervisor state, on change and at 1 Hz", model=m.SafetyState)
+    safety_get = KeySpec("safety/state/get", "query", "admittance", "supervisor state on request", model=m.SafetyState, viewer=_READ)
+    fault = KeySpec("safety/fault", "pub", "any service", "a fault raised or cleared", model=m.FaultEvent)
+    estop = KeySpec("estop", "pub", "any console; supervisor; base bridge (a failed standstill check)", "engage (engaged=true); an engaged=false here is ignored and counted", model=m.EStop, qos=CONTROL_QOS, operator=_SEND, viewer=_SEND, lab_max_hz=ESTOP_MAX_HZ)
+    estop_released = KeySpec("estop/released", "pub", "admittance", "the release, announced by the controller after an explicit release; the base bridge's latch follows it", model=m.EStop, qos=CONTROL_QOS)
+    base_state_get = KeySpec("base/state/get", "query", "base_bridge", "the base bridge's latch and watchdog", model=m.BaseState, viewer=_READ)
+    estop_release = KeySpec("estop/release", "query", "admittance", "explicit release of the latched e-stop", request=m.EStopRelease, model=m.SafetyState, lab_max_hz=ACTING_QUERY_MAX_HZ)
+    session_start = KeySpec("optimizer/session/start", "query", "optimizer", "start a tuning session", request=m.SessionStart, model=m.SessionState, max_bytes=1 << 20)
+    session_status = KeySpec("optimizer/session/status", "query", "optimizer", "the session's state", model=m.SessionState, max_bytes=1 << 20, viewer=_READ)
+    session_apply = KeySpec("optimizer/session/apply", "query", "optimizer", "put set A (best) or B (candidate) on the robot, confirmed by the controller", request=m.ApplySet, model=m.SessionState, max_bytes=1 << 20, lab_max_hz=ACTING_QUERY_MAX_HZ)
+    session_answer = KeySpec("optimizer/session/answer", "query", "optimizer", "answer the current comparison (idempotent by answer_id)", request=m.Answer, model=m.SessionState, max_bytes=1 << 20)
+    session_undo = KeySpec("optimizer/session/undo", "query", "optimizer", "take back the last answer", model=m.SessionState, max_bytes=1 << 20)
+    session_finish = KeySpec("optimizer/session/finish", "query", "optimizer", "end the session; the best goes to the subject's profile", model=m.SessionState, max_bytes=1 << 20)
+    session_abandon = KeySpec("optimizer/session/abandon", "query", "optimizer", "close the open session without a result", model=m.SessionState, max_bytes=1 << 20)
+    session_surrogate = KeySpec("optimizer/session/surrogate", "query", "optimizer", "the learnt surrogate on a grid, for the picture", model=m.SurrogateGrid, max_bytes=1 << 20, viewer=_READ)
+    session_state = KeySpec("optimizer/session/state", "pub", "optimizer", "the session's state, on change", model=m.SessionState, max_bytes=1 << 20, operator=_SEND)
+    profiles_list = KeySpec("optimizer/profiles/list", "query", "optimizer", "stored subject profiles", model=m.ProfileList, max_bytes=1 << 20)
+    profiles_apply = KeySpec("optimizer/profiles/apply", "query", "optimizer", "put a subject's stored parameters on the robot", request=m.ProfileRequest, model=m.AdmittanceParams, max_bytes=1 << 20, lab_max_hz=ACTING_QUERY_MAX_HZ)
+    record_start = KeySpec("recorder/start", "query", "recorder", "start a recording (files are written where the recorder runs)", request=m.RecordStart, model=m.RecordStatus)
+    record_stop = KeySpec("recorder/stop", "query", "recorder", "stop the recording", model=m.RecordStatus)
+    record_mark = KeySpec("recorder/mark", "query", "recorder", "a session event on the recording's /events channel", request=m.Mark, model=m.RecordStatus)
+    record_status = KeySpec("recorder/status", "query", "recorder", "what is being recorded", model=m.RecordStatus, viewer=_READ)
 
     # families: one key per service
-    diagnostics_family = KeySpec("diag/{service}", "pub", "Diagnostics", "every service", "counters and loop timing, 1 Hz", max_bytes=65536)
-    alive_family = KeySpec("alive/{service}", "liveliness", "-", "every service", "liveliness token while the service runs")
+    diagnostics_family = KeySpec("diag/{service}", "pub", "every service", "counters and loop timing, 1 Hz", model=m.Diagnostics, qos=TELEMETRY_QOS, max_bytes=65536)
+    alive_family = KeySpec("alive/{service}", "liveliness", "every service", "liveliness token while the service runs", model=None)
 
     def __init__(self, robot_id: str):
         self.robot_id = validate_robot_id(robot_id)
@@ -96,15 +147,21 @@ class Keys:
     def everything(self) -> str:
         return f"{self.prefix}/**"
 
-    def max_bytes(self, key: str) -> int:
-        """The payload bound of one of this robot's keys (a family's by its
-        prefix); FOREIGN_MAX_BYTES for a key that is not ours (ROS 2)."""
+    def spec(self, key: str) -> KeySpec | None:
+        """The channel of one of this robot's keys (a family's by its
+        prefix); None for a key that is not ours (ROS 2)."""
         suffix = key[len(self.prefix) + 1:] if key.startswith(self.prefix + "/") else None
         for spec in KEY_TABLE:
             if suffix == spec.suffix or (suffix and "{" in spec.suffix
                                          and suffix.startswith(spec.suffix.split("{")[0])):
-                return spec.max_bytes
-        return FOREIGN_MAX_BYTES
+                return spec
+        return None
+
+    def max_bytes(self, key: str) -> int:
+        """The payload bound of one of this robot's keys; FOREIGN_MAX_BYTES
+        for a key that is not ours (ROS 2)."""
+        spec = self.spec(key)
+        return FOREIGN_MAX_BYTES if spec is None else spec.max_bytes
 
 
 # A foreign key's payload (a ROS 2 Odometry is under 1 KiB).

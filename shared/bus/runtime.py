@@ -23,7 +23,7 @@ from wander.ready import announce
 from wander.bus.inputs import EVERY_SAMPLE, Counters, Decoder, Inputs, Queue, R, guarded_thread
 from wander.bus.keys import Keys
 from wander.bus.messages import Diagnostics, LoopTiming, Message, ServiceValues
-from wander.bus.session import STATE, TELEMETRY, open_session
+from wander.bus.session import QOS, open_session
 
 JOIN_TIMEOUT_S = 1.0
 # A periodic loop failing on every call for this long takes the process down.
@@ -138,13 +138,29 @@ class Timing:
 
 
 class Publisher:
-    def __init__(self, service: "Service", key: str, label: str, qos: dict):
+    """A publisher on one channel. On a key of the contract its QoS is the
+    channel's unless given, and it sends only the channel's declared message
+    (a wrong one is a bug, raised at the first put, before it reaches the
+    bus); a foreign key (a driver's wire format) takes its QoS explicitly."""
+
+    def __init__(self, service: "Service", key: str, label: str, qos: dict | None = None):
+        spec = service.keys.spec(key)
+        if qos is None:
+            if spec is None:
+                raise ValueError(f"{key} is not a channel of the contract: give its QoS")
+            qos = QOS[spec.qos]
         self._pub = service.session.declare_publisher(key, **qos)
         self._counters = service.counters
         self._label = label
+        self._model = None if spec is None else spec.model
+        self._checked: type | None = None
         self.key = key
 
     def put(self, msg: Message) -> None:
+        if type(msg) is not self._checked:  # once per type: this runs at 1 kHz
+            if self._model is not None and not isinstance(msg, self._model):
+                raise TypeError(f"{self.key} carries {self._model.__name__}, not {type(msg).__name__}")
+            self._checked = type(msg)
         self._pub.put(msg.to_bytes())
         self._counters.add("published", self._label)
 
@@ -187,7 +203,7 @@ class Service:
         self._set_up = False  # teardown() only undoes a setup() that finished
 
     # ----- declaring ----------------------------------------------------------
-    def publisher(self, key: str, label: str, qos: dict = STATE) -> Publisher:
+    def publisher(self, key: str, label: str, qos: dict | None = None) -> Publisher:
         pub = Publisher(self, key, label, qos)
         self._entities.append(pub)
         return pub
@@ -306,7 +322,7 @@ class Service:
     def start(self) -> None:
         if not self._open_session():
             return
-        diag = self.publisher(self.keys.diagnostics(self.name), "diagnostics", TELEMETRY)
+        diag = self.publisher(self.keys.diagnostics(self.name), "diagnostics")
         self.setup()
         self._set_up = True
 

@@ -45,7 +45,7 @@ def model_for_suffix(suffix: str) -> type[messages.Message] | None:
             continue
         pattern = spec.suffix.split("/")
         if len(pattern) == len(parts) and all(p.startswith("{") or p == q for p, q in zip(pattern, parts)):
-            return getattr(messages, spec.message, None)
+            return spec.model
     return None
 
 

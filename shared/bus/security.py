@@ -44,7 +44,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from wander.bus.keys import KEY_TABLE, ROS2_LIVELINESS_PREFIX, KeySpec, Keys
+from wander.bus.keys import (KEY_TABLE, PUBLISH, READ, ROS2_LIVELINESS_PREFIX, SERVE, TOKEN, KeySpec, Keys)
 from wander.config import SecurityConfig, ZenohConfig
 
 ROLES = ("robot", "operator", "viewer", "replay")
@@ -58,18 +58,6 @@ LAB_SERVICES = ("optimizer", "recorder", "console", "foxglove")
 # change goes through params/set, which the router allows the operator alone);
 # each seen alive and counted like any service.
 VIEWER_SERVICES = ("console", "foxglove")
-
-# What a role may do with a key:
-#   publish   put samples on it
-#   read      receive its samples (pub keys) or ask it (query keys)
-#   serve     answer queries on it (declare the queryable)
-#   token     declare its liveliness token
-PUBLISH, READ, SERVE, TOKEN = "publish", "read", "serve", "token"
-
-# Queryables that only read state: any lab role may ask them.
-READ_QUERIES = ("params_get", "safety_get", "base_state_get", "session_status", "session_surrogate",
-                "record_status")
-
 
 @dataclass(frozen=True)
 class Grant:
@@ -89,22 +77,17 @@ class Grant:
 
 
 def _grants_for(spec: KeySpec) -> list[Grant]:
+    """A channel's lab grants, as the contract states them (wander.bus.keys);
+    a family's per member, by which services each lab role may host."""
     f = frozenset
-    if spec.name == "estop":
-        return [Grant(spec, None, f({PUBLISH, READ}), f({PUBLISH, READ}))]
+    if spec.kind == "pub" and "{service}" in spec.suffix:  # diagnostics: the lab-hosted services publish their own
+        return ([Grant(spec, s, f({PUBLISH, READ}), f({PUBLISH, READ} if s in VIEWER_SERVICES else {READ}))
+                 for s in LAB_SERVICES] + [Grant(spec, "*", f({READ}), f({READ}))])
     if spec.kind == "pub":
-        if spec.name == "session_state":  # published by the optimizer, which the operator may host
-            return [Grant(spec, None, f({PUBLISH, READ}), f({READ}))]
-        if "{service}" in spec.suffix:  # diagnostics: the lab-hosted services publish their own
-            return ([Grant(spec, s, f({PUBLISH, READ}), f({PUBLISH, READ} if s in VIEWER_SERVICES else {READ}))
-                     for s in LAB_SERVICES] + [Grant(spec, "*", f({READ}), f({READ}))])
-        return [Grant(spec, None, f({READ}), f({READ}))]
-    if spec.kind == "query":
-        hosted = spec.owner in LAB_SERVICES
-        operator = {READ} | ({SERVE} if hosted else set())
-        if spec.name == "profiles_list":  # subjects' names and data: the operator's
-            return [Grant(spec, None, f(operator), f())]
-        return [Grant(spec, None, f(operator), f({READ}) if spec.name in READ_QUERIES else f())]
+        return [Grant(spec, None, spec.operator, spec.viewer_grants)]
+    if spec.kind == "query":  # the operator answers the queries of the services the lab may host
+        hosted = f({SERVE}) if spec.owner in LAB_SERVICES and spec.operator else f()
+        return [Grant(spec, None, spec.operator | hosted, spec.viewer_grants)]
     if spec.kind == "liveliness":
         return ([Grant(spec, s, f({TOKEN, READ}), f({TOKEN, READ} if s in VIEWER_SERVICES else {READ}))
                  for s in LAB_SERVICES]
@@ -182,16 +165,6 @@ _ACL_MESSAGES: dict[tuple[str, str], dict[str, list[str]]] = {
                            "egress": ["liveliness_token", "reply"]},
 }
 
-# Lab links' rate limits, per link and key, applied by the router before
-# anything reaches a robot service: a flood from any identity is cut to this
-# (Zenoh downsampling keeps the first message of each period).
-ESTOP_MAX_HZ = 50.0
-QUERY_MAX_HZ = 50.0  # reading queries (a console confirming an e-stop asks at 10 Hz)
-# Queries that act on the robot: a person asks a few a second at most, and
-# each takes the controller's lock beside the 1 kHz loop.
-ACTING_QUERIES = ("params_set", "tare", "estop_release", "profiles_apply", "session_apply")
-ACTING_QUERY_MAX_HZ = 5.0
-PUBLISH_MAX_HZ = 50.0  # session state and the lab services' diagnostics
 LAB_LINK_PROTOCOLS = ["tls", "quic"]
 
 
@@ -321,16 +294,13 @@ def access_control(sec: SecurityConfig, keys: Keys, tls: bool = True) -> dict:
 
 def rate_limits(keys: Keys) -> list[dict]:
     """The router's ``downsampling`` section for lab links."""
-    estop = [{"key_expr": keys.estop, "freq": ESTOP_MAX_HZ}]
-    queries = [{"key_expr": f"{keys.prefix}/{g.suffix}",
-                "freq": ACTING_QUERY_MAX_HZ if g.spec.name in ACTING_QUERIES else QUERY_MAX_HZ}
+    queries = [{"key_expr": f"{keys.prefix}/{g.suffix}", "freq": g.spec.lab_rate_hz}
                for g in POLICY if g.spec.kind == "query"]
-    published = [{"key_expr": f"{keys.prefix}/{g.suffix}", "freq": PUBLISH_MAX_HZ}
-                 for g in POLICY if g.spec.kind == "pub" and g.spec.name != "estop"
-                 and PUBLISH in g.operator | g.viewer]
+    published = [{"key_expr": f"{keys.prefix}/{g.suffix}", "freq": g.spec.lab_rate_hz}
+                 for g in POLICY if g.spec.kind == "pub" and PUBLISH in g.operator | g.viewer]
     return [
         {"id": "lab_puts", "link_protocols": LAB_LINK_PROTOCOLS, "flows": ["ingress"], "messages": ["put", "delete"],
-         "rules": estop + published},
+         "rules": published},
         {"id": "lab_queries", "link_protocols": LAB_LINK_PROTOCOLS, "flows": ["ingress"], "messages": ["query"],
          "rules": queries},
     ]

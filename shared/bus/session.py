@@ -11,6 +11,7 @@ import zenoh
 
 from wander.config import DEFAULT_ROUTER_PORT, ZenohConfig
 from wander.bus.errors import RequestRejected
+from wander.bus.keys import CONTROL_QOS, STATE_QOS, TELEMETRY_QOS
 from wander.bus.messages import Message, Rejection
 from wander.ready import ephemeral
 
@@ -25,6 +26,8 @@ CONTROL = dict(
 )
 STATE = dict(congestion_control=zenoh.CongestionControl.BLOCK, priority=zenoh.Priority.INTERACTIVE_HIGH)
 TELEMETRY = dict(congestion_control=zenoh.CongestionControl.DROP, priority=zenoh.Priority.DATA_LOW)
+# The contract's QoS names (KeySpec.qos), as Zenoh settings.
+QOS = {CONTROL_QOS: CONTROL, STATE_QOS: STATE, TELEMETRY_QOS: TELEMETRY}
 
 
 class Unreachable(Exception):
