@@ -1,5 +1,6 @@
 """The written access policy (shared/bus/security.py): what each role may do,
-README's table of it, and the router configuration generated from it."""
+the tables of it in docs/reference.md, and the router configuration generated
+from it."""
 
 from __future__ import annotations
 
@@ -23,9 +24,10 @@ def grants(role: str, action: str) -> set[str]:
     return {g.suffix for g in POLICY if action in g.of(role)}
 
 
-def test_readme_access_table_is_the_policy():
-    assert markdown_table() in (ROOT / "README.md").read_text(), "regenerate README's access table"
-    assert identity_table() in (ROOT / "README.md").read_text(), "regenerate README's identity table"
+def test_the_docs_access_table_is_the_policy():
+    reference = (ROOT / "docs" / "reference.md").read_text()
+    assert markdown_table() in reference, "regenerate the access table: .venv/bin/python tests/test_docs.py --write"
+    assert identity_table() in reference, "regenerate the identity table: .venv/bin/python tests/test_docs.py --write"
 
 
 def test_every_key_has_a_row_and_only_the_robot_writes_the_loop():
@@ -117,14 +119,15 @@ def test_lab_links_are_rate_and_size_limited():
     assert sizes[KEYS.estop] == Keys.estop.max_bytes and sizes[KEYS.session_start] == Keys.session_start.max_bytes
 
 
-def _readme_robot_toml() -> dict:
-    text = (ROOT / "README.md").read_text()
+def _docs_robot_toml() -> dict:
+    """robot.toml of docs/deployment.md, "Security on the robot-lab link"."""
+    text = (ROOT / "docs" / "deployment.md").read_text()
     return tomllib.loads(re.search(r"<!-- security: robot.toml -->\n```toml\n(.*?)```", text, re.S).group(1))
 
 
-def test_readme_robot_config_is_complete_and_each_missing_piece_is_named(tmp_path, monkeypatch):
+def test_the_docs_robot_config_is_complete_and_each_missing_piece_is_named(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    z = _readme_robot_toml()["zenoh"]
+    z = _docs_robot_toml()["zenoh"]
     problems = robot_router_problems(ZenohConfig.model_validate(z))
     assert problems and all("no such file" in p for p in problems), problems  # nothing made yet
     (tmp_path / "certs").mkdir()

@@ -1,4 +1,4 @@
-"""docker-compose.yml and the README, checked statically against the code."""
+"""docker-compose.yml, the README and docs/, checked statically against the code."""
 
 import re
 import tomllib
@@ -125,9 +125,9 @@ def test_the_image_builds_from_a_wheelhouse_with_no_network():
     assert "make compose-test" in (ROOT / ".ci" / "run").read_text()
 
 
-def test_readme_deploys_with_compose_as_the_compose_test_does():
-    readme = (ROOT / "README.md").read_text()
-    section = readme.split("## Deploying with docker-compose", 1)[1].split("\n## ", 1)[0]
+def test_the_docs_deploy_with_compose_as_the_compose_test_does():
+    deployment = (ROOT / "docs" / "deployment.md").read_text()
+    section = deployment.split("## Deploying with docker-compose", 1)[1].split("\n## ", 1)[0]
     check = (ROOT / "deploy" / "compose_check.py").read_text()
     for step in ("apt-get install", "dockerd", "debootstrap --variant=minbase --include=python3,python3-venv",
                  "docker import", "make image BASE_IMAGE=wander-base:bookworm", "deploy/make-config.sh",
@@ -145,9 +145,9 @@ def test_readme_deploys_with_compose_as_the_compose_test_does():
     assert all(f"`{v}`" in section for v in own)
 
 
-def test_readme_key_table_matches_the_keys_module():
-    readme = (ROOT / "README.md").read_text()
-    assert markdown_table() in readme, "regenerate the table with `wander keys`"
+def test_the_docs_key_table_matches_the_keys_module():
+    reference = (ROOT / "docs" / "reference.md").read_text()
+    assert markdown_table() in reference, "regenerate the table: .venv/bin/python tests/test_docs.py --write"
 
 
 def test_readme_names_the_two_commands_ci_uses():
@@ -156,20 +156,21 @@ def test_readme_names_the_two_commands_ci_uses():
     assert "make test" in (ROOT / ".ci" / "run").read_text()
 
 
-def test_readme_hyperparameter_table_matches_the_optimizer():
+def test_the_docs_hyperparameter_table_matches_the_optimizer():
     from wander.optimizer.preference_optimizer import hyperparameter_table
 
-    assert hyperparameter_table() in (ROOT / "README.md").read_text()
+    assert hyperparameter_table() in (ROOT / "docs" / "tuning.md").read_text()
 
 
-def test_every_wander_variable_compose_or_the_readme_names_is_a_setting():
+def test_every_wander_variable_compose_or_the_docs_name_is_a_setting():
     # The compose variables were names of their own (WANDER_BASE_DRIVER...), which broke every
     # `wander` command once exported as README said.
     fields, sections = env_names()
     compose = (ROOT / "docker-compose.yml").read_text()
     # all but the example of a refused one
     readme = re.sub(r"```\n\$ [^\n]*\nwander: unknown environment variable.*?```", "",
-                    (ROOT / "README.md").read_text(), flags=re.S)
+                    "\n".join(p.read_text() for p in [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]),
+                    flags=re.S)
     from_host = {v for v in re.findall(r"\$\{(\w+)", compose) if v.startswith("WANDER_")}
     # passed on from the host as they are (`NAME:` with no value)
     from_host |= {k for s in compose_services().values() for k, v in (s.get("environment") or {}).items()
@@ -180,7 +181,7 @@ def test_every_wander_variable_compose_or_the_readme_names_is_a_setting():
     assert not unknown, f"not settings: {sorted(unknown)}"
 
 
-def test_readme_wiring_configs_are_valid():
+def test_the_docs_wiring_configs_are_valid():
     blocks = readme_wiring()
     assert set(blocks) == {"beside", "clients"}
     for name, (toml, commands) in blocks.items():
@@ -190,10 +191,10 @@ def test_readme_wiring_configs_are_valid():
 
 
 def readme_wiring() -> dict[str, tuple[str, list[str]]]:
-    """README's "Wiring beside the ROS side's router" examples: per marker, the
-    TOML file and the wander commands that follow it."""
-    readme = (ROOT / "README.md").read_text()
-    found = re.findall(r"<!-- wiring: (\w+) -->\n```toml\n(.*?)```\n```sh\n(.*?)```", readme, re.S)
+    """The "Wiring beside the ROS side's router" examples of docs/operating.md:
+    per marker, the TOML file and the wander commands that follow it."""
+    operating = (ROOT / "docs" / "operating.md").read_text()
+    found = re.findall(r"<!-- wiring: (\w+) -->\n```toml\n(.*?)```\n```sh\n(.*?)```", operating, re.S)
     return {name: (toml, [line for line in sh.splitlines() if line.startswith("wander ")])
             for name, toml, sh in found}
 

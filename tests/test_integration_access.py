@@ -1,6 +1,6 @@
-"""README's "Security on the robot-lab link", followed as written, with the
-robot and a lab workstation in two network namespaces joined by a veth pair:
-the robot's address 10.0.0.2 of README becomes the namespace's, nothing else
+"""docs/deployment.md's "Security on the robot-lab link", followed as written,
+with the robot and a lab workstation in two network namespaces joined by a veth
+pair: the robot's address 10.0.0.2 of the docs becomes the namespace's, nothing else
 is changed. Then, as the viewer, as the operator and as a mixed identity,
 each refusal of the access-control issue is tried from the lab, and the
 allowed actions of each role are done with the consoles. Needs root."""
@@ -29,17 +29,17 @@ pytestmark = [
 ]
 
 ROOT = Path(__file__).resolve().parents[1]
-README_ROBOT = "10.0.0.2"
+DOCS_ROBOT = "10.0.0.2"
 ROBOT_IP, LAB_IP = "10.78.0.1", "10.78.0.2"
 PROBE = str(Path(__file__).with_name("access_probe.py"))
 CLI = [sys.executable, "-m", "wander.consoles.cli"]
 
 
 def readme_block(name: str) -> str:
-    text = (ROOT / "README.md").read_text()
+    text = (ROOT / "docs" / "deployment.md").read_text()
     m = re.search(rf"<!-- security: {re.escape(name)} -->\n```\w*\n(.*?)```", text, re.S)
-    assert m, f"README has no security block {name!r}"
-    return m.group(1).replace(README_ROBOT, ROBOT_IP)
+    assert m, f"docs/deployment.md has no security block {name!r}"
+    return m.group(1).replace(DOCS_ROBOT, ROBOT_IP)
 
 
 class Hosts:
@@ -74,7 +74,7 @@ def hosts(tmp_path_factory):
     h = Hosts(tmp, robot_ns, lab_ns)
     log = open(tmp / "robot-up.log", "w+")
     try:
-        # --- on the robot PC, as README says
+        # --- on the robot PC, as docs/deployment.md says
         h.robot_dir.mkdir()
         certs = h.wander(robot_ns, readme_block("certs").strip(), h.robot_dir)
         assert certs.returncode == 0, certs.stderr
@@ -180,7 +180,7 @@ def test_roles_do_what_they_may_and_nothing_reaches_a_robot_service_directly(hos
     mixed = lab("wander estop", "mixed")
     assert mixed.returncode != 0, "a mixed identity cannot even engage (nothing confirms it)"
 
-    # README's last lab step: the operator's workstation hosts the optimizer and the recorder.
+    # the docs' last lab step: the operator's workstation hosts the optimizer and the recorder.
     up = [c for c in readme_block("lab1").splitlines() if c.startswith("wander up")]
     assert up == ["wander up --profile lab --config lab1.toml"]
     p = subprocess.Popen(["ip", "netns", "exec", h.lab_ns, *CLI, *up[0].split()[1:], "--quiet"], cwd=h.lab_dir,

@@ -1,7 +1,7 @@
-"""README's wiring beside the ROS side's router, followed as written. A Zenoh
+"""docs/operating.md's wiring beside the ROS side's router, followed as written. A Zenoh
 router stands in for rmw_zenohd (or zenoh-bridge-ros2dds) on its default port
 7447, and the fake ROS 2 base is an rmw_zenoh node on it: a peer connected to
-that router. Where 7447 or 7448 is taken on this machine, README's port
+that router. Where 7447 or 7448 is taken on this machine, the docs' port
 numbers are rewritten to free ones; nothing else is changed."""
 
 from __future__ import annotations
@@ -27,12 +27,12 @@ from wander.processes import CLI_MODULE, free_port, port_free, wait_for_port
 
 pytestmark = pytest.mark.integration
 
-ROS_PORT, OUR_PORT, SERVICES_PORT = 7447, 7448, 7449  # as README names them
+ROS_PORT, OUR_PORT, SERVICES_PORT = 7447, 7448, 7449  # as the docs name them
 
 
 def _port(default: int) -> int:
-    # README's ports (below Linux's ephemeral range, so no outgoing connection
-    # holds one); another only where something already has README's.
+    # the docs' ports (below Linux's ephemeral range, so no outgoing connection
+    # holds one); another only where something already has the docs'.
     return default if port_free(default) else free_port()
 
 
@@ -117,7 +117,7 @@ def test_readme_wiring_beside_the_ros_sides_router(wiring, procs):
                 .replace(str(SERVICES_PORT), str(services_port)))
 
     toml, commands = readme_wiring()[wiring]
-    if wiring == "beside":  # the certificates and users of README's security section, made as it says
+    if wiring == "beside":  # the certificates and users of docs/deployment.md's security section, made as it says
         make_certs(procs.tmp_path / "certs", [], ["lab1", "viewer"])
         (procs.tmp_path / "users.txt").write_text(readme_block("users.txt"))
     config_name = toml.splitlines()[0].lstrip("# ").strip()

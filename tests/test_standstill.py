@@ -172,15 +172,15 @@ def test_a_fault_is_released_only_after_the_base_stood_still_long_enough():
     assert math.isclose(b.v, 0.0)
 
 
-def test_every_threshold_is_a_described_setting_and_in_readme():
+def test_every_threshold_is_a_described_setting_and_in_the_docs():
     from pathlib import Path
 
     from wander.config.base_bridge import StandstillConfig
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    controller = (Path(__file__).resolve().parents[1] / "docs" / "controller.md").read_text()
     for name, field in StandstillConfig.model_fields.items():
         assert field.description and len(field.description) > 20, name  # its unit and its reason
-        assert f"`{name}`" in readme, f"README's standstill table does not name {name}"
+        assert f"`{name}`" in controller, f"the standstill table of docs/controller.md does not name {name}"
 
 
 def test_the_stop_margin_lets_a_base_slower_than_the_ramp_finish_not_one_slower_still():
