@@ -18,26 +18,58 @@ from wander.bus.messages import AdmittanceValues, BaseBridgeValues, Diagnostics
 from wander.bus.session import open_session, wait_alive
 from wander.config import DEFAULT_ROUTER_PORT, WanderConfig
 from wander.params import H_MAX
-from wander.processes import PROFILES, LocalStack, PortTaken, StartFailed, robot_tuned
+from wander.processes import PROFILES, LocalStack, PortTaken, RestartSupervisor, StartFailed, robot_tuned
 
-# Services that ``wander up`` restarts after a crash: they are off the control
-# loop and resume from disk (session logs, recordings). The control loop's
-# services are not restarted behind the operator's back: their crash stops
-# the robot and is reported.
-RESTARTED = ("optimizer", "recorder", "simulated_subject", "console", "foxglove")
-MAX_RESTARTS = 5
 
 def up(cfg: WanderConfig, args) -> int:
     from wander.bus.runtime import setup_logging
 
     setup_logging(cfg.log_level)
-    cfg = cfg.model_copy(deep=True)
+    plan = _plan(cfg.model_copy(deep=True), args)
+    if plan is None:
+        return 2
+    stack, port, notes, console_url = plan
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    if not _start(stack):
+        return 1
+    for note in notes:
+        print(note, file=sys.stderr)
+    _say_started(stack, args, port, console_url)
+    up_s, missing = _wait_up(stack, stop)
+    up = len(stack.procs) - len(missing)
+    print((f"All {up} processes up" if not missing else f"{up} of {len(stack.procs)} processes up "
+           f"({', '.join(missing)} did not say so)") + f" in {up_s:.1f} s"
+          + (f"; --duration {args.duration:g} s counts from now" if args.duration is not None else "") + ".",
+          flush=True)
+    monitor = None if (args.quiet or args.tune or args.profile == "lab") else _Monitor(stack)
+    tuning = _start_tuning(stack, args, stop) if args.tune else None
+    supervisor = RestartSupervisor(stack)
+    try:
+        _supervise(supervisor, stop, args.duration, monitor, tuning)
+    finally:
+        if monitor:
+            monitor.close()
+        t0 = time.monotonic()
+        stack.stop()
+        print(f"\nstopped all services in {time.monotonic() - t0:.2f} s")
+        if tuning is not None and tuning.is_alive():
+            _say_kept(tuning, args.tune)
+    failed = supervisor.failed or (tuning is not None and getattr(tuning, "failed", False))
+    return 1 if failed else 0
+
+
+def _plan(cfg: WanderConfig, args) -> tuple[LocalStack, int, list[str], str | None] | None:
+    """The stack the flags ask for, not started yet; with the router port
+    asked for, the notes to say once it is up and the browser console's URL.
+    None, said why, when it may not start."""
     services = PROFILES[args.profile]
     remote = None
     if args.profile == "lab":
         if not cfg.zenoh.connect:
             print("wander up --profile lab: name the robot's router, e.g. --connect tcp/ROBOT:7447", file=sys.stderr)
-            return 2
+            return None
         remote = cfg.zenoh.connect[0]
     if args.tune:
         services = tuple(dict.fromkeys(PROFILES["sim"] + ("simulated_subject",)))
@@ -53,7 +85,7 @@ def up(cfg: WanderConfig, args) -> int:
     if args.profile == "robot":
         secured = _robot_router(cfg, args)
         if secured is None:
-            return 2
+            return None
         router_listen, port = secured
         cfg = robot_tuned(cfg)
     notes: list[str] = []  # said once the stack is up: if it does not start, nothing of it uses any port
@@ -64,9 +96,11 @@ def up(cfg: WanderConfig, args) -> int:
     router_connect = [] if remote else list(cfg.zenoh.connect)
     stack = LocalStack(cfg, port, services, router_listen=router_listen, remote=remote,
                        router_connect=router_connect)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    return stack, port, notes, console_url
+
+
+def _start(stack: LocalStack) -> bool:
+    """The router, then the services; False, said why and stopped, if the router does not start."""
     try:
         stack.start()
     except PortTaken as exc:
@@ -76,16 +110,20 @@ def up(cfg: WanderConfig, args) -> int:
               "holds it. If it is the ROS side's router (zenoh-bridge-ros2dds and rmw_zenohd listen on 7447 by "
               "default), run ours beside it and connect the two (README, \"Wiring beside the ROS side's router\").",
               file=sys.stderr)
-        return 1
+        return False
     except (TimeoutError, StartFailed) as exc:
         print(f"wander up: the router did not start: {exc}", file=sys.stderr)
         stack.stop()
-        return 1
-    for note in notes:
-        print(note, file=sys.stderr)
+        return False
+    return True
+
+
+def _say_started(stack: LocalStack, args, port: int, console_url: str | None) -> None:
+    """What runs where, and how the consoles reach it (``port``: the router port asked for)."""
+    cfg, remote = stack.cfg, stack.remote
     if console_url is not None:
         console_url = _bound_url(stack, "console", cfg.console, console_url)
-    if "foxglove" in services:
+    if "foxglove" in stack.services:
         _bound_url(stack, "foxglove", cfg.foxglove, "")
     listens = ", ".join(stack.router_listen or [stack.endpoint])
     where = f"Zenoh router at {listens}" if remote is None else f"robot router {remote}"
@@ -107,48 +145,21 @@ def up(cfg: WanderConfig, args) -> int:
     if console_url:
         print(f"Browser console (operator): {console_url}\n  read-only for anyone without the token; a tablet on the "
               "lab network: --set console.host=0.0.0.0 (README, \"The browser console\").\n", flush=True)
-    up_s, missing = _wait_up(stack, stop)
-    up = len(stack.procs) - len(missing)
-    print((f"All {up} processes up" if not missing else f"{up} of {len(stack.procs)} processes up "
-           f"({', '.join(missing)} did not say so)") + f" in {up_s:.1f} s"
-          + (f"; --duration {args.duration:g} s counts from now" if args.duration is not None else "") + ".",
-          flush=True)
-    monitor = None if (args.quiet or args.tune or args.profile == "lab") else _Monitor(stack)
-    tuning = _start_tuning(stack, args, stop) if args.tune else None
+
+
+def _supervise(supervisor: RestartSupervisor, stop: threading.Event, duration: float | None,
+               monitor: _Monitor | None, tuning: threading.Thread | None) -> None:
+    """Until Ctrl-C, the tuning session's end or ``duration``: dead services
+    restarted or reported (wander.processes.RestartSupervisor), the status line."""
     started = time.monotonic()
-    reported: set[str] = set()
-    restarts: dict[str, int] = {}
-    try:
-        while not stop.wait(0.2):
-            if tuning is not None and not tuning.is_alive():
-                break
-            for name, p in list(stack.procs.items()):
-                if p.poll() is None:
-                    continue
-                if name in RESTARTED and restarts.get(name, 0) < MAX_RESTARTS:
-                    # Off the control loop and resumable from disk: bring it back.
-                    restarts[name] = restarts.get(name, 0) + 1
-                    print(f"\n!!! {name} exited with code {p.returncode}; restarting it "
-                          f"({restarts[name]} of {MAX_RESTARTS}) !!!\n", file=sys.stderr, flush=True)
-                    stack.restart(name)
-                elif name not in reported:
-                    reported.add(name)
-                    print(f"\n!!! {name} exited with code {p.returncode}. The others hold safety: "
-                          f"the controller and the base stop motion on silence. !!!\n", file=sys.stderr, flush=True)
-            if monitor:
-                monitor.show(time.monotonic() - started)
-            if args.duration is not None and time.monotonic() - started >= args.duration:
-                break
-    finally:
+    while not stop.wait(0.2):
+        if tuning is not None and not tuning.is_alive():
+            break
+        supervisor.check()
         if monitor:
-            monitor.close()
-        t0 = time.monotonic()
-        stack.stop()
-        print(f"\nstopped all services in {time.monotonic() - t0:.2f} s")
-        if tuning is not None and tuning.is_alive():
-            _say_kept(tuning, args.tune)
-    failed = bool(reported) or (tuning is not None and getattr(tuning, "failed", False))
-    return 1 if failed else 0
+            monitor.show(time.monotonic() - started)
+        if duration is not None and time.monotonic() - started >= duration:
+            break
 
 
 def _browser_console(cfg: WanderConfig, notes: list[str]) -> str:

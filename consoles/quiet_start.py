@@ -24,9 +24,29 @@ def release() -> None:
         signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
+# The command line's package: ``python -m`` of it (or of its ``__main__``).
+_PACKAGE = "wander.consoles.cli"
+
+
+def _module_run() -> str | None:
+    """The module of ``python -m MODULE``, from the interpreter's own arguments."""
+    args = getattr(sys, "orig_argv", [])
+    for i, arg in enumerate(args[1:], 1):
+        if arg.startswith("-m"):  # -m MODULE, or -mMODULE
+            return arg[2:] or (args[i + 1] if i + 1 < len(args) else None)
+    return None
+
+
 def _is_the_program() -> bool:
-    name = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else ""
-    return name == "wander" or (name == "cli.py" and Path(sys.argv[0]).parent.name == "consoles")
+    argv0 = sys.argv[0] if sys.argv and sys.argv[0] else ""
+    if Path(argv0).name == "wander":  # the console script
+        return True
+    # ``python -m wander.consoles.cli`` imports the package while it locates
+    # its __main__, and sys.argv[0] is "-m" until then.
+    if argv0 == "-m":
+        return _module_run() in (_PACKAGE, _PACKAGE + ".__main__")
+    path = Path(argv0)  # python .../consoles/cli/__main__.py
+    return path.name == "__main__.py" and path.parent.name == "cli" and path.parent.parent.name == "consoles"
 
 
 # Only where Ctrl-C would have raised KeyboardInterrupt (not where a parent set it ignored).

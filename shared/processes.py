@@ -16,7 +16,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+from typing import IO, Callable
 
 from wander.config import WanderConfig
 from wander.ready import READY_FILE_ENV
@@ -400,3 +400,48 @@ class LocalStack:
             shutil.rmtree(self._ready_dir, ignore_errors=True)
 
 
+# Services that ``wander up`` restarts after a crash: they are off the control
+# loop and resume from disk (session logs, recordings). The control loop's
+# services are not restarted behind the operator's back: their crash stops
+# the robot and is reported.
+RESTARTED = ("optimizer", "recorder", "simulated_subject", "console", "foxglove")
+MAX_RESTARTS = 5
+
+
+def _say_on_stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+@dataclass
+class RestartSupervisor:
+    """Watches a started stack's processes (``check``, called every so often):
+    one that died is started again if it is off the control loop
+    (``restarted``), up to ``max_restarts`` times; any other death is said
+    once and counts as the stack's failure (``failed``)."""
+
+    stack: LocalStack
+    restarted: tuple[str, ...] = RESTARTED
+    max_restarts: int = MAX_RESTARTS
+    say: Callable[[str], None] = _say_on_stderr
+    restarts: dict[str, int] = field(default_factory=dict)
+    reported: set[str] = field(default_factory=set)
+
+    def check(self) -> None:
+        for name, p in list(self.stack.procs.items()):
+            if p.poll() is None:
+                continue
+            if name in self.restarted and self.restarts.get(name, 0) < self.max_restarts:
+                # Off the control loop and resumable from disk: bring it back.
+                self.restarts[name] = self.restarts.get(name, 0) + 1
+                self.say(f"\n!!! {name} exited with code {p.returncode}; restarting it "
+                         f"({self.restarts[name]} of {self.max_restarts}) !!!\n")
+                self.stack.restart(name)
+            elif name not in self.reported:
+                self.reported.add(name)
+                self.say(f"\n!!! {name} exited with code {p.returncode}. The others hold safety: "
+                         f"the controller and the base stop motion on silence. !!!\n")
+
+    @property
+    def failed(self) -> bool:
+        """A process died that is not restarted (or not any more)."""
+        return bool(self.reported)
