@@ -25,7 +25,7 @@ import zenoh
 
 from wander.bus.keys import Keys
 from wander.bus.inputs import Fifo, Inputs
-from wander.bus.messages import Diagnostics, ParamsRequest, VelocityCommand
+from wander.bus.messages import ParamsRequest, VelocityCommand
 from wander.bus.session import open_session, wait_alive
 from wander.config import SecurityConfig, TlsConfig, WanderConfig, ZenohConfig
 from wander.consoles.certs import make_certs
@@ -125,10 +125,9 @@ def bench_lab_flood(cfg: WanderConfig, seconds: float = FLOOD_S, rate_hz: float 
                 received.append((received_at, cmd.wrench_stamp))
 
         inputs = Inputs(robot, keys, name="lab-flood")
-        inputs.subscribe(keys.cmd_vel, "cmd_vel", VelocityCommand, on_cmd, Fifo(100_000), with_receipt=True)
+        inputs.subscribe(keys.cmd_vel, on_cmd, queue=Fifo(100_000), with_receipt=True)
         diag: dict = {}
-        inputs.subscribe(keys.diagnostics("admittance"), "diagnostics", Diagnostics,
-                         lambda d: diag.__setitem__("d", d))
+        inputs.subscribe(keys.diagnostics("admittance"), lambda d: diag.__setitem__("d", d))
 
         def reached(label: str) -> int:  # what the controller received on a key, by its diagnostics
             d = diag.get("d")

@@ -318,7 +318,7 @@ class _Monitor:
         self.latest: dict[str, Diagnostics] = {}
         keys = Keys(stack.cfg.robot_id)
         self._inputs = Inputs(self.session, keys, name="launcher")
-        self._diagnostics = self._inputs.mailbox(keys.diagnostics("*"), "diagnostics", Diagnostics)
+        self._diagnostics = self._inputs.mailbox(keys.diagnostics("*"))
         self._last_print = 0.0
 
     def show(self, elapsed: float) -> None:

@@ -13,7 +13,6 @@ import zenoh
 
 from wander.bus.inputs import Fifo, Inputs
 from wander.bus.keys import Keys
-from wander.bus.messages import Odometry, Wrench
 from wander.evaluation.recordings import metrics_of
 from wander.recorder.reading import arrays, odom_row, wrench_row
 
@@ -41,8 +40,8 @@ def live_windows(session: zenoh.Session, keys: Keys, seconds: float, windows: in
                  jerk_filter_hz: float | None = None):
     """Yield one metrics dict per window of ``seconds`` (``windows`` of them; 0: until interrupted)."""
     with Inputs(session, keys, name="metrics-live") as inputs:
-        streams = ((inputs.mailbox(keys.wrench, "wrench", Wrench, Fifo(QUEUE)), wrench_row, "wrench"),
-                   (inputs.mailbox(keys.odom, "odom", Odometry, Fifo(QUEUE)), odom_row, "odom"))
+        streams = ((inputs.mailbox(keys.wrench, queue=Fifo(QUEUE)), wrench_row, "wrench"),
+                   (inputs.mailbox(keys.odom, queue=Fifo(QUEUE)), odom_row, "odom"))
         done = 0
         while windows == 0 or done < windows:
             w = Window()

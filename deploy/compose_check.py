@@ -329,7 +329,7 @@ class OdometryWatch:
 
         keys = Keys(ROBOT_ID)
         self.inputs = Inputs(self.session, keys, name="compose-check")
-        self.inputs.subscribe(keys.odom, "odom", Odometry, on_odom, Fifo(100_000))
+        self.inputs.subscribe(keys.odom, on_odom, queue=Fifo(100_000))
 
     @staticmethod
     def _open(endpoint: str, zenoh_cfg):

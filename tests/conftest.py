@@ -51,7 +51,7 @@ class Bus:
             with self.lock:
                 out.append(Heard(time.monotonic(), m))
 
-        self.inputs.subscribe(key, name or key, model, keep, Fifo(100_000))
+        self.inputs.subscribe(key, keep, model=model, label=name or key, queue=Fifo(100_000))
         return out
 
     def publisher(self, key: str, **qos):

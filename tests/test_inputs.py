@@ -65,7 +65,7 @@ def test_a_subscription_drops_and_counts_the_too_large_the_invalid_the_refused_a
             raise ZeroDivisionError("a bug")
         got.append(w.seq)
 
-    inputs.subscribe(K.wrench, "wrench", m.Wrench, handler)
+    inputs.subscribe(K.wrench, handler)
     for payload in (wrench(1), b"x" * (K.max_bytes(K.wrench) + 1), b'{"stamp": "soon"}', wrench(3), wrench(4),
                     wrench(5)):
         session.put(K.wrench, payload)
@@ -78,7 +78,7 @@ def test_a_subscription_drops_and_counts_the_too_large_the_invalid_the_refused_a
 
 def test_a_receipt_is_the_wall_time_the_sample_left_its_queue(session, inputs):
     got = []
-    inputs.subscribe(K.wrench, "wrench", m.Wrench, lambda w, at: got.append(at), with_receipt=True)
+    inputs.subscribe(K.wrench, lambda w, at: got.append(at), with_receipt=True)
     before = time.time()
     session.put(K.wrench, wrench(1))
     until(lambda: got, "the sample")
@@ -115,7 +115,7 @@ def test_a_tap_bounds_each_key_by_its_own_limit(session, inputs):
 
 
 def test_a_mailbox_gives_what_came_parsed_and_counts_what_was_not(session, inputs):
-    box = inputs.mailbox(K.wrench, "wrench", m.Wrench, Fifo(16))
+    box = inputs.mailbox(K.wrench, queue=Fifo(16))
     for payload in (wrench(1), b"not json", wrench(2)):
         session.put(K.wrench, payload)
     taken: list = []
@@ -125,19 +125,36 @@ def test_a_mailbox_gives_what_came_parsed_and_counts_what_was_not(session, input
 
 
 def test_a_queryable_answers_its_exact_key_only_and_rejects_with_a_reason(session, inputs):
-    def answer(req: m.TareRequest) -> m.TareRequest:
+    def answer(req: m.TareRequest) -> m.TareReply:
         if req.samples == 2:
             raise RequestRejected("not now")
-        return m.TareRequest(samples=req.samples + 10)
+        if req.samples == 3:
+            return m.TareRequest(samples=3)  # a bug: not the channel's reply
+        return m.TareReply(force=m.Force(), torque=m.Torque(), samples=req.samples + 10)
 
-    inputs.serve(K.tare, "tare", answer, m.TareRequest)
-    assert request(session, K.tare, m.TareRequest(samples=1), m.TareRequest).samples == 11
+    inputs.serve(K.tare, answer)  # the request's model and the reply's are the channel's
+    assert request(session, K.tare, m.TareRequest(samples=1), m.TareReply).samples == 11
     with pytest.raises(RequestRejected, match="not now"):
-        request(session, K.tare, m.TareRequest(samples=2), m.TareRequest)
+        request(session, K.tare, m.TareRequest(samples=2), m.TareReply)
+    with pytest.raises(RequestRejected, match="replies TareReply, not TareRequest"):
+        request(session, K.tare, m.TareRequest(samples=3), m.TareReply)
     with pytest.raises(RequestRejected, match="samples"):
-        request(session, K.tare, m.TareRequest.model_construct(samples=0), m.TareRequest)  # invalid: ge=1
+        request(session, K.tare, m.TareRequest.model_construct(samples=0), m.TareReply)  # invalid: ge=1
     with pytest.raises(RequestRejected, match="answers only a query on exactly"):
-        request(session, f"{K.prefix}/admittance/*", m.TareRequest(samples=1), m.TareRequest)
+        request(session, f"{K.prefix}/admittance/*", m.TareRequest(samples=1), m.TareReply)
+
+
+def test_a_model_other_than_the_channels_is_refused_where_it_is_declared(inputs):
+    with pytest.raises(ValueError, match="carries Wrench"):
+        inputs.subscribe(K.wrench, print, model=m.Odometry)
+    with pytest.raises(ValueError, match="not a channel of the contract"):
+        inputs.subscribe("rt/cmd_vel", print)  # a foreign key names its decoder
+
+
+def test_a_channel_counts_under_its_keys_attribute_name(session, inputs):
+    inputs.subscribe(K.odom, lambda o: None)
+    session.put(K.odom, m.Odometry(stamp=T, seq=1, x=0, y=0, yaw=0, vx=0, vy=0, wz=0).to_bytes())
+    until(lambda: counts(inputs, "odom")["accepted"] == 1, "the odometry, counted as odom")
 
 
 def test_liveliness_tells_tokens_there_before_and_coming_and_going(session, inputs):
@@ -154,9 +171,9 @@ def test_liveliness_tells_tokens_there_before_and_coming_and_going(session, inpu
 
 def test_close_ends_every_drain(session):
     inputs = Inputs(session, K, name="closing")
-    inputs.subscribe(K.wrench, "wrench", m.Wrench, lambda w: None)
+    inputs.subscribe(K.wrench, lambda w: None)
     inputs.tap(f"{K.prefix}/**", "bus", lambda *a: None, Latest(8, 0.01))
-    inputs.serve(K.tare, "tare", lambda: m.Rejection(reason="x"))
+    inputs.serve(K.safety_get, lambda: m.SafetyState(stamp=T, seq=1, state="ok"))
     threads = list(inputs._threads)
     inputs.close()
     assert threads and not any(t.is_alive() for t in threads)

@@ -131,7 +131,7 @@ def bench_console(cfg: WanderConfig, seconds: float = 20.0, pages: int = 1, slow
 def _diag(session, keys: Keys) -> Diagnostics | None:
     """The console's own counters, from its next 1 Hz diagnostics."""
     with Inputs(session, keys, name="bench-console") as inputs:
-        box = inputs.mailbox(keys.diagnostics("console"), "diagnostics", Diagnostics)
+        box = inputs.mailbox(keys.diagnostics("console"))
         deadline = time.monotonic() + 3.0
         while time.monotonic() < deadline:
             if got := box.take():

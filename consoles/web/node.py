@@ -142,12 +142,12 @@ class ConsoleNode(Service):
         # The plots' streams in rings polled every DRAIN_S: a thousand
         # wake-ups a second cost more than the samples; a frame is 40 ms anyway.
         plotted = Latest(RING, DRAIN_S)
-        self.subscribe(k.wrench, "wrench", Wrench, self._on_wrench, plotted)
-        self.subscribe(k.odom, "odom", Odometry, self._on_odom, plotted)
-        self.subscribe(k.cmd_vel, "cmd_vel", VelocityCommand, self._on_cmd, plotted)
-        self.subscribe(k.safety, "safety", SafetyState, self._on_safety)
-        self.subscribe(k.params, "params", AdmittanceParams, lambda m: self._set("params", m))
-        self.subscribe(k.session_state, "session_state", SessionState, self._on_session)
+        self.subscribe(k.wrench, self._on_wrench, queue=plotted)
+        self.subscribe(k.odom, self._on_odom, queue=plotted)
+        self.subscribe(k.cmd_vel, self._on_cmd, queue=plotted)
+        self.subscribe(k.safety, self._on_safety)
+        self.subscribe(k.params, lambda m: self._set("params", m))
+        self.subscribe(k.session_state, self._on_session)
         self.every(cc.latch_poll_s, self._poll, "poll")
         self.http_ready = threading.Event()
         self.url: str | None = None

@@ -86,7 +86,7 @@ class Observer:
             with self.lock:
                 keep((time.monotonic(), msg))
 
-        self.inputs.subscribe(key, key, model, take, Fifo(100_000))
+        self.inputs.subscribe(key, take, model=model, queue=Fifo(100_000))
 
     def speed(self) -> float:
         with self.lock:

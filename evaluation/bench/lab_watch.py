@@ -18,7 +18,6 @@ import time
 
 from wander.bus.inputs import Fifo, Inputs
 from wander.bus.keys import Keys
-from wander.bus.messages import Odometry
 from wander.bus.session import open_session
 from wander.config import ZenohConfig
 
@@ -34,7 +33,7 @@ def main(argv: list[str]) -> int:
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     keys = Keys(robot_id)
     inputs = Inputs(session, keys, name="lab-watch")
-    odom = inputs.mailbox(keys.odom, "odom", Odometry, Fifo(10_000))
+    odom = inputs.mailbox(keys.odom, queue=Fifo(10_000))
     last = 0.0
     while not stop.is_set():
         if not odom.take():

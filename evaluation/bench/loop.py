@@ -57,7 +57,7 @@ def bench_loop(cfg: WanderConfig, seconds: float, rate_hz: float, progress: bool
     session = open_session(leaf.zenoh)
     diags: dict[str, Diagnostics] = {}
     inputs = Inputs(session, keys, name="bench-loop")
-    box = inputs.mailbox(keys.diagnostics("*"), "diagnostics", Diagnostics)
+    box = inputs.mailbox(keys.diagnostics("*"))
 
     def poll_diags() -> None:
         for d in box.take():

@@ -86,7 +86,8 @@ class _Watch:
                 (hard_stop_key, "hard_stop", lambda payload, _attachment: ros2.decode_bool(payload),
                  lambda t, engaged: engaged and self.hard_stops.append(t))):
             if key:
-                self.inputs.subscribe(key, label, model, self._kept(keep), Fifo(100_000), with_receipt=True)
+                self.inputs.subscribe(key, self._kept(keep), model=model, label=label, queue=Fifo(100_000),
+                                      with_receipt=True)
 
     def _kept(self, keep):
         def handler(msg, received_at: float) -> None:

@@ -57,10 +57,9 @@ class FakeRos2BaseNode(Service):
                 self.attachments_ok += 1
             return twist
 
-        self.subscribe(ros2.key_for(rc.cmd_topic, ros2.TWIST, rc), "twist", parse, self.on_twist)
+        self.subscribe(ros2.key_for(rc.cmd_topic, ros2.TWIST, rc), self.on_twist, model=parse, label="twist")
         if rc.hard_stop_topic:
-            self.subscribe(ros2.key_for(rc.hard_stop_topic, ros2.BOOL, rc), "hard_stop",
-                           lambda payload, attachment: ros2.decode_bool(payload), self.on_hard_stop)
+            self.subscribe(ros2.key_for(rc.hard_stop_topic, ros2.BOOL, rc), self.on_hard_stop, model=lambda payload, attachment: ros2.decode_bool(payload), label="hard_stop")
         zid = str(self.session.info.zid())
         for key in ros2.graph_tokens(rc, zid, GRAPH_NODE, publishes=((rc.odom_topic, ros2.ODOMETRY),),
                                      subscribes=((rc.cmd_topic, ros2.TWIST),)):

@@ -54,9 +54,9 @@ class SimulatedSubjectNode(Service):
         # per trial id: (measurement, cost), or None when it cannot be measured
         self.measured: dict[str, tuple[WindowMeasurement, float] | None] = {}
         self.answered: set[tuple[str, int]] = set()
-        self.subscribe(self.keys.wrench, "wrench", Wrench, self.on_wrench)
-        self.subscribe(self.keys.odom, "odom", Odometry, self.on_odom)
-        self.subscribe(self.keys.session_state, "session_state", SessionState, self.on_state)
+        self.subscribe(self.keys.wrench, self.on_wrench)
+        self.subscribe(self.keys.odom, self.on_odom)
+        self.subscribe(self.keys.session_state, self.on_state)
         self.every(0.1, self.tick, "subject")
         self.log.info("simulated subject: %.0f kg, prefers M ~ %.0f kg, D ~ %.0f N s/m (hidden)",
                       self.model.body_mass_kg, self.model.m_pref, self.model.d_pref)

@@ -55,18 +55,18 @@ class BaseBridgeNode(Service):
         self._escalated_at: float | None = None
         self._hard_stop_sent = float("-inf")  # sent at the first step: a restarted bridge says "released"
         self.latencies: list[tuple[int, float]] = []
-        self.odom_pub = self.publisher(self.keys.odom, "odom")
-        self.fault_pub = self.publisher(self.keys.fault, "fault")
+        self.odom_pub = self.publisher(self.keys.odom)
+        self.fault_pub = self.publisher(self.keys.fault)
         self.wire_pub = self.publisher(self.driver.command_key, "twist", CONTROL) if self.driver.command_key else None
         self.hard_stop_pub = (self.publisher(self.driver.hard_stop_key, "hard_stop", CONTROL)
                               if self.driver.hard_stop_key else None)
-        self.estop_pub = self.publisher(self.keys.estop, "estop")
-        self.subscribe(self.keys.cmd_vel, "cmd_vel", VelocityCommand, self.on_cmd, with_receipt=True)
-        self.subscribe(self.keys.estop, "estop", EStop, self.on_estop)
-        self.subscribe(self.keys.estop_released, "estop_released", EStop, self.on_released)
-        self.serve(self.keys.base_state_get, "base_state_get", self.base_state)
+        self.estop_pub = self.publisher(self.keys.estop)
+        self.subscribe(self.keys.cmd_vel, self.on_cmd, with_receipt=True)
+        self.subscribe(self.keys.estop, self.on_estop)
+        self.subscribe(self.keys.estop_released, self.on_released)
+        self.serve(self.keys.base_state_get, self.base_state)
         if self.driver.feedback_key:
-            self.subscribe(self.driver.feedback_key, "robot_odom", self.driver.feedback, self.on_robot_odom)
+            self.subscribe(self.driver.feedback_key, self.on_robot_odom, model=self.driver.feedback, label="robot_odom")
         for key in self.driver.graph_tokens(str(self.session.info.zid())):
             self.token(key)
         self.every(1.0 / self.driver.rate_hz, self.step, "base")

@@ -54,10 +54,10 @@ class RecorderNode(Service):
         for expr in rc.keys:
             self.tap(f"{self.keys.prefix}/{expr}", "bus", self._take, Latest(rc.queue, POLL_S))
         k = self.keys
-        self.serve(k.record_start, "record_start", self.on_start, RecordStart)
-        self.serve(k.record_stop, "record_stop", self.on_stop)
-        self.serve(k.record_mark, "record_mark", self.on_mark, Mark)
-        self.serve(k.record_status, "record_status", self._status)
+        self.serve(k.record_start, self.on_start)
+        self.serve(k.record_stop, self.on_stop)
+        self.serve(k.record_mark, self.on_mark)
+        self.serve(k.record_status, self._status)
         self.every(rc.flush_s, self._flush, "flush")
         if rc.autostart:
             self._start(RecordStart())

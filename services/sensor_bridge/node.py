@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 
-from wander.bus.messages import Odometry, Wrench
+from wander.bus.messages import Wrench
 from wander.bus.runtime import Service
 from wander.config.sensor_bridge import SensorBridgeConfig
 from wander.sensor_bridge.drivers import WrenchSource
@@ -35,9 +35,9 @@ class SensorBridgeNode(Service):
         self.source = make_source(sb)
         self.seq = 0
         self.streaming = False
-        self.wrench_pub = self.publisher(self.keys.wrench, "wrench")
+        self.wrench_pub = self.publisher(self.keys.wrench)
         if self.source.follows_robot:
-            self.subscribe(self.keys.odom, "odom", Odometry, self.source.observe_robot)
+            self.subscribe(self.keys.odom, self.source.observe_robot)
         self.thread(self._stream, "sensor")
         self.log.info("%s", self.source.describe())
 

@@ -10,11 +10,15 @@ publisher. A thread of ours drains it (or the caller does, from a mailbox),
 so no Python code and no Zenoh call ever runs inside a Zenoh callback, and a
 slow handler backs up only its own input.
 
-    inputs.subscribe(key, label, Model, handler)     # each sample parsed, on a thread
+    inputs.subscribe(keys.wrench, handler)           # each sample parsed, on a thread
     inputs.tap("wander/r1/**", label, handler)       # raw (key, payload), for wildcards
-    inputs.serve(key, label, handler, Request)       # queries answered on a thread
-    box = inputs.mailbox(key, label, Model)          # the caller takes what came
+    inputs.serve(keys.params_set, handler)           # queries answered on a thread
+    box = inputs.mailbox(keys.odom)                  # the caller takes what came
     inputs.liveliness(expr, handler)                 # tokens appearing and going
+
+A channel of the contract (wander.bus.keys) brings its message models, its
+size bound and its label (the Keys attribute's name); a foreign key (a ROS 2
+topic) names its decoder.
 
 A service gets one (``Service.inputs``) whose threads take the process down
 if they ever die; a console, a bench or a test makes its own around a session
@@ -279,12 +283,25 @@ class Inputs:
         self._thread(drain, label)
 
     # ----- declaring -----------------------------------------------------------------------
-    def subscribe(self, key: str, label: str, model: type[Message] | Decoder, handler: Callable[..., None],
-                  queue: Queue = EVERY_SAMPLE, with_receipt: bool = False) -> None:
-        """Parse every sample on ``key`` as ``model`` (a message model, or a
-        Decoder for a foreign encoding) and pass it to ``handler`` on a thread
-        of its own. ``with_receipt``: the handler also gets the wall time at
-        which the sample left the channel, before it was parsed."""
+    def _contract(self, key: str, label: str | None, model, what: str = "model"):
+        """(label, model) of an input: the channel's own unless given; a model
+        given for a channel of the contract must be the one it declares."""
+        spec = self.keys.spec(key)
+        declared = None if spec is None else (spec.request if what == "request" else spec.model)
+        if spec is not None and model is not None and model is not declared:
+            raise ValueError(f"{key} carries {getattr(declared, '__name__', declared)}, not {model}")
+        if spec is None and model is None and what == "model":
+            raise ValueError(f"{key} is not a channel of the contract: give its model or decoder")
+        return label or getattr(key, "label", None) or (spec.label if spec else key), model or declared
+
+    def subscribe(self, key: str, handler: Callable[..., None], *, model: type[Message] | Decoder | None = None,
+                  label: str | None = None, queue: Queue = EVERY_SAMPLE, with_receipt: bool = False) -> None:
+        """Parse every sample on ``key`` as its channel's message (or
+        ``model``: a Decoder for a foreign encoding) and pass it to
+        ``handler`` on a thread of its own, counted under the channel's
+        label. ``with_receipt``: the handler also gets the wall time at which
+        the sample left the channel, before it was parsed."""
+        label, model = self._contract(key, label, model)
         if with_receipt:
             def handle(_sample, msg, received_ns):
                 handler(msg, received_ns / 1e9)
@@ -308,8 +325,10 @@ class Inputs:
         self._drain(self._declare(key_expr, queue), _Gate(self, label, _parser(None), handle, self._bound),
                     queue, label)
 
-    def mailbox(self, key: str, label: str, model: type[Message], queue: Queue = EVERY_SAMPLE) -> Mailbox:
-        """Samples on ``key`` parsed as ``model`` and kept for ``take()``."""
+    def mailbox(self, key: str, *, model: type[Message] | None = None, label: str | None = None,
+                queue: Queue = EVERY_SAMPLE) -> Mailbox:
+        """Samples on ``key`` parsed as its channel's message and kept for ``take()``."""
+        label, model = self._contract(key, label, model)
         return Mailbox(self, self._declare(key, queue), label, model)
 
     def liveliness(self, key_expr: str, handler: Callable[[str, bool], None], history: bool = True,
@@ -325,13 +344,16 @@ class Inputs:
         gate = _Gate(self, label, lambda sample: None, handle, lambda _key: 1 << 30)
         self._drain(sub.handler, gate, Fifo(), label)
 
-    def serve(self, key: str, label: str, handler: Callable[..., Message], request: type[R] | None = None) -> None:
-        """Answer queries on exactly ``key``. With a ``request`` model, the
-        payload is parsed as it (an empty payload is the model's defaults,
-        where it has them) and ``handler(request)`` gets the parsed request;
+    def serve(self, key: str, handler: Callable[..., Message], *, label: str | None = None) -> None:
+        """Answer queries on exactly ``key``. Where the channel declares a
+        request, the payload is parsed as it (an empty payload is the model's
+        defaults, where it has them) and ``handler(request)`` gets it;
         without one, ``handler()`` takes nothing. The handler returns the
-        reply or raises RequestRejected; that and a validation error become
-        an error reply (``Rejection``) with the reason and its code."""
+        reply (the channel's declared one) or raises RequestRejected; that and
+        a validation error become an error reply (``Rejection``) with the
+        reason and its code."""
+        label, request = self._contract(key, label, None, what="request")
+        reply_model = self.keys.spec(key).model if self.keys.spec(key) else None
         qbl = self.session.declare_queryable(key, zenoh.handlers.FifoChannel(QUERY_CAPACITY))
         self._entities.append(qbl)
         channel, max_bytes, counters = qbl.handler, self._bound(key), self.counters
@@ -358,6 +380,8 @@ class Inputs:
                                           code=ErrorCode.INVALID_REQUEST)
                 payload = query.payload.to_bytes() if query.payload is not None else None
                 reply = handler(parse(payload)) if request is not None else handler()
+                if reply_model is not None and not isinstance(reply, reply_model):
+                    raise TypeError(f"{key} replies {reply_model.__name__}, not {type(reply).__name__}")
                 query.reply(key, reply.to_bytes())
             except RequestRejected as exc:
                 counters.reject(label, RejectKind.INVALID, exc.reason)

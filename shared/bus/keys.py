@@ -67,6 +67,11 @@ class KeySpec:
     name: str = field(default="", compare=False)
 
     @property
+    def label(self) -> str:
+        """What its counters are kept under: the attribute's name (a family's without ``_family``)."""
+        return self.name.removesuffix("_family")
+
+    @property
     def viewer_grants(self) -> frozenset[str]:
         if self.viewer is not None:
             return self.viewer
@@ -93,7 +98,25 @@ class KeySpec:
     def __get__(self, obj, objtype=None):
         if obj is None:
             return self
-        return f"{obj.prefix}/{self.suffix}"
+        return Channel(f"{obj.prefix}/{self.suffix}", self)
+
+
+class Channel(str):
+    """A channel bound to one robot: its full key expression (a str, usable
+    wherever a key is), with its contract entry (``spec``) and the label its
+    counters go by (the ``Keys`` attribute's name)."""
+
+    spec: KeySpec | None
+    label: str
+
+    def __new__(cls, key: str, spec: KeySpec | None = None, label: str | None = None) -> "Channel":
+        obj = super().__new__(cls, key)
+        obj.spec = spec
+        obj.label = label or (spec.label if spec is not None else key)
+        return obj
+
+    def __reduce__(self):
+        return (Channel, (str(self), self.spec, self.label))
 
 
 class Keys:
@@ -137,11 +160,13 @@ class Keys:
         self.robot_id = validate_robot_id(robot_id)
         self.prefix = f"wander/{robot_id}"
 
-    def diagnostics(self, service: str = "*") -> str:
-        return f"{self.prefix}/{Keys.diagnostics_family.suffix.format(service=service)}"
+    def diagnostics(self, service: str = "*") -> Channel:
+        family = Keys.diagnostics_family
+        return Channel(f"{self.prefix}/{family.suffix.format(service=service)}", family)
 
-    def alive(self, service: str = "*") -> str:
-        return f"{self.prefix}/{Keys.alive_family.suffix.format(service=service)}"
+    def alive(self, service: str = "*") -> Channel:
+        family = Keys.alive_family
+        return Channel(f"{self.prefix}/{family.suffix.format(service=service)}", family)
 
     @property
     def everything(self) -> str:

@@ -20,7 +20,7 @@ import zenoh
 from wander.config import WanderConfig
 from wander.config.section import REPLAY_ID_PREFIX, is_replay_id
 from wander.ready import announce
-from wander.bus.inputs import EVERY_SAMPLE, Counters, Decoder, Inputs, Queue, R, guarded_thread
+from wander.bus.inputs import Counters, Inputs, Queue, guarded_thread
 from wander.bus.keys import Keys
 from wander.bus.messages import Diagnostics, LoopTiming, Message, ServiceValues
 from wander.bus.session import QOS, open_session
@@ -203,8 +203,9 @@ class Service:
         self._set_up = False  # teardown() only undoes a setup() that finished
 
     # ----- declaring ----------------------------------------------------------
-    def publisher(self, key: str, label: str, qos: dict | None = None) -> Publisher:
-        pub = Publisher(self, key, label, qos)
+    def publisher(self, key: str, label: str | None = None, qos: dict | None = None) -> Publisher:
+        """Its label: the channel's (the Keys attribute's name) unless given."""
+        pub = Publisher(self, key, label or getattr(key, "label", None) or key, qos)
         self._entities.append(pub)
         return pub
 
@@ -219,18 +220,17 @@ class Service:
         """Run ``target`` on a thread of this service; if it ever raises, the process exits."""
         self._threads.append(guarded_thread(target, f"{self.name}-{name}", self.log))
 
-    def subscribe(self, key: str, label: str, model: type[Message] | Decoder, handler: Callable[..., None],
-                  queue: Queue = EVERY_SAMPLE, with_receipt: bool = False) -> None:
+    def subscribe(self, key: str, handler: Callable[..., None], **how) -> None:
         """See Inputs.subscribe."""
-        self.inputs.subscribe(key, label, model, handler, queue, with_receipt)
+        self.inputs.subscribe(key, handler, **how)
 
     def tap(self, key_expr: str, label: str, handler: Callable[[str, bytes, int], None], queue: Queue) -> None:
         """See Inputs.tap."""
         self.inputs.tap(key_expr, label, handler, queue)
 
-    def serve(self, key: str, label: str, handler: Callable[..., Message], request: type[R] | None = None) -> None:
+    def serve(self, key: str, handler: Callable[..., Message], **how) -> None:
         """See Inputs.serve."""
-        self.inputs.serve(key, label, handler, request)
+        self.inputs.serve(key, handler, **how)
 
     def every(self, period_s: float, fn: Callable[[], None], label: str) -> None:
         """Call ``fn`` every ``period_s`` on absolute deadlines (no drift). A
@@ -322,7 +322,7 @@ class Service:
     def start(self) -> None:
         if not self._open_session():
             return
-        diag = self.publisher(self.keys.diagnostics(self.name), "diagnostics")
+        diag = self.publisher(self.keys.diagnostics(self.name))
         self.setup()
         self._set_up = True
 
