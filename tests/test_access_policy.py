@@ -1,4 +1,4 @@
-"""The written access policy (shared/bus/security.py): what each role may do,
+"""The written access policy (src/wander/bus/security.py): what each role may do,
 the tables of it in docs/reference.md, and the router configuration generated
 from it."""
 

@@ -42,7 +42,7 @@ def test_neither_the_acl_nor_the_schemas_name_a_channel():
     """Their rules come from the contract's fields, never from a key's name."""
     names = {s.name for s in KEY_TABLE} | {s.suffix for s in KEY_TABLE}
     for module in ("security.py", "schemas.py"):
-        tree = ast.parse((ROOT / "shared" / "bus" / module).read_text())
+        tree = ast.parse((ROOT / "src" / "wander" / "bus" / module).read_text())
         doc_strings = {id(n.value) for n in ast.walk(tree) if isinstance(n, ast.Expr)
                        and isinstance(n.value, ast.Constant)}
         literals = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)

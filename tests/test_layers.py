@@ -1,11 +1,6 @@
-"""The layering contract (pyproject.toml, [tool.importlinter]) holds, and it
-would catch a pure core importing zenoh or a lower layer importing a higher one.
-
-import-linter finds a package by walking its folder, but this project maps
-folders to import names (shared/ is ``wander``, services/admittance/ is
-``wander.admittance``...), so each check runs on a staged copy laid out as
-the import names say.
-"""
+"""The layering contract (pyproject.toml, [tool.importlinter]) holds on
+src/, and it would catch a pure core importing zenoh or a lower layer
+importing a higher one (shown on a copy of src/ with one import planted)."""
 
 from __future__ import annotations
 
@@ -13,34 +8,24 @@ import os
 import shutil
 import subprocess
 import sys
-import tomllib
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PYPROJECT = ROOT / "pyproject.toml"
+SRC = ROOT / "src"
 
 
-def stage(dest: Path) -> Path:
-    """A copy of the sources at dest/wander/..., as pyproject's package-dir maps them."""
-    mapping = tomllib.loads(PYPROJECT.read_text())["tool"]["setuptools"]["package-dir"]
-    for package in sorted(mapping, key=lambda p: p.count(".")):  # parents first
-        target = dest.joinpath(*package.split("."))
-        shutil.copytree(ROOT / mapping[package], target, dirs_exist_ok=True,
-                        ignore=shutil.ignore_patterns("__pycache__", "*.json"))
-    return dest
-
-
-def lint(staged: Path) -> subprocess.CompletedProcess:
+def lint(src: Path) -> subprocess.CompletedProcess:
     code = f"from importlinter.cli import lint_imports; raise SystemExit(lint_imports(config_filename={str(PYPROJECT)!r}))"
-    env = dict(os.environ, PYTHONPATH=str(staged))  # the staged copy is found before the installed one
-    return subprocess.run([sys.executable, "-c", code], cwd=staged, env=env, capture_output=True, text=True,
+    env = dict(os.environ, PYTHONPATH=str(src))  # this tree is found before the installed one
+    return subprocess.run([sys.executable, "-c", code], cwd=src, env=env, capture_output=True, text=True,
                           timeout=120)
 
 
-def test_the_layering_contract_holds(tmp_path):
-    out = lint(stage(tmp_path))
+def test_the_layering_contract_holds():
+    out = lint(SRC)
     assert out.returncode == 0, out.stdout + out.stderr
     assert "0 broken" in out.stdout
 
@@ -55,7 +40,8 @@ def test_the_layering_contract_holds(tmp_path):
      "wander.base_bridge.watchdog -> wander.base_bridge.node"),
 ])
 def test_a_forbidden_import_breaks_it(tmp_path, module, line, broken):
-    staged = stage(tmp_path)
+    staged = tmp_path / "src"
+    shutil.copytree(SRC, staged, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
     path = staged / "wander" / module
     path.write_text(path.read_text() + f"\n{line}\n")
     out = lint(staged)
@@ -66,19 +52,18 @@ def test_a_forbidden_import_breaks_it(tmp_path, module, line, broken):
 # --- one way to listen (wander.bus.inputs) ---------------------------------------------------------------
 # The runtime's input module declares every subscriber and queryable; the
 # runtime alone holds a service's entities and threads.
-INPUTS_MODULE = ROOT / "shared" / "bus" / "inputs.py"
-RUNTIME_MODULE = ROOT / "shared" / "bus" / "runtime.py"
+INPUTS_MODULE = SRC / "wander" / "bus" / "inputs.py"
+RUNTIME_MODULE = SRC / "wander" / "bus" / "runtime.py"
 DECLARING = {"declare_subscriber", "declare_queryable"}
 PRIVATE = {"_entities", "_thread"}
 
 
 def our_sources() -> list[Path]:
-    """Every module of the package (as pyproject maps it), deploy's checks,
+    """Every module of the package, deploy's checks,
     and the tests' recording bus. Tests that play a foreign party (an
     attacker's probe, a ROS node, a service that never answers) use Zenoh as
     that party would, and are not ours to route through the runtime."""
-    mapping = tomllib.loads(PYPROJECT.read_text())["tool"]["setuptools"]["package-dir"]
-    files = {p for folder in mapping.values() for p in (ROOT / folder).rglob("*.py")}
+    files = set(SRC.rglob("*.py"))
     return sorted(files | set((ROOT / "deploy").rglob("*.py")) | {ROOT / "tests" / "conftest.py"})
 
 
@@ -108,8 +93,8 @@ def test_only_the_runtime_declares_zenoh_inputs_or_holds_a_services_threads():
                                         ("self._thread(run, 'rx')", "_thread")])
 def test_a_subscriber_declared_by_hand_is_caught(tmp_path, line, name, monkeypatch):
     fake_root = tmp_path / "repo"
-    planted = fake_root / "services" / "x" / "node.py"
+    planted = fake_root / "src" / "wander" / "x" / "node.py"
     planted.parent.mkdir(parents=True)
     planted.write_text(f"def setup(self, session, key, run, sub):\n    {line}\n")
     monkeypatch.setattr(sys.modules[__name__], "ROOT", fake_root)
-    assert reaching_past_the_runtime(planted) == [f"services/x/node.py:2 {name}"]
+    assert reaching_past_the_runtime(planted) == [f"src/wander/x/node.py:2 {name}"]

@@ -40,7 +40,7 @@ class BaseModelConfig(Section):
     brake_xy: float = Field(2.5, gt=0.0, le=20.0, description="m/s^2; the simulated base's braking on a hard stop")
     brake_w: float = Field(5.0, gt=0.0, le=40.0, description="rad/s^2; the same for the yaw rate")
     fault: BaseFault = Field("none", description="a simulated failure of the base, for the fault bench and tests "
-                                                 "(services/base_bridge/base_faults.py)")
+                                                 "(src/wander/base_bridge/base_faults.py)")
     fault_after_s: float = Field(3.0, ge=0.0, le=3600.0,
                                  description="s of commanded motion before the fault begins")
     coast_decel: float = Field(0.1, gt=0.0, le=5.0,
@@ -66,7 +66,7 @@ class Ros2Config(Section):
 class StandstillConfig(Section):
     """What the base bridge checks of the base's odometry: that a stop is
     obeyed, that a stopped base stays put, and that the odometry is fresh,
-    possible and follows the command (services/base_bridge/standstill.py).
+    possible and follows the command (src/wander/base_bridge/standstill.py).
     The stop profile itself is the bridge's own ramp (accel_xy_max,
     accel_w_max): these are the tolerances around it."""
 
