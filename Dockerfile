@@ -4,7 +4,7 @@
 # host, then `docker build --network none`), so it builds where no image or
 # package registry is reachable. BASE_IMAGE is any Debian-based image with
 # python3 (3.11, the wheels' Python) and its venv module: python:3.11-slim by
-# default, or one made from Debian's packages (README "Deploying with
+# default, or one made from Debian's packages (docs/deployment.md, "Deploying with
 # docker-compose": debootstrap, then docker import).
 ARG BASE_IMAGE=python:3.11-slim
 FROM ${BASE_IMAGE}

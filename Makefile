@@ -53,7 +53,7 @@ image: $(VENV)/.installed
 	touch -d @315532800 wheels/deps/*.whl wheels/*.whl
 	DOCKER_BUILDKIT=0 $(DOCKER) build --network none --build-arg BASE_IMAGE=$(BASE_IMAGE) -t wander:latest .
 
-# The compose deployment on a real engine (deploy/compose_check.py; README
+# The compose deployment on a real engine (deploy/compose_check.py; docs/deployment.md,
 # "Deploying with docker-compose"): installs docker.io, docker-compose and
 # debootstrap when missing, starts dockerd when none runs, builds the images
 # offline, runs the sim profile and the robot profile's router, tears down.

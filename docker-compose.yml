@@ -1,5 +1,5 @@
 # The stack, one container per service, from one image (`make image`: wander:latest,
-# built offline from a wheelhouse; see README "Deploying with docker-compose").
+# built offline from a wheelhouse; see docs/deployment.md, "Deploying with docker-compose").
 #
 # Profiles (mirrored by `wander up --profile`):
 #   sim    everything on one host with the mock drivers (the browser console on
@@ -15,8 +15,8 @@
 #          TLS, configured from LAB_CONFIG_DIR (default ./deploy/lab: deploy/lab/README.md);
 #          consoles: `docker-compose --profile lab run --rm console wander status`
 #
-# Compose's own variables (none is WANDER_*: those are the stack's settings, README
-# "Configuration"): ROUTER_PORT, ROBOT_CONFIG_DIR, LAB_CONFIG_DIR. The WANDER_* variables
+# Compose's own variables (none is WANDER_*: those are the stack's settings,
+# docs/reference.md "Configuration"): ROUTER_PORT, ROBOT_CONFIG_DIR, LAB_CONFIG_DIR. The WANDER_* variables
 # read from the host are settings themselves, so one export configures `docker-compose`
 # and `wander` alike: the drivers WANDER_SENSOR_BRIDGE__DRIVER (mock | netft) and
 # WANDER_BASE_BRIDGE__DRIVER (mock | ros2), the sensor's address
@@ -55,7 +55,7 @@ x-robot: &robot
   depends_on: [robot_router]
   volumes: ["${ROBOT_CONFIG_DIR:-./deploy/robot}:/etc/wander:ro"]
 
-# The loop's real-time tuning, as `wander up --profile robot` applies it (README
+# The loop's real-time tuning, as `wander up --profile robot` applies it (docs/operating.md,
 # "Real-time tuning on the robot"), with its grants: SYS_NICE for SCHED_FIFO, the PM QoS
 # device for the wake-up latency.
 x-robot-loop: &robot-loop
@@ -124,7 +124,7 @@ services:
     command: ["wander", "run", "recorder"]
     volumes: ["./recordings:/opt/wander/recordings"]
 
-  # The browser console (README "The browser console"): its page on the host's 127.0.0.1:8080;
+  # The browser console (docs/operating.md, "The browser console"): its page on the host's 127.0.0.1:8080;
   # the operator URL with its token is in `docker-compose logs web_console`.
   web_console:
     <<: *sim
@@ -135,7 +135,7 @@ services:
       WANDER_CONSOLE__HOST: 0.0.0.0
 
   # The robot's router: the only entry point from outside. Its listeners, TLS files, users
-  # and roles are in ROBOT_CONFIG_DIR/router.toml (README "Security on the robot-lab link").
+  # and roles are in ROBOT_CONFIG_DIR/router.toml (docs/deployment.md, "Security on the robot-lab link").
   robot_router:
     <<: *robot
     command: ["wander", "run", "router", "--config", "/etc/wander/router.toml"]

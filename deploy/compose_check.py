@@ -1,6 +1,6 @@
 """``make compose-test``: the docker-compose deployment on a real engine.
 
-The same steps as README "Deploying with docker-compose", run for real:
+The same steps as docs/deployment.md, "Deploying with docker-compose", run for real:
 
 1. install what is missing from Debian's packages (docker.io, docker-compose,
    debootstrap);

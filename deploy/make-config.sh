@@ -56,7 +56,7 @@ umask 077
 } > "$robot/users.txt"
 
 cat > "$robot/router.toml" <<TOML
-# The robot's router (README "Security on the robot-lab link"): TLS for the lab,
+# The robot's router (docs/deployment.md, "Security on the robot-lab link"): TLS for the lab,
 # loopback for the robot's own services, users and access control, default deny.
 # In the container this folder is /etc/wander.
 robot_id = "$robot_id"

@@ -5,7 +5,7 @@ All keys live under ``wander/<robot_id>/`` so that several robots can share
 one network. Each key is a class attribute of ``Keys``, defined once: on an
 instance it is the full key expression (``Keys("wander1").wrench`` is
 ``"wander/wander1/sensor/wrench"``), so a misspelt key is an AttributeError
-that a linter or type checker finds. The README's key table is generated
+that a linter or type checker finds. docs/reference.md's key table is generated
 from ``KEY_TABLE`` and a test keeps the two identical.
 """
 

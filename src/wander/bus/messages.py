@@ -297,7 +297,7 @@ class SessionStart(Message):
     seed: int = _text("the optimizer's random seed", 0)
     use_prior: bool = _text("first point from the stored population's fit, when there is one", True)
     hyperparameters: dict[str, float | int | str | list[float] | list[int]] = _text(
-        "optimizer hyperparameters (README's table gives each one's meaning)", default_factory=dict)
+        "optimizer hyperparameters (docs/tuning.md's table gives each one's meaning)", default_factory=dict)
     request_id: str = _text("the same id on a retried start (its reply was lost) gets the session it started",
                             "", max_length=64, pattern=r"^[A-Za-z0-9_-]*$")
 

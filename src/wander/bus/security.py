@@ -25,13 +25,13 @@ Three roles:
   (``wander/replay.../``), never under a live robot's.
 
 And one link without an identity, where the robot's router links to the
-ROS side's router (README, "Wiring beside the ROS side's router"; that
+ROS side's router (docs/operating.md, "Wiring beside the ROS side's router"; that
 router offers no credentials): it may publish the base's odometry and the
 ROS graph and receive the base's commands, nothing of ``wander/**``. Zenoh
 cannot tell that link from another plain (loopback) one, so every plain
 link gets this too; none of it moves the base.
 
-The table (``POLICY``) is the one definition: README's access table and the
+The table (``POLICY``) is the one definition: docs/reference.md's access table and the
 router's allow-lists are both generated from it. Every allow rule names
 exact keys (a family only by its concrete members), so a wildcard query such
 as ``estop/*`` is included in no rule and is refused by the router (Zenoh
@@ -99,7 +99,7 @@ POLICY: tuple[Grant, ...] = tuple(g for spec in KEY_TABLE for g in _grants_for(s
 
 
 def markdown_table() -> str:
-    """README's access table: every key against every role."""
+    """docs/reference.md's access table: every key against every role."""
     def cell(g: Grant, role: str) -> str:
         if role == "robot":
             return "all"
@@ -116,7 +116,7 @@ def markdown_table() -> str:
 
 
 def identity_table() -> str:
-    """README's table of what each identity may do from where: the same
+    """docs/reference.md's table of what each identity may do from where: the same
     grants wherever an identity connects from (no place grants a role)."""
     def summary(role: str) -> str:
         acts: dict[str, list[str]] = {}
@@ -179,7 +179,7 @@ def _role_rules(role: str, keys: Keys) -> list[dict]:
     # samples reach the link is decided per sample by the egress "put" rules,
     # so a recorder's "**" subscription gets exactly what the role may read.
     # Declarations the router forwards (who subscribes, who answers) name keys
-    # that README lists anyway, and the link's own publishers and queriers need them.
+    # that docs/reference.md lists anyway, and the link's own publishers and queriers need them.
     by_flow_msg[("ingress", "declare_subscriber")] = [keys.everything]
     by_flow_msg[("egress", "declare_subscriber")] = [keys.everything]
     by_flow_msg[("egress", "declare_queryable")] = [keys.everything]

@@ -1,5 +1,5 @@
 """A flood from the lab: the robot's secured router (mutual TLS, passwords,
-access control, rate and size limits, as README's security section sets it
+access control, rate and size limits, as docs/deployment.md's security section sets it
 up) with the control loop walking the simulated person, and one operator
 identity sending as fast as it can on each key it may write. For each key:
 the loop's rate and wrench-to-command latency during the flood, and how long

@@ -108,7 +108,7 @@ def _start(stack: LocalStack) -> bool:
         print(f"wander up: port {exc.port} is taken, by {exc.holder or 'a process this user cannot see'}; "
               "nothing was started. Use --port N (--port 0: one the system chooses, said at start), or stop what "
               "holds it. If it is the ROS side's router (zenoh-bridge-ros2dds and rmw_zenohd listen on 7447 by "
-              "default), run ours beside it and connect the two (README, \"Wiring beside the ROS side's router\").",
+              "default), run ours beside it and connect the two (docs/operating.md, \"Wiring beside the ROS side's router\").",
               file=sys.stderr)
         return False
     except (TimeoutError, StartFailed) as exc:
@@ -134,7 +134,7 @@ def _say_started(stack: LocalStack, args, port: int, console_url: str | None) ->
     if "foxglove" in stack.procs:
         fc = cfg.foxglove
         print(f"Foxglove: open connection, Foxglove WebSocket, ws://{fc.host}:{fc.port}; layout: "
-              "deploy/foxglove/wander-layout.json (README, \"Foxglove\").")
+              "deploy/foxglove/wander-layout.json (docs/data.md, \"Foxglove, live\").")
     if stack.router_listen and args.config:
         print(f"Consoles on this machine: wander status --config {args.config} --connect {stack.endpoint}; "
               "Ctrl-C stops everything.\n")
@@ -144,7 +144,7 @@ def _say_started(stack: LocalStack, args, port: int, console_url: str | None) ->
         print(f"Consoles on this machine: wander status --connect {stack.endpoint}; Ctrl-C stops everything.\n")
     if console_url:
         print(f"Browser console (operator): {console_url}\n  read-only for anyone without the token; a tablet on the "
-              "lab network: --set console.host=0.0.0.0 (README, \"The browser console\").\n", flush=True)
+              "lab network: --set console.host=0.0.0.0 (docs/operating.md, \"The browser console\").\n", flush=True)
 
 
 def _supervise(supervisor: RestartSupervisor, stop: threading.Event, duration: float | None,
@@ -250,7 +250,7 @@ def _robot_router(cfg: WanderConfig, args) -> tuple[list[str] | None, int] | Non
     if problems:
         print("wander up --profile robot: refusing to open the robot to the network without its protections. "
               "Missing:\n" + "\n".join(f"  - {p}" for p in problems)
-              + "\nSee README, \"Security on the robot-lab link\" (wander certs, the users file, robot.toml), then "
+              + "\nSee docs/deployment.md, \"Security on the robot-lab link\" (wander certs, the users file, robot.toml), then "
                 "wander up --profile robot --config robot.toml. On a bench with no network: --insecure.",
               file=sys.stderr)
         return None
@@ -260,7 +260,7 @@ def _robot_router(cfg: WanderConfig, args) -> tuple[list[str] | None, int] | Non
         return None
     if cfg.zenoh.connect and cfg.base_bridge.driver == "ros2":
         # The ROS side's router links in with no credentials: the base's ROS
-        # 2 topics are all that link may carry (README, "Wiring beside the ROS
+        # 2 topics are all that link may carry (docs/operating.md, "Wiring beside the ROS
         # side's router").
         from wander.base_bridge.drivers.ros2_wire import ros_side_keys
 

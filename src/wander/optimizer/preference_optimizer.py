@@ -734,7 +734,7 @@ def minimize_by_preference(
 
 
 def hyperparameter_table() -> str:
-    """The README's hyperparameter table (a test keeps the two equal)."""
+    """docs/tuning.md's hyperparameter table (a test keeps the two equal)."""
     rows = ["| hyperparameter | default | allowed | paper (Table I) | meaning |", "|---|---|---|---|---|"]
     for name, (default, paper, meaning) in HYPERPARAMETERS.items():
         shown = ", ".join(f"{v:g}" for v in default) if isinstance(default, tuple) else default
