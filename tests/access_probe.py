@@ -17,10 +17,10 @@ import time
 
 import zenoh
 
-from wander.bus.keys import KEY_TABLE, Keys
+from wander.bus.contract import KEY_TABLE, Keys
 from wander.bus.messages import (AdmittanceParams, BaseState, EStop, EStopRelease, ParamsRequest, SafetyState,
                                  TareReply, TareRequest)
-from wander.bus.keys import ACTING_QUERY_MAX_HZ
+from wander.bus.contract import ACTING_QUERY_MAX_HZ
 from wander.bus.session import open_session, request
 from wander.config import load_config
 

@@ -89,7 +89,7 @@ class Bus:
 
 
 def stack_keys(stack: LocalStack):
-    from wander.bus.keys import Keys
+    from wander.bus.contract import Keys
 
     return Keys(stack.cfg.robot_id)
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from wander.bus.keys import KEY_TABLE, Keys
+from wander.bus.contract import KEY_TABLE, Keys
 from wander.bus.security import (POLICY, PUBLISH, READ, SERVE, TOKEN, access_control, identity_table, markdown_table,
                                  rate_limits, robot_router_problems, size_limits)
 from wander.config import SecurityConfig, ZenohConfig

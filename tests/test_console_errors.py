@@ -16,7 +16,7 @@ import pytest
 
 from wander.names import SUBJECT_RULE
 from wander.bus import messages as m
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.config import load_config
 from wander.processes import refused_port, start_router, stop_processes, with_zenoh
 from wander.recorder.mcap_log import McapLog

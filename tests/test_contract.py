@@ -1,4 +1,4 @@
-"""The bus contract (wander.bus.keys): each channel's message models, QoS,
+"""The bus contract (wander.bus.contract): each channel's message models, QoS,
 bound and grants are stated once, and what reads them (the router's ACL,
 the schemas, the publishers) takes them from there."""
 
@@ -11,7 +11,7 @@ import pytest
 
 from wander.bus import messages as m
 from wander.bus.inputs import Counters
-from wander.bus.keys import KEY_TABLE, Keys
+from wander.bus.contract import KEY_TABLE, Keys
 from wander.bus.runtime import Publisher
 from wander.bus.schemas import model_for_key
 from wander.bus.session import QOS, open_session
@@ -40,7 +40,6 @@ def test_the_schemas_take_each_published_model_from_the_contract():
 
 def test_neither_the_acl_nor_the_schemas_name_a_channel():
     """Their rules come from the contract's fields, never from a key's name."""
-    names = {s.name for s in KEY_TABLE} | {s.suffix for s in KEY_TABLE}
     for module in ("security.py", "schemas.py"):
         tree = ast.parse((ROOT / "src" / "wander" / "bus" / module).read_text())
         doc_strings = {id(n.value) for n in ast.walk(tree) if isinstance(n, ast.Expr)
@@ -48,8 +47,18 @@ def test_neither_the_acl_nor_the_schemas_name_a_channel():
         literals = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)
                     and id(n) not in doc_strings}
         attributes = {n.attr for n in ast.walk(tree) if isinstance(n, ast.Attribute)}
-        assert not literals & names, (module, literals & names)
+        named = {lit for lit in literals for s in KEY_TABLE if _names(lit, s)}
+        assert not named, (module, named)
         assert not attributes & {s.name for s in KEY_TABLE}, (module, attributes & {s.name for s in KEY_TABLE})
+
+
+def _names(literal: str, spec) -> bool:
+    """Whether a string names a channel: its attribute name, or its key's
+    segments (a family's fixed ones) in a row."""
+    if literal == spec.name:
+        return True
+    fixed, parts = [p for p in spec.suffix.split("/") if "{" not in p], literal.split("/")
+    return any(parts[i:i + len(fixed)] == fixed for i in range(len(parts) - len(fixed) + 1))
 
 
 class _Owner:

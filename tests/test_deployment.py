@@ -10,7 +10,7 @@ import yaml
 from wander.config import ENV_RESERVED, env_names, load_config
 
 from wander.consoles.cli import build_parser
-from wander.bus.keys import markdown_table
+from wander.bus.contract import markdown_table
 from wander.consoles.services import SERVICES
 
 ROOT = Path(__file__).resolve().parents[1]

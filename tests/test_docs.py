@@ -483,7 +483,7 @@ def config_reference() -> str:
 
 def generated() -> dict[str, tuple[Path, typing.Callable[[], str]]]:
     """Each generated block: the file it is in and the function that writes it."""
-    from wander.bus.keys import markdown_table as key_table
+    from wander.bus.contract import markdown_table as key_table
     from wander.bus.security import identity_table, markdown_table as access_table
     from wander.optimizer.preference_optimizer import hyperparameter_table
 

@@ -13,7 +13,7 @@ from mcap.reader import make_reader
 
 from test_recorder import K, T, samples
 from wander.bus import messages as m
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.bus.schemas import EVENT_SCHEMA, channel_schema, field_units, json_schema, unit_of
 from wander.consoles.replay import replay, retarget, shift_stamps
 from wander.evaluation.export import export_csv, export_parquet

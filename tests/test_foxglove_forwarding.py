@@ -4,7 +4,7 @@ they are logged, which are decimated, and which feed the parameters and the
 odometry's standard messages."""
 
 from wander.bus import messages as m
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.bus.schemas import EVENTS_TOPIC
 from wander.foxglove.forwarding import Forwarding, PathThrottle
 

@@ -13,7 +13,7 @@ import pytest
 from wander.bus import messages as m
 from wander.bus.errors import InputRejected, RejectKind, RequestRejected
 from wander.bus.inputs import Fifo, Inputs, Latest
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.bus.session import open_session, request
 from wander.config import ZenohConfig
 

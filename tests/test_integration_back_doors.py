@@ -20,7 +20,7 @@ import pytest
 import zenoh
 
 from wander.bus.errors import RequestRejected
-from wander.bus.keys import REPLAYED, Keys
+from wander.bus.contract import REPLAYED, Keys
 from wander.bus.messages import (AdmittanceParams, EStopRelease, ParamsRequest, RecordStart, RecordStatus,
                                  SafetyState, VelocityCommand)
 from wander.bus.session import Unreachable, open_session, request, wait_alive

@@ -8,7 +8,7 @@ import time
 import pytest
 
 from wander.config import load_config
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.processes import spawn_service, start_router, stop_processes, with_zenoh
 from wander.bus.session import alive_services, open_session, wait_alive
 

@@ -35,7 +35,7 @@ def sh(*args: str) -> None:
 # the named services' liveliness tokens (none: for the router itself).
 WAIT_ALIVE = """
 import sys
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.bus.session import open_session_within, wait_alive
 from wander.config import WanderConfig
 cfg = WanderConfig.model_validate_json(sys.argv[1])

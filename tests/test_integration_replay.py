@@ -15,7 +15,7 @@ import pytest
 
 from wander.bus.messages import RecordStart, RecordStatus
 from wander.bus.session import open_session, request, wait_alive
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.consoles.cli import main
 from wander.processes import spawn_service, stop_processes, with_zenoh
 

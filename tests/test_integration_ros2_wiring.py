@@ -21,7 +21,7 @@ from test_deployment import readme_wiring
 from test_integration_access import readme_block
 from wander.consoles.certs import make_certs
 from wander.base_bridge.drivers import ros2_wire as ros2
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.bus.messages import Diagnostics, Odometry
 from wander.processes import CLI_MODULE, free_port, port_free, wait_for_port
 

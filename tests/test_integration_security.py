@@ -12,7 +12,7 @@ import zenoh
 from wander.consoles.certs import make_certs
 from wander.config import load_config
 from wander.bus.errors import RequestRejected
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.processes import spawn_service, start_router, stop_processes, with_zenoh
 from wander.bus.messages import AdmittanceParams, EStop, EStopRelease, ParamsRequest, SafetyState
 from wander.bus.session import Unreachable, open_session, request, wait_alive

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from wander.config import ZenohConfig
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.processes import PROFILES
 from wander.bus.session import alive_services, open_session_within
 

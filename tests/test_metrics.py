@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from wander.bus import messages as m
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.evaluation.metrics import bias_from_rest, compute, jerk_magnitudes
 from wander.recorder.mcap_log import McapLog
 from wander.evaluation.recordings import file_metrics

@@ -6,7 +6,7 @@ import time
 from mcap.reader import make_reader
 
 from wander.bus import messages as m
-from wander.bus.keys import KEY_TABLE, Keys
+from wander.bus.contract import KEY_TABLE, Keys
 from wander.recorder.mcap_log import EVENTS_TOPIC, McapLog, is_complete, model_for_key, recover
 
 K = Keys("r1")

@@ -7,7 +7,7 @@ import json
 import pytest
 
 from wander.bus import messages as m
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.recorder.rules import AutoEvents, GapCount
 
 K = Keys("r1")

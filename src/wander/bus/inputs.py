@@ -16,7 +16,7 @@ slow handler backs up only its own input.
     box = inputs.mailbox(keys.odom)                  # the caller takes what came
     inputs.liveliness(expr, handler)                 # tokens appearing and going
 
-A channel of the contract (wander.bus.keys) brings its message models, its
+A channel of the contract (wander.bus.contract) brings its message models, its
 size bound and its label (the Keys attribute's name); a foreign key (a ROS 2
 topic) names its decoder.
 
@@ -39,7 +39,7 @@ import zenoh
 from pydantic import ValidationError
 
 from wander.bus.errors import ErrorCode, InputRejected, RejectKind, RequestRejected
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.bus.messages import Message, Rejection
 
 JOIN_TIMEOUT_S = 1.0

@@ -21,7 +21,7 @@ from wander.config import WanderConfig
 from wander.config.section import REPLAY_ID_PREFIX, is_replay_id
 from wander.ready import announce
 from wander.bus.inputs import Counters, Inputs, Queue, guarded_thread
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.bus.messages import Diagnostics, LoopTiming, Message, ServiceValues
 from wander.bus.session import QOS, open_session
 

@@ -3,7 +3,7 @@ message model and the JSON Schema under which the recorder writes it to
 MCAP and the Foxglove bridge serves it live, and each field's unit (the
 bracketed end of its description, wander.bus.messages) for the exports.
 
-A channel's topic is its full key (``wander/<robot_id>/sensor/wrench``), in
+A channel's topic is its full key (``wander/<robot_id>/<suffix>``), in
 recordings and live alike, plus ``/events`` for the recorder's session events.
 """
 
@@ -14,7 +14,7 @@ import json
 import re
 
 from wander.bus import messages
-from wander.bus.keys import KEY_TABLE
+from wander.bus.contract import KEY_TABLE
 
 EVENTS_TOPIC = "/events"
 EVENT_SCHEMA = {
@@ -33,7 +33,7 @@ _UNIT = re.compile(r"\[([^\[\]]+)\]\s*$")
 
 
 def key_suffix(key: str, robot_prefix: str) -> str | None:
-    """``sensor/wrench`` of ``wander/<id>/sensor/wrench``; None for a key not under the prefix."""
+    """``<suffix>`` of ``wander/<id>/<suffix>``; None for a key not under the prefix."""
     return key[len(robot_prefix) + 1:] if key.startswith(robot_prefix + "/") else None
 
 

@@ -10,10 +10,10 @@ username alone names it. A viewer's password on loopback is a viewer.
 Three roles:
 - ``robot``: the robot's own services, with the robot identity's
   credentials (``zenoh.security.robot``): everything. They are the only
-  writers of wrench, cmd_vel, odom, parameters, the safety state and the
-  e-stop release announcement.
+  writers of the force samples, the velocity commands, the odometry, the
+  parameters, the safety state and the e-stop release announcement.
 - ``operator``: the lab workstation that runs the session. It may set
-  parameters through the validated queryable, tare, engage and release the
+  parameters through the validated queryable, re-zero the sensor, engage and release the
   e-stop, run tuning sessions, profiles and the recorder, and host the
   optimizer, the recorder, the browser console and the Foxglove live bridge
   (``wander up --profile lab``).
@@ -33,8 +33,8 @@ link gets this too; none of it moves the base.
 
 The table (``POLICY``) is the one definition: docs/reference.md's access table and the
 router's allow-lists are both generated from it. Every allow rule names
-exact keys (a family only by its concrete members), so a wildcard query such
-as ``estop/*`` is included in no rule and is refused by the router (Zenoh
+exact keys (a family only by its concrete members), so a wildcard query (a
+family's ``*``, or one over the e-stop's keys) is included in no rule and is refused by the router (Zenoh
 allows a message only when an allow rule's key expression includes the
 message's); the queryable handlers refuse wildcards a second time
 (``Service.serve``).
@@ -44,7 +44,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from wander.bus.keys import (KEY_TABLE, PUBLISH, READ, ROS2_LIVELINESS_PREFIX, SERVE, TOKEN, KeySpec, Keys)
+from wander.bus.contract import (KEY_TABLE, PUBLISH, READ, ROS2_LIVELINESS_PREFIX, SERVE, TOKEN, KeySpec, Keys)
 from wander.config import SecurityConfig, ZenohConfig
 
 ROLES = ("robot", "operator", "viewer", "replay")
@@ -55,7 +55,7 @@ LAB_ROLES = ("operator", "viewer")
 LAB_SERVICES = ("optimizer", "recorder", "console", "foxglove")
 # Of those, what a viewer identity may host: the browser console with its
 # read-only page, and the Foxglove bridge (it reads telemetry; a parameter
-# change goes through params/set, which the router allows the operator alone);
+# change goes through the controller's validated queryable, which the router allows the operator alone);
 # each seen alive and counted like any service.
 VIEWER_SERVICES = ("console", "foxglove")
 
@@ -64,7 +64,7 @@ class Grant:
     """One key (or one member of a family) and what each lab role may do."""
 
     spec: KeySpec
-    member: str | None  # a family's service, e.g. "optimizer" for diag/optimizer
+    member: str | None  # a family's service, e.g. the optimizer's diagnostics
     operator: frozenset[str]
     viewer: frozenset[str]
 
@@ -77,7 +77,7 @@ class Grant:
 
 
 def _grants_for(spec: KeySpec) -> list[Grant]:
-    """A channel's lab grants, as the contract states them (wander.bus.keys);
+    """A channel's lab grants, as the contract states them (wander.bus.contract);
     a family's per member, by which services each lab role may host."""
     f = frozenset
     if spec.kind == "pub" and "{service}" in spec.suffix:  # diagnostics: the lab-hosted services publish their own
@@ -131,7 +131,7 @@ def identity_table() -> str:
                 parts.append(f"{verb} {', '.join(acts[verb])}")
         return "; ".join(parts)
 
-    from wander.bus.keys import REPLAYED
+    from wander.bus.contract import REPLAYED
 
     replay = ("publish and read " + ", ".join(f"`{getattr(Keys, n).suffix}`" for n in REPLAYED)
               + " under a replay id (`wander/replay.../`) only; watch `alive/*`")
@@ -223,12 +223,16 @@ def _identity_subjects(role: str, names: list[str], sec: SecurityConfig, tls: bo
     return out
 
 
+# Every robot id's liveliness tokens: what a replay watches before and while it publishes.
+EVERY_ROBOTS_TOKENS = next(f"wander/*/{s.suffix.format(service='*')}" for s in KEY_TABLE if s.kind == "liveliness")
+
+
 def replay_rules(role: str = "replay") -> list[dict]:
     """What a replay identity may do: publish telemetry and read it under a
     replay robot id (``wander/replay$*/...``: "replay" and "replay-NAME"),
     watch who is alive there and under every id (it stops when a robot
     appears under its target), and nothing under a live robot's prefix."""
-    from wander.bus.keys import REPLAY_KEYS
+    from wander.bus.contract import REPLAY_KEYS
 
     return [
         {"id": f"{role}_ingress_put", "messages": ["put"], "flows": ["ingress"], "permission": "allow",
@@ -238,9 +242,9 @@ def replay_rules(role: str = "replay") -> list[dict]:
         {"id": f"{role}_declare_subscriber", "messages": ["declare_subscriber"], "flows": ["ingress", "egress"],
          "permission": "allow", "key_exprs": list(REPLAY_KEYS)},
         {"id": f"{role}_liveliness", "messages": ["declare_liveliness_subscriber", "liveliness_query"],
-         "flows": ["ingress"], "permission": "allow", "key_exprs": ["wander/*/alive/*"]},
+         "flows": ["ingress"], "permission": "allow", "key_exprs": [EVERY_ROBOTS_TOKENS]},
         {"id": f"{role}_liveliness_out", "messages": ["liveliness_token", "reply"], "flows": ["egress"],
-         "permission": "allow", "key_exprs": ["wander/*/alive/*"]},
+         "permission": "allow", "key_exprs": [EVERY_ROBOTS_TOKENS]},
     ]
 
 

@@ -11,7 +11,7 @@ import zenoh
 
 from wander.config import DEFAULT_ROUTER_PORT, ZenohConfig
 from wander.bus.errors import RequestRejected
-from wander.bus.keys import CONTROL_QOS, STATE_QOS, TELEMETRY_QOS
+from wander.bus.contract import CONTROL_QOS, STATE_QOS, TELEMETRY_QOS
 from wander.bus.messages import Message, Rejection
 from wander.ready import ephemeral
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import foxglove.layouts as fl
 
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 
 SCRIPT_OUTPUT = "/foxglove_script/wander/effort_speed"
 

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.bus.inputs import Fifo, Inputs
 from wander.bus.messages import ParamsRequest, VelocityCommand
 from wander.bus.session import open_session, wait_alive

@@ -13,7 +13,7 @@ import time
 from pydantic import ValidationError
 
 from wander.bus.inputs import Inputs
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.bus.messages import AdmittanceValues, BaseBridgeValues, Diagnostics
 from wander.bus.session import open_session, wait_alive
 from wander.config import DEFAULT_ROUTER_PORT, WanderConfig

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import zenoh
 
 from wander.bus.inputs import Fifo, Inputs
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.evaluation.recordings import metrics_of
 from wander.recorder.reading import arrays, odom_row, wrench_row
 

@@ -29,7 +29,7 @@ from typing import Callable, Iterator
 from mcap.reader import make_reader
 
 from wander.bus.inputs import Inputs
-from wander.bus.keys import REPLAYED, Keys
+from wander.bus.contract import REPLAYED, Keys
 from wander.config.section import REPLAY_ID_PREFIX
 from wander.processes import CONTROL_LOOP
 

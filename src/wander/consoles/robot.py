@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import zenoh
 
 from wander.bus.errors import RequestRejected
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.bus.messages import BaseState, EStop, EStopRelease, SafetyState
 from wander.bus.session import CONTROL, Unreachable, alive_services, request
 from wander.consoles.failures import START_THE_STACK

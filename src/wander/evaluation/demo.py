@@ -10,7 +10,7 @@ clock at the study's rate), for several subject seeds:
    grid of trials walked as the tuning walks (``MeasuredSurface``, cubic
    between the nodes) plus its personal term; the hidden optimum is that
    cost's minimum on a fine grid;
-2. a 15-comparison session answered by the subject from the trials it walks;
+2. a session of H_max comparisons answered by the subject from the trials it walks;
 3. the distance of the session's result from the hidden optimum, in box
    units (each axis over its range, ``box_distance``).
 """

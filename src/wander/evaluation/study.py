@@ -25,7 +25,7 @@ whole path, however much they slowed.
 1. Tuning: the person walks the ``tuning`` path continuously while sets A
    (the best) and B (the candidate) are switched on the fly, each tried for
    ``trial_s`` after ``settle_s``; the subject answers from the trial's
-   measured effort and jerk; 15 comparisons (H_max).
+   measured effort and jerk; H_max comparisons (wander.params.H_MAX).
 2. Evaluation: LT1 (M = 10, D = 120), LT2 (M = 33, D = 72.6) and the
    subject's PBO result, in a counterbalanced order (the six orders of three
    conditions, cycled over subjects), each a trial on the ``evaluation`` path
@@ -51,7 +51,7 @@ import numpy as np
 from wander.params import CONDITIONS, H_MAX, MD_BOX, ORDERS
 from wander.evaluation.closed_loop import EPOCH, ClosedLoop
 from wander.config import WanderConfig, load_config
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.evaluation.calibration import calibrate
 from wander.evaluation.subject.comfort import E_REF, J_REF, ComfortModel, trial_measurements
 from wander.evaluation.subject.replay import MeasuredSurface, ReplayPreference, box_distance
@@ -81,7 +81,7 @@ class StudyConfig:
     grid: int = 4  # table2: simulated trials per axis of the box for the measured surface
     robustness_rates: tuple[float, ...] = (0.0, 0.1, 0.2, 0.3)
     # table2: PBO runs per subject and rate for the robustness sweep (0: none).
-    # Each is 15 GLISp asks (seconds of CPU), so the sweep is opt-in.
+    # Each is H_max GLISp asks (seconds of CPU), so the sweep is opt-in.
     robustness_repeats: int = 0
     calibrated: bool = True  # the person and sensor of wander.evaluation.calibration
 

@@ -43,7 +43,7 @@ from functools import cache
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
-from wander.bus.keys import ROS2_LIVELINESS_PREFIX
+from wander.bus.contract import ROS2_LIVELINESS_PREFIX
 from wander.config.base_bridge import Ros2Config
 
 TWIST = "geometry_msgs/msg/Twist"

@@ -132,7 +132,7 @@ def _consoled(*needs: str, check=None):
                 check(args, cfg)
             import zenoh
 
-            from wander.bus.keys import Keys
+            from wander.bus.contract import Keys
             from wander.bus.session import open_session
             from wander.consoles.failures import no_session
             from wander.consoles.robot import wait_for_services

@@ -172,7 +172,7 @@ def _replay_parser(sub) -> None:
 def cmd_replay(args) -> int:
     import zenoh
 
-    from wander.bus.keys import Keys
+    from wander.bus.contract import Keys
     from wander.bus.session import STATE, open_session
     from wander.config.section import is_replay_id
     from wander.consoles.failures import check_recording, no_session, reading_recording

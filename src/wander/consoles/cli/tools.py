@@ -67,7 +67,7 @@ def _keys_parser(sub) -> None:
 
 
 def cmd_keys(args) -> int:
-    from wander.bus.keys import markdown_table
+    from wander.bus.contract import markdown_table
 
     print(markdown_table())
     return 0

@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 from wander.bus.inputs import Inputs
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.bus.messages import Diagnostics
 from wander.bus.session import open_session, wait_alive
 from wander.config import WanderConfig

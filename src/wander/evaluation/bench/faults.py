@@ -30,7 +30,7 @@ from typing import Callable
 import zenoh
 
 from wander.bus.inputs import Fifo, Inputs
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.bus.messages import Diagnostics, Odometry, Vector3, VelocityCommand, Wrench
 from wander.bus.session import open_session, wait_alive
 from wander.config import WanderConfig

@@ -17,7 +17,7 @@ import time
 
 
 from wander.bus.inputs import Fifo, Inputs
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.bus.session import open_session
 from wander.config import ZenohConfig
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from wander.config import WanderConfig
 from wander.bus.inputs import Inputs
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.processes import free_port, robot_tuned, spawn_service, stop_processes, wait_for_port, with_zenoh
 from wander.bus.messages import Diagnostics
 from wander.bus.session import open_session, wait_alive

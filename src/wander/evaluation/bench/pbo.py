@@ -268,7 +268,7 @@ def _p90(g):
 
 def halfway(budget: int) -> int:
     """The answers at which a run of ``budget`` evaluations is compared with
-    its end: half of them (15 of 30 at 31 evaluations)."""
+    its end: half of them (H_max of the 2 H_max answers at 2 H_max + 1 evaluations)."""
     return (budget - 1) // 2
 
 

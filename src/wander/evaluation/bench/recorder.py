@@ -23,7 +23,7 @@ from pathlib import Path
 import zenoh
 
 from wander.config import WanderConfig
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.processes import (LocalStack, free_port, robot_tuned, spawn_service, stop_processes, wait_for_port,
                              with_zenoh)
 from wander.bus.messages import RecordStart, RecordStatus, Vector3, Wrench

@@ -32,7 +32,7 @@ from wander.base_bridge.base_faults import MOTION_FAULTS, ODOMETRY_FAULTS
 from wander.base_bridge.drivers import ros2_wire as ros2
 from wander.base_bridge.standstill import StandstillFault
 from wander.bus.inputs import Fifo, Inputs
-from wander.bus.keys import Keys
+from wander.bus.contract import Keys
 from wander.bus.messages import BaseState, Diagnostics, EStop, FaultEvent, Odometry
 from wander.bus.session import CONTROL, open_session, request, wait_alive
 from wander.config import WanderConfig
