@@ -315,7 +315,7 @@ class OdometryWatch:
 
     def __init__(self, endpoint: str, zenoh_cfg=None) -> None:
         from wander.bus.inputs import Fifo, Inputs
-        from wander.bus.keys import Keys
+        from wander.bus.contract import Keys
         from wander.bus.messages import Odometry
 
         self.samples: list = []
