@@ -80,7 +80,7 @@ class OptimizerNode(Service):
         k = self.keys
         self.state_pub = self.publisher(k.session_state)
         self.serve(k.session_start, self.on_start)
-        self.serve(k.session_status, self._state)
+        self.serve(k.session_status, self.status)
         self.serve(k.session_apply, self.on_apply)
         self.serve(k.session_answer, self.on_answer)
         self.serve(k.session_undo, self.on_undo)
@@ -92,7 +92,7 @@ class OptimizerNode(Service):
         self.subscribe(k.params, self.on_params)
         self.subscribe(k.estop, self.on_estop)
         self.every(1.0, self.check_robot, "check_robot")
-        self.state_pub.put(self._state())
+        self.state_pub.put(self.status())
 
     # ----- what the controller says ---------------------------------------------------------
     def _controller_has(self, params: AdmittanceParams, at: float, why: str) -> None:
@@ -183,7 +183,16 @@ class OptimizerNode(Service):
         return doubt.words(lambda p: "(" + ", ".join(f"{n} {x:.1f}{' ' + units[n] if units[n] else ''}" for n, x in
                                                       zip(self.cfg.optimizer.variables, p)) + ")")
 
+    def status(self) -> SessionState:
+        """The state, read whole: under the lock, so that an answer applied on
+        another input's thread is never seen half done (its comparison still
+        open while its trials are already the next one's: a console would take
+        the set it ran for discarded and have the person walk it again)."""
+        with self.lock:
+            return self._state()
+
     def _state(self) -> SessionState:
+        """The state (lock held)."""
         self.seq += 1
         s = self.tuning
         if s is None:
