@@ -202,7 +202,6 @@ class Mailbox:
     def take(self) -> list:
         """What came since the last call, oldest first (parsed messages;
         invalid ones were counted and dropped)."""
-        out, self._taken = self._taken, []
         while True:
             try:
                 sample = self._channel.try_recv()

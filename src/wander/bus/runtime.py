@@ -205,7 +205,8 @@ class Service:
     # ----- declaring ----------------------------------------------------------
     def publisher(self, key: str, label: str | None = None, qos: dict | None = None) -> Publisher:
         """Its label: the channel's (the Keys attribute's name) unless given."""
-        pub = Publisher(self, key, label or getattr(key, "label", None) or key, qos)
+        spec = self.keys.spec(key)
+        pub = Publisher(self, key, label or getattr(key, "label", None) or (spec.label if spec else key), qos)
         self._entities.append(pub)
         return pub
 

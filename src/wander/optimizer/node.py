@@ -45,6 +45,9 @@ SAME_PARAMS_REL = 1e-9
 # The 1 Hz check: this many missed replies in a row end the running trial
 # (one miss is a busy machine; two seconds without the controller is not a trial).
 MISSED_CHECKS_END_TRIAL = 2
+# How long a status query waits for the lock before it answers with the last
+# state published (a poll every 0.5 s must not freeze behind an apply).
+STATUS_WAIT_S = 0.1
 
 
 def same_params(a: AdmittanceParams, b: AdmittanceParams) -> bool:
@@ -62,6 +65,7 @@ class OptimizerNode(Service):
         self.store = ProfileStore(root / "profiles")
         self.lock = threading.Lock()
         self.seq = 0
+        self.published = SessionState(stamp=time.time(), seq=0)  # the last state published, whole
         self.tuning: TuningSession | None = None
         self.on_robot: AdmittanceParams | None = None
         self.note = ""
@@ -92,7 +96,8 @@ class OptimizerNode(Service):
         self.subscribe(k.params, self.on_params)
         self.subscribe(k.estop, self.on_estop)
         self.every(1.0, self.check_robot, "check_robot")
-        self.state_pub.put(self.status())
+        self.published = self.status()
+        self.state_pub.put(self.published)
 
     # ----- what the controller says ---------------------------------------------------------
     def _controller_has(self, params: AdmittanceParams, at: float, why: str) -> None:
@@ -187,9 +192,17 @@ class OptimizerNode(Service):
         """The state, read whole: under the lock, so that an answer applied on
         another input's thread is never seen half done (its comparison still
         open while its trials are already the next one's: a console would take
-        the set it ran for discarded and have the person walk it again)."""
-        with self.lock:
+        the set it ran for discarded and have the person walk it again).
+        While the lock is held longer (a set being put on the robot waits for
+        the controller, up to optimizer.apply_timeout_s), the last state
+        published, which is whole and still current: a console's poll does
+        not freeze behind another console's apply."""
+        if not self.lock.acquire(timeout=STATUS_WAIT_S):
+            return self.published
+        try:
             return self._state()
+        finally:
+            self.lock.release()
 
     def _state(self) -> SessionState:
         """The state (lock held)."""
@@ -223,7 +236,7 @@ class OptimizerNode(Service):
         return self.tuning
 
     def _changed(self) -> SessionState:
-        st = self._state()
+        st = self.published = self._state()
         self.state_pub.put(st)
         return st
 
