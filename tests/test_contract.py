@@ -5,6 +5,7 @@ the schemas, the publishers) takes them from there."""
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -57,8 +58,12 @@ def _names(literal: str, spec) -> bool:
     segments (a family's fixed ones) in a row."""
     if literal == spec.name:
         return True
-    fixed, parts = [p for p in spec.suffix.split("/") if "{" not in p], literal.split("/")
-    return any(parts[i:i + len(fixed)] == fixed for i in range(len(parts) - len(fixed) + 1))
+    fixed = [p for p in spec.suffix.split("/") if "{" not in p]
+    for path in re.findall(r"[\w{}*$.-]+(?:/[\w{}*$.-]+)*", literal):  # a key quoted in prose counts too
+        parts = path.split("/")
+        if any(parts[i:i + len(fixed)] == fixed for i in range(len(parts) - len(fixed) + 1)):
+            return True
+    return False
 
 
 class _Owner:

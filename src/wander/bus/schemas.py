@@ -22,7 +22,7 @@ EVENT_SCHEMA = {
     "type": "object",
     "properties": {
         "stamp": {"type": "number", "description": "when, seconds since the Unix epoch [s]"},
-        "kind": {"type": "string", "description": "the event, e.g. condition_start, estop, answer [-]"},
+        "kind": {"type": "string", "description": "the event: a mark's kind (e.g. condition_start), or one of the automatic ones of wander.recorder.rules (the e-stop and its release, each answer) [-]"},
         "detail": {"type": "object", "description": "what goes with it [-]"},
     },
 }

@@ -134,7 +134,8 @@ def identity_table() -> str:
     from wander.bus.contract import REPLAYED
 
     replay = ("publish and read " + ", ".join(f"`{getattr(Keys, n).suffix}`" for n in REPLAYED)
-              + " under a replay id (`wander/replay.../`) only; watch `alive/*`")
+              + " under a replay id (`wander/replay.../`) only; watch `"
+              + next(s.suffix.format(service="*") for s in KEY_TABLE if s.kind == "liveliness") + "`")
     rows = [
         "| identity (config) | from the lab: TLS, its certificate and its password | on the robot PC: loopback TCP, "
         "its password | certificate and password of different identities |",
