@@ -189,6 +189,12 @@ class Keys:
         return FOREIGN_MAX_BYTES if spec is None else spec.max_bytes
 
 
+def label_of(key: str, spec: KeySpec | None) -> str:
+    """What a key's counters go by: a bound channel's label, else its
+    contract entry's, else (a foreign key) the key itself."""
+    return getattr(key, "label", None) or (spec.label if spec is not None else key)
+
+
 # A foreign key's payload (a ROS 2 Odometry is under 1 KiB).
 FOREIGN_MAX_BYTES = 65536
 # rmw_zenoh's liveliness tokens (ROS 2 discovery) live under this verbatim

@@ -39,7 +39,7 @@ import zenoh
 from pydantic import ValidationError
 
 from wander.bus.errors import ErrorCode, InputRejected, RejectKind, RequestRejected
-from wander.bus.contract import Keys
+from wander.bus.contract import Keys, label_of
 from wander.bus.messages import Message, Rejection
 
 JOIN_TIMEOUT_S = 1.0
@@ -165,14 +165,15 @@ class _Gate:
     handler's InputRejected, a validation error and a handler's bug are each
     counted and the sample dropped; nothing escapes to the draining thread."""
 
-    def __init__(self, inputs: "Inputs", label: str, parse: Callable, handler: Callable,
-                 bound: Callable[[str], int]):
-        self.inputs, self.label, self.parse, self.handler, self.bound = inputs, label, parse, handler, bound
+    def __init__(self, inputs: "Inputs", label: str, parse: Callable, handler: Callable, limit: int | None):
+        """``limit``: the payload bound of every sample, or None for each
+        key's own (a wildcard's samples come on many keys)."""
+        self.inputs, self.label, self.parse, self.handler, self.limit = inputs, label, parse, handler, limit
 
     def __call__(self, sample) -> None:
         counters, label = self.inputs.counters, self.label
         received_ns = time.time_ns()  # as it left the channel, before the parse
-        limit = self.bound(str(sample.key_expr))
+        limit = self.limit if self.limit is not None else self.inputs._bound(str(sample.key_expr))
         if len(sample.payload) > limit:  # not even copied
             counters.reject(label, RejectKind.INVALID,
                             f"{sample.key_expr}: payload of {len(sample.payload)} bytes > {limit}", settled=True)
@@ -193,25 +194,31 @@ class Mailbox:
     """Samples that came on one key, parsed and counted, for a caller that
     takes them in its own loop (``take``) rather than on a thread."""
 
-    def __init__(self, inputs: "Inputs", channel, label: str, model: type[Message]):
+    def __init__(self, inputs: "Inputs", channel, label: str, model: type[Message], limit: int | None):
         self._channel = channel
         self._taken: list = []
-        self._gate = _Gate(inputs, label, _parser(model), lambda _sample, msg, _ns: self._taken.append(msg),
-                           inputs._bound)
+        self._gate = _Gate(inputs, label, _parser(model), lambda _sample, msg, _ns: self._taken.append(msg), limit)
 
     def take(self) -> list:
         """What came since the last call, oldest first (parsed messages;
         invalid ones were counted and dropped)."""
-        while True:
-            try:
-                sample = self._channel.try_recv()
-            except Exception:  # noqa: BLE001 - the channel closed: the subscriber was undeclared
-                break
-            if sample is None:
-                break
-            self._gate(sample)
+        _pass_ready(self._channel, self._gate)
         out, self._taken = self._taken, []
         return out
+
+
+def _pass_ready(channel, gate: Callable) -> bool:
+    """Every sample already queued through the gate, without waiting; False
+    once the channel is closed (its subscriber undeclared)."""
+    while True:
+        sample = None  # not kept alive while waiting: it may be a large payload
+        try:
+            sample = channel.try_recv()
+        except Exception:  # noqa: BLE001 - the channel closed: the subscriber was undeclared
+            return False
+        if sample is None:
+            return True
+        gate(sample)
 
 
 class Inputs:
@@ -269,29 +276,27 @@ class Inputs:
                     gate(sample)
         else:
             def drain() -> None:
-                while not self.stop.wait(queue.poll_s):
-                    while True:
-                        sample = None
-                        try:
-                            sample = channel.try_recv()
-                        except Exception:  # noqa: BLE001 - the channel closed: the subscriber was undeclared
-                            return
-                        if sample is None:
-                            break
-                        gate(sample)
+                while not self.stop.wait(queue.poll_s) and _pass_ready(channel, gate):
+                    pass
         self._thread(drain, label)
 
     # ----- declaring -----------------------------------------------------------------------
+    def _fixed_limit(self, key: str) -> int | None:
+        """The payload bound of every sample on ``key``; None for a wildcard,
+        whose samples are each bounded by their own key's."""
+        return None if any(c in key for c in "*$") else self._bound(key)
+
     def _contract(self, key: str, label: str | None, model, what: str = "model"):
-        """(label, model) of an input: the channel's own unless given; a model
-        given for a channel of the contract must be the one it declares."""
+        """(label, model, spec) of an input: the channel's own label and model
+        unless given; a model given for a channel of the contract must be the
+        one it declares."""
         spec = self.keys.spec(key)
         declared = None if spec is None else (spec.request if what == "request" else spec.model)
         if spec is not None and model is not None and model is not declared:
             raise ValueError(f"{key} carries {getattr(declared, '__name__', declared)}, not {model}")
         if spec is None and model is None and what == "model":
             raise ValueError(f"{key} is not a channel of the contract: give its model or decoder")
-        return label or getattr(key, "label", None) or (spec.label if spec else key), model or declared
+        return label or label_of(key, spec), model or declared, spec
 
     def subscribe(self, key: str, handler: Callable[..., None], *, model: type[Message] | Decoder | None = None,
                   label: str | None = None, queue: Queue = EVERY_SAMPLE, with_receipt: bool = False) -> None:
@@ -300,20 +305,15 @@ class Inputs:
         ``handler`` on a thread of its own, counted under the channel's
         label. ``with_receipt``: the handler also gets the wall time at which
         the sample left the channel, before it was parsed."""
-        label, model = self._contract(key, label, model)
+        label, model, _spec = self._contract(key, label, model)
         if with_receipt:
             def handle(_sample, msg, received_ns):
                 handler(msg, received_ns / 1e9)
         else:
             def handle(_sample, msg, _received_ns):
                 handler(msg)
-        if any(c in key for c in "*$"):
-            bound = self._bound
-        else:
-            limit = self._bound(key)
-            def bound(_key: str) -> int:
-                return limit
-        self._drain(self._declare(key, queue), _Gate(self, label, _parser(model), handle, bound), queue, label)
+        gate = _Gate(self, label, _parser(model), handle, self._fixed_limit(key))
+        self._drain(self._declare(key, queue), gate, queue, label)
 
     def tap(self, key_expr: str, label: str, handler: Callable[[str, bytes, int], None],
             queue: Queue = EVERY_SAMPLE) -> None:
@@ -321,14 +321,13 @@ class Inputs:
         payload, received_ns)``, each key bounded by its own ``max_bytes``."""
         def handle(sample, payload, received_ns):
             handler(str(sample.key_expr), payload, received_ns)
-        self._drain(self._declare(key_expr, queue), _Gate(self, label, _parser(None), handle, self._bound),
-                    queue, label)
+        self._drain(self._declare(key_expr, queue), _Gate(self, label, _parser(None), handle, None), queue, label)
 
     def mailbox(self, key: str, *, model: type[Message] | None = None, label: str | None = None,
                 queue: Queue = EVERY_SAMPLE) -> Mailbox:
         """Samples on ``key`` parsed as its channel's message and kept for ``take()``."""
-        label, model = self._contract(key, label, model)
-        return Mailbox(self, self._declare(key, queue), label, model)
+        label, model, _spec = self._contract(key, label, model)
+        return Mailbox(self, self._declare(key, queue), label, model, self._fixed_limit(key))
 
     def liveliness(self, key_expr: str, handler: Callable[[str, bool], None], history: bool = True,
                    label: str = "liveliness") -> None:
@@ -340,7 +339,7 @@ class Inputs:
 
         def handle(sample, _payload, _received_ns):
             handler(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
-        gate = _Gate(self, label, lambda sample: None, handle, lambda _key: 1 << 30)
+        gate = _Gate(self, label, lambda sample: None, handle, 1 << 30)
         self._drain(sub.handler, gate, Fifo(), label)
 
     def serve(self, key: str, handler: Callable[..., Message], *, label: str | None = None) -> None:
@@ -351,11 +350,11 @@ class Inputs:
         reply (the channel's declared one) or raises RequestRejected; that and
         a validation error become an error reply (``Rejection``) with the
         reason and its code."""
-        label, request = self._contract(key, label, None, what="request")
-        reply_model = self.keys.spec(key).model if self.keys.spec(key) else None
+        label, request, spec = self._contract(key, label, None, what="request")
+        reply_model = None if spec is None else spec.model
         qbl = self.session.declare_queryable(key, zenoh.handlers.FifoChannel(QUERY_CAPACITY))
         self._entities.append(qbl)
-        channel, max_bytes, counters = qbl.handler, self._bound(key), self.counters
+        max_bytes, counters = self._bound(key), self.counters
 
         def parse(payload: bytes | None):
             if payload:
@@ -396,16 +395,7 @@ class Inputs:
             finally:
                 query.drop()
 
-        def drain() -> None:
-            while True:
-                query = None  # not kept alive while waiting
-                try:
-                    query = channel.recv()
-                except Exception:  # noqa: BLE001 - the channel closed: the queryable was undeclared
-                    return
-                answer(query)
-
-        self._thread(drain, label)
+        self._drain(qbl.handler, answer, Fifo(QUERY_CAPACITY), label)
 
     # ----- closing -------------------------------------------------------------------------
     def close(self) -> None:

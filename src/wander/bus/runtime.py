@@ -21,7 +21,7 @@ from wander.config import WanderConfig
 from wander.config.section import REPLAY_ID_PREFIX, is_replay_id
 from wander.ready import announce
 from wander.bus.inputs import Counters, Inputs, Queue, guarded_thread
-from wander.bus.contract import Keys
+from wander.bus.contract import Keys, label_of
 from wander.bus.messages import Diagnostics, LoopTiming, Message, ServiceValues
 from wander.bus.session import QOS, open_session
 
@@ -143,7 +143,7 @@ class Publisher:
     (a wrong one is a bug, raised at the first put, before it reaches the
     bus); a foreign key (a driver's wire format) takes its QoS explicitly."""
 
-    def __init__(self, service: "Service", key: str, label: str, qos: dict | None = None):
+    def __init__(self, service: "Service", key: str, label: str | None = None, qos: dict | None = None):
         spec = service.keys.spec(key)
         if qos is None:
             if spec is None:
@@ -151,7 +151,7 @@ class Publisher:
             qos = QOS[spec.qos]
         self._pub = service.session.declare_publisher(key, **qos)
         self._counters = service.counters
-        self._label = label
+        self._label = label or label_of(key, spec)
         self._model = None if spec is None else spec.model
         self._checked: type | None = None
         self.key = key
@@ -205,8 +205,7 @@ class Service:
     # ----- declaring ----------------------------------------------------------
     def publisher(self, key: str, label: str | None = None, qos: dict | None = None) -> Publisher:
         """Its label: the channel's (the Keys attribute's name) unless given."""
-        spec = self.keys.spec(key)
-        pub = Publisher(self, key, label or getattr(key, "label", None) or (spec.label if spec else key), qos)
+        pub = Publisher(self, key, label, qos)
         self._entities.append(pub)
         return pub
 

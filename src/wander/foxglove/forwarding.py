@@ -21,6 +21,7 @@ PLAUSIBLE_STAMP_S = (0.0, 4.1e9)
 @dataclass(frozen=True)
 class Forward:
     """What to do with one sample of a key of ours."""
+    schema: tuple[str, dict]  # its channel's (name, JSON Schema)
     log_ns: int  # its time on Foxglove's timeline
     send: bool  # False: decimated away (the viewer's rate for its channel)
     params: bool  # the admittance parameters: the Parameters panel follows them
@@ -50,14 +51,15 @@ class Forwarding:
     def route(self, key: str, payload: bytes, now_s: float) -> Forward | None:
         """The sample's fate; None for a key that is not ours. Its log time is
         its own stamp where plausible, else the time it came (``now_s``)."""
-        if self.schema(key) is None:
+        schema = self.schema(key)
+        if schema is None:
             return None
         stamp = leading_stamp(payload)
         lo, hi = PLAUSIBLE_STAMP_S
         t = stamp if stamp is not None and lo < stamp < hi else now_s
         send = self.decimators[key].keep(t)
         self.forwarded += send
-        return Forward(log_ns=int(t * 1e9), send=send, params=key == self.params_key,
+        return Forward(schema=schema, log_ns=int(t * 1e9), send=send, params=key == self.params_key,
                        odom=send and key == self.odom_key)
 
 

@@ -94,7 +94,7 @@ class FoxgloveBridgeNode(Service):
         if fate.params:
             self._on_params(payload)
         if fate.send:
-            self._channel(key, self.rules.schema(key)).log(payload, log_time=fate.log_ns)
+            self._channel(key, fate.schema).log(payload, log_time=fate.log_ns)
         if fate.odom:
             self._odom_standard(payload, fate.log_ns)
 
