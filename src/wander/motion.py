@@ -49,14 +49,19 @@ def _clip(x: float, limit: float) -> float:
     return limit if x > limit else -limit if x < -limit else x
 
 
-def limit_command(lim: Limits, v_prev, v_des, dt: float) -> np.ndarray:
+def limited(lim: Limits, v_prev, v_des, dt: float) -> tuple[float, float, float]:
     """The command closest to v_des reachable from v_prev within the limits
     (scalar arithmetic: this runs at 1 kHz)."""
     px, py, pw = float(v_prev[0]), float(v_prev[1]), float(v_prev[2])
     sx, sy = _clip_norm(float(v_des[0]) - px, float(v_des[1]) - py, lim.a_xy_max * dt)
     vx, vy = _clip_norm(px + sx, py + sy, lim.v_xy_max)
     w = _clip(pw + _clip(float(v_des[2]) - pw, lim.alpha_max * dt), lim.w_max)
-    return np.array([vx, vy, w])
+    return vx, vy, w
+
+
+def limit_command(lim: Limits, v_prev, v_des, dt: float) -> np.ndarray:
+    """``limited`` as an array."""
+    return np.array(limited(lim, v_prev, v_des, dt))
 
 
 def decelerate(lim: Limits, v, dt: float) -> np.ndarray:

@@ -65,8 +65,8 @@ class FaultyBase:
         if dt <= 0:
             return
         self.t += dt
-        target = tuple(float(v) for v in target)
-        commanded = any(abs(v) > ZERO for v in target)
+        t0, t1, t2 = target = tuple(float(v) for v in target)
+        commanded = abs(t0) > ZERO or abs(t1) > ZERO or abs(t2) > ZERO
         if commanded:
             self.moving_s += dt
             self._last_nonzero = target
@@ -82,7 +82,8 @@ class FaultyBase:
             elif fault == "keeps_last":
                 target = self._stuck
             self.base.step(target, dt)
-        self.travelled += dt * math.hypot(float(self.base.vel[0]), float(self.base.vel[1]))
+        vx, vy, _ = self.base.vel3
+        self.travelled += dt * math.hypot(vx, vy)
 
     def report(self, odom: Odometry) -> Odometry | None:
         """The odometry the base sends for its true state ``odom``: as it

@@ -27,13 +27,44 @@ from wander.config.base_bridge import BaseModelConfig
 class OmniBase:
     def __init__(self, cfg: BaseModelConfig, pose=(0.0, 0.0, 0.0)):
         self.cfg = cfg
-        self.pose = np.array(pose, dtype=float)
-        self.vel = np.zeros(3)  # the chassis, body frame (vx, vy, wz): what odometry reports
-        self.acc = np.zeros(3)
-        self.drive = np.zeros(3)  # the drives' velocity, before the rollers' ripple
-        self._inner = np.zeros(3)  # the second-order loop's first stage
+        # The state as floats (scalar arithmetic: this runs at the base rate);
+        # the properties below give it as arrays.
+        self._pose: tuple[float, float, float] = tuple(float(v) for v in pose)
+        self._vel = (0.0, 0.0, 0.0)  # the chassis, body frame (vx, vy, wz): what odometry reports
+        self._acc = (0.0, 0.0, 0.0)
+        self._drive = (0.0, 0.0, 0.0)  # the drives' velocity, before the rollers' ripple
+        self._inner = (0.0, 0.0, 0.0)  # the second-order loop's first stage
         self._roller_phase = 0.0
         self.braked = False  # the base's own hard stop (BaseDriver.hard_stop)
+
+    @property
+    def pose(self) -> np.ndarray:
+        """(x, y, yaw), world frame."""
+        return np.array(self._pose)
+
+    @property
+    def pose3(self) -> tuple[float, float, float]:
+        """``pose`` as floats."""
+        return self._pose
+
+    @property
+    def vel(self) -> np.ndarray:
+        """The chassis' velocity, body frame (vx, vy, wz): what odometry reports."""
+        return np.array(self._vel)
+
+    @property
+    def vel3(self) -> tuple[float, float, float]:
+        """``vel`` as floats."""
+        return self._vel
+
+    @property
+    def acc(self) -> np.ndarray:
+        return np.array(self._acc)
+
+    @property
+    def drive(self) -> np.ndarray:
+        """The drives' velocity, body frame, before the rollers' ripple."""
+        return np.array(self._drive)
 
     def step(self, target, dt: float) -> None:
         """Track ``target`` (body frame) for dt seconds, within the base's
@@ -44,15 +75,14 @@ class OmniBase:
             self.slow_down(dt, self.cfg.brake_xy, self.cfg.brake_w)
             return
         c = self.cfg
-        # scalar arithmetic, the same steps as on arrays: this runs at the base rate
         a_xy, alpha = c.a_xy_max * dt, c.alpha_max * dt
-        v0, v1, v2 = (float(v) for v in self.drive)
+        v0, v1, v2 = self._drive
         t0, t1, t2 = (float(v) for v in target)
         g = -math.expm1(-dt / c.lag_s)
         if c.loop_order == 2:
-            i0, i1, i2 = (float(v) for v in self._inner)
+            i0, i1, i2 = self._inner
             t0, t1, t2 = i0 + g * (t0 - i0), i1 + g * (t1 - i1), i2 + g * (t2 - i2)
-            self._inner = np.array([t0, t1, t2])
+            self._inner = (t0, t1, t2)
         d0, d1, d2 = (v0 + g * (t0 - v0)) - v0, (v1 + g * (t1 - v1)) - v1, (v2 + g * (t2 - v2)) - v2
         n = math.hypot(d0, d1)
         if n > a_xy:
@@ -65,8 +95,8 @@ class OmniBase:
         or friction alone on a base whose drives are off)."""
         if dt <= 0:
             return
-        v0, v1, v2 = (float(v) for v in self.drive)
-        self._inner = self.drive.copy()  # the loop restarts from the drives' state when they listen again
+        v0, v1, v2 = self._drive
+        self._inner = self._drive  # the loop restarts from the drives' state when they listen again
         n, cut = math.hypot(v0, v1), decel_xy * dt
         scale = 1.0 if n <= cut else cut / n
         d2 = min(max(-v2, -decel_w * dt), decel_w * dt)
@@ -76,10 +106,10 @@ class OmniBase:
         """Change the drives' velocity by ``d`` over ``dt``; the chassis moves
         at it with the rollers' ripple; the pose integrates the chassis' mean
         velocity at the mid-step heading."""
-        v0, v1, v2 = (float(v) for v in self.vel)
-        w0, w1, w2 = (float(v) for v in self.drive)
+        v0, v1, v2 = self._vel
+        w0, w1, w2 = self._drive
         m0, m1, m2 = w0 + d[0], w1 + d[1], w2 + d[2]
-        self.drive = np.array([m0, m1, m2])
+        self._drive = (m0, m1, m2)
         n0, n1, n2 = m0, m1, m2
         ripple = self.cfg.roller_ripple
         if ripple > 0.0:
@@ -89,20 +119,25 @@ class OmniBase:
             k = 1.0 - ripple * 0.5 * (1.0 - math.cos(self._roller_phase))  # a dip at each roller pass
             n0, n1 = m0 * k, m1 * k
         d0, d1, d2 = n0 - v0, n1 - v1, n2 - v2
-        x, y, yaw = (float(v) for v in self.pose)
+        x, y, yaw = self._pose
         yaw_mid = yaw + 0.5 * dt * (v2 + n2) / 2.0
         a0, a1, a2 = 0.5 * (v0 + n0), 0.5 * (v1 + n1), 0.5 * (v2 + n2)
         cy, sy = math.cos(yaw_mid), math.sin(yaw_mid)
-        self.pose = np.array([x + dt * (cy * a0 - sy * a1), y + dt * (sy * a0 + cy * a1), yaw + dt * a2])
-        self.acc = np.array([d0 / dt, d1 / dt, d2 / dt])
-        self.vel = np.array([n0, n1, n2])
+        self._pose = (x + dt * (cy * a0 - sy * a1), y + dt * (sy * a0 + cy * a1), yaw + dt * a2)
+        self._acc = (d0 / dt, d1 / dt, d2 / dt)
+        self._vel = (n0, n1, n2)
 
     def odometry(self, stamp: float, seq: int) -> Odometry:
         """Its state as the base bridge publishes it."""
-        (x, y, yaw), (vx, vy, wz), (ax, ay, al) = self.pose, self.vel, self.acc
+        (x, y, yaw), (vx, vy, wz), (ax, ay, al) = self._pose, self._vel, self._acc
         return Odometry(stamp=stamp, seq=seq, x=x, y=y, yaw=yaw, vx=vx, vy=vy, wz=wz, ax=ax, ay=ay, alpha=al)
 
     def world_velocity(self) -> np.ndarray:
-        cy, sy = math.cos(self.pose[2]), math.sin(self.pose[2])
-        vx, vy, wz = self.vel
-        return np.array([cy * vx - sy * vy, sy * vx + cy * vy, wz])
+        return np.array(self.world_velocity3())
+
+    def world_velocity3(self) -> tuple[float, float, float]:
+        """``world_velocity`` as floats."""
+        yaw = self._pose[2]
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        vx, vy, wz = self._vel
+        return cy * vx - sy * vy, sy * vx + cy * vy, wz

@@ -22,7 +22,7 @@ from wander.bus.errors import InputRejected, RejectKind
 from wander.bus.messages import VelocityCommand
 from wander.bus.stamps import StampBounds, check_stamp
 from wander.config.base_bridge import BaseBridgeConfig
-from wander.motion import StopLimits, limit_command
+from wander.motion import StopLimits, limited
 
 # The stop ramp's longest step: after a stalled thread the ramp is not integrated whole.
 MAX_RAMP_STEP_S = 0.05
@@ -103,7 +103,7 @@ class BaseWatchdog:
             # Follow the command, or on silence ramp to zero, no faster than
             # the base's own limit in this clock's time.
             goal = (0.0, 0.0, 0.0) if silent else self.commanded
-            self.target = tuple(float(x) for x in limit_command(self.limits, self.target, goal, dt))
+            self.target = limited(self.limits, self.target, goal, dt)
         changed = None
         if silent != self.timed_out and self.last_cmd_at is not None:
             self.timed_out = silent

@@ -96,7 +96,7 @@ class Wrench(Message):
     @classmethod
     def of(cls, stamp: float, seq: int, values, **fields) -> "Wrench":
         """From a 6-vector (Fx, Fy, Fz, Tx, Ty, Tz), as the drivers produce it."""
-        fx, fy, fz, tx, ty, tz = (float(v) for v in values)
+        fx, fy, fz, tx, ty, tz = values.tolist() if hasattr(values, "tolist") else (float(v) for v in values)
         # one validation of the whole (nested dicts), not one per part: the sensor rate
         return cls.model_validate({"stamp": stamp, "seq": seq, "force": {"x": fx, "y": fy, "z": fz},
                                    "torque": {"x": tx, "y": ty, "z": tz}, **fields})

@@ -61,10 +61,10 @@ class ClosedLoop:
         self.odom_every = max(1, round(sb.rate_hz / cfg.base_bridge.rate_hz))
         self.t = 0.0
         self.k = 0
-        self.cmd = np.zeros(3)
-        # What the sensor side knows of the robot: the last odometry sample.
-        self.seen_pose = self.base.pose.copy()
-        self.seen_vel = self.base.world_velocity()
+        self.cmd = (0.0, 0.0, 0.0)
+        # What the sensor side knows of the robot: the last odometry sample (floats).
+        self.seen_pose = self.base.pose3
+        self.seen_vel = self.base.world_velocity3()
 
     def set_params(self, m: float, d: float) -> None:
         """Apply (M, D) as the controller's parameter queryable would (Table I rule for the rest)."""
@@ -81,15 +81,15 @@ class ClosedLoop:
         self.last_wrench = w
         wall = self.epoch + self.t
         cmd = self.pipeline.on_wrench(w, rx=self.t, wall=wall)
-        self.cmd = np.array([cmd.vx, cmd.vy, cmd.wz])
+        self.cmd = (cmd.vx, cmd.vy, cmd.wz)
         # The base bridge's line, as its node runs it: watchdog, base, monitor.
         self.watchdog.accept(cmd, self.t, wall)
         out = self.watchdog.step(self.t)
         self.faulty.step(out.target, self.dt)
         self.odom_due = self.k % self.odom_every == 0
         if self.odom_due:
-            self.seen_pose = self.base.pose.copy()
-            self.seen_vel = self.base.world_velocity()
+            self.seen_pose = self.base.pose3
+            self.seen_vel = self.base.world_velocity3()
             reported = self.faulty.report(self.base.odometry(wall, self.k))
             if reported is not None:
                 self._escalate(self.monitor.observe(reported, self.t), wall)
@@ -114,7 +114,7 @@ class ClosedLoop:
             reading, state = self.step()
             if i % trace_every == 0:
                 tr.t.append(self.t)
-                tr.cmd.append(self.cmd.copy())
+                tr.cmd.append(self.cmd)
                 tr.pose.append(self.base.pose.copy())
                 tr.vel.append(self.base.vel.copy())
                 tr.acc.append(self.base.acc.copy())

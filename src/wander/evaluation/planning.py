@@ -8,7 +8,8 @@ that reach 80 %. ``values`` is {metric: {condition: [value per subject]}}.
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
+
+from wander.evaluation.signed_rank import rejections
 
 ALPHA = 0.05  # Section IV-C's significance level
 SIZES = (6, 8, 10, 12, 16, 20, 24, 32, 40)  # subjects, for the power table
@@ -35,16 +36,11 @@ def power(values: dict, metric: str, base: str, n: int, draws: int = POWER_DRAWS
     p < 0.05 (Wilcoxon, paired) for this relation."""
     rng = np.random.default_rng(seed)
     pbo, ref = np.asarray(values[metric]["PBO"], dtype=float), np.asarray(values[metric][base], dtype=float)
-    hits = 0
-    for _ in range(draws):
-        i = rng.integers(0, len(pbo), size=n)
-        d = pbo[i] - ref[i]
-        if np.all(d == 0):
-            continue
-        # the exact null distribution for small samples, the normal one above
-        # (scipy's exact one costs seconds per call at 40)
-        hits += stats.wilcoxon(pbo[i], ref[i], method="exact" if n <= 12 else "approx").pvalue < ALPHA
-    return hits / draws
+    # one draw of n subjects at a time, as drawn before the test was vectorized (the same draws for a seed)
+    idx = np.array([rng.integers(0, len(pbo), size=n) for _ in range(draws)])
+    # the exact null distribution for small samples, the normal one above
+    # (scipy's exact one costs seconds per call at 40)
+    return rejections(pbo[idx], ref[idx], ALPHA, exact=n <= 12) / draws
 
 
 def subjects_needed(values: dict, metric: str, base: str, target: float = TARGET_POWER, sizes=SIZES) -> int | None:

@@ -11,6 +11,7 @@ import numpy as np
 from scipy import stats
 
 from wander.evaluation.planning import ALPHA
+from wander.evaluation.signed_rank import signed_rank
 from wander.params import H_MAX
 
 METRICS = ("E_L", "E_A", "J_mean")
@@ -60,9 +61,8 @@ def wilcoxon_pairs(values: dict[str, list[float]]) -> list[dict]:
         if ok.sum() < 2 or np.allclose(x[ok], y[ok]):
             out.append({"pair": f"{a}-{b}", "statistic": None, "p": None, "significant": False})
             continue
-        res = stats.wilcoxon(x[ok], y[ok])
-        out.append({"pair": f"{a}-{b}", "statistic": float(res.statistic), "p": float(res.pvalue),
-                    "significant": bool(res.pvalue < ALPHA)})
+        statistic, p = signed_rank(x[ok], y[ok])
+        out.append({"pair": f"{a}-{b}", "statistic": statistic, "p": p, "significant": bool(p < ALPHA)})
     return out
 
 

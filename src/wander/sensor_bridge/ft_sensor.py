@@ -46,15 +46,23 @@ class FTSensorModel:
         the world frame; the sensor frame is the base frame. Returns the
         reading and whether any axis saturated."""
         c, s = math.cos(robot_yaw), math.sin(robot_yaw)
-        fx, fy, tz = (float(v) for v in wrench_world)
+        fx, fy, tz = wrench_world.tolist() if isinstance(wrench_world, np.ndarray) else map(float, wrench_world)
         if self._next >= len(self._normals):
             self._normals, self._next = self.rng.standard_normal((NOISE_BLOCK, 6)).tolist(), 0
-        n = self._normals[self._next]
+        e0, e1, e2, e3, e4, e5 = self._normals[self._next]
         self._next += 1
-        body = (c * fx + s * fy, -s * fx + c * fy, self.vertical_load, 0.0, 0.0, tz)
+        (b0, b1, b2, b3, b4, b5), (k0, k1, k2, k3, k4, k5) = self._bias, self._noise
         # scalar arithmetic: this runs at the sensor rate
-        reading = [x + b + k * e for x, b, k, e in zip(body, self._bias, self._noise, n)]
+        reading = [(c * fx + s * fy) + b0 + k0 * e0, (-s * fx + c * fy) + b1 + k1 * e1,
+                   self.vertical_load + b2 + k2 * e2, 0.0 + b3 + k3 * e3, 0.0 + b4 + k4 * e4, tz + b5 + k5 * e5]
         if self.filter_hz is not None:
             reading = self._filter(reading)
-        saturated = any(abs(x) >= r for x, r in zip(reading, self._range))
-        return np.array([min(max(x, -r), r) for x, r in zip(reading, self._range)]), saturated
+        saturated = False
+        clipped = []
+        for x, r in zip(reading, self._range):
+            if x >= r:
+                saturated, x = True, r
+            elif x <= -r:
+                saturated, x = True, -r
+            clipped.append(x)
+        return np.array(clipped), saturated

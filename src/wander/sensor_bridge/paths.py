@@ -23,6 +23,7 @@ mirrored: acceleration is continuous and zero at both ends too.
 
 from __future__ import annotations
 
+import bisect
 import json
 import math
 from dataclasses import dataclass
@@ -71,8 +72,16 @@ class _Segment:
     start: np.ndarray  # pose (x, y, yaw) at the segment start
     duration: float
 
-    def pose(self, tau: float) -> np.ndarray:
+    def __post_init__(self):
+        self._start = tuple(float(v) for v in self.start)
+
+    def pose3(self, tau: float) -> tuple[float, float, float]:
+        """The pose at phase ``tau`` as three floats (scalar arithmetic: the
+        person asks for three poses a step, at the sensor rate)."""
         raise NotImplementedError
+
+    def pose(self, tau: float) -> np.ndarray:
+        return np.array(self.pose3(tau))
 
     @property
     def end(self) -> np.ndarray:
@@ -80,19 +89,21 @@ class _Segment:
 
 
 class _Pause(_Segment):
-    def pose(self, tau: float) -> np.ndarray:
-        return self.start.copy()
+    def pose3(self, tau: float) -> tuple[float, float, float]:
+        return self._start
 
 
 class _Move(_Segment):
     def __init__(self, start, duration, delta_world: np.ndarray, ramp_s: float | None = None):
         super().__init__(start, duration)
         self.delta = delta_world
+        self._delta = tuple(float(v) for v in delta_world)
         self.ramp_frac = None if ramp_s is None else min(ramp_s / duration, 0.5) if duration > 0 else 0.5
 
-    def pose(self, tau: float) -> np.ndarray:
+    def pose3(self, tau: float) -> tuple[float, float, float]:
         phase = min_jerk(tau) if self.ramp_frac is None else ramped(tau, self.ramp_frac)
-        return self.start + phase * self.delta
+        (x0, y0, yaw0), (dx, dy, dyaw) = self._start, self._delta
+        return x0 + phase * dx, y0 + phase * dy, yaw0 + phase * dyaw
 
 
 class _Figure8(_Segment):
@@ -106,15 +117,31 @@ class _Figure8(_Segment):
         u = np.linspace(0.0, 2.0 * math.pi, 4001)
         heading = np.unwrap(np.arctan2(self.b * np.cos(2 * u), self.a * np.cos(u)))
         self._u, self._heading = u, heading - heading[0]
+        self._u_list, self._heading_list = u.tolist(), self._heading.tolist()
         self._turn = _rot(self.start[2] - self.entry).tolist()
 
-    def pose(self, tau: float) -> np.ndarray:
+    def _heading_at(self, u: float) -> float:
+        """``np.interp(u, self._u, self._heading)`` in scalar arithmetic, the
+        same operations in the same order (numpy's per-call cost is most of
+        a figure-8 pose, and the person asks for three a step)."""
+        xs, ys = self._u_list, self._heading_list
+        j = bisect.bisect_right(xs, u) - 1
+        if j < 0:
+            return ys[0]
+        if j >= len(xs) - 1:
+            return ys[-1]
+        if xs[j] == u:
+            return ys[j]
+        slope = (ys[j + 1] - ys[j]) / (xs[j + 1] - xs[j])
+        return slope * (u - xs[j]) + ys[j]
+
+    def pose3(self, tau: float) -> tuple[float, float, float]:
         u = 2.0 * math.pi * (min_jerk(tau) if self.ramp_frac is None else ramped(tau, self.ramp_frac))
         lx, ly = self.a * math.sin(u), self.b * math.sin(u) * math.cos(u)
         (r00, r01), (r10, r11) = self._turn
-        x0, y0, yaw0 = self.start
-        yaw = yaw0 + (float(np.interp(u, self._u, self._heading)) if self.tangent else 0.0)
-        return np.array([x0 + (r00 * lx + r01 * ly), y0 + (r10 * lx + r11 * ly), yaw])
+        x0, y0, yaw0 = self._start
+        yaw = yaw0 + (self._heading_at(u) if self.tangent else 0.0)
+        return x0 + (r00 * lx + r01 * ly), y0 + (r10 * lx + r11 * ly), yaw
 
 
 class WalkingPath:
@@ -130,7 +157,8 @@ class WalkingPath:
         self.intro_duration = sum(s.duration for s in self._intro)
         lap_delta = self._segments[-1].end - self._segments[0].start if self._segments else np.zeros(3)
         # A path that does not return to its start goes on from its end.
-        self._lap_delta = lap_delta if np.abs(lap_delta).max() > 1e-9 else None
+        self._lap_delta = tuple(float(v) for v in lap_delta) if np.abs(lap_delta).max() > 1e-9 else None
+        self._end = self._segments[-1].pose3(1.0) if self._segments else None
         self.period = sum(s.duration for s in self._segments)
         if self.period <= 0:
             raise ValueError(f"path {self.name!r} has no duration")
@@ -167,32 +195,45 @@ class WalkingPath:
         return self.intro_duration + self.period
 
     def pose(self, t: float) -> np.ndarray:
+        return np.array(self.pose3(t))
+
+    def pose3(self, t: float) -> tuple[float, float, float]:
+        """The pose at time ``t`` as three floats."""
         if t < 0:
             t = 0.0
         if t < self.intro_duration:
             for seg in self._intro:
                 if t <= seg.duration:
-                    return seg.pose(t / seg.duration if seg.duration > 0 else 1.0)
+                    return seg.pose3(t / seg.duration if seg.duration > 0 else 1.0)
                 t -= seg.duration
         t = max(t - self.intro_duration, 0.0)
-        offset = None
+        laps = 0.0
         if self.loop:
             laps, t = divmod(t, self.period)
-            if laps and self._lap_delta is not None:
-                offset = laps * self._lap_delta
+        p = None
         for seg in self._segments:
             if t <= seg.duration:
-                p = seg.pose(t / seg.duration if seg.duration > 0 else 1.0)
-                return p if offset is None else p + offset
+                p = seg.pose3(t / seg.duration if seg.duration > 0 else 1.0)
+                break
             t -= seg.duration
-        end = self._segments[-1].end
-        return end if offset is None else end + offset
+        if p is None:
+            p = self._end
+        if laps and self._lap_delta is not None:
+            ox, oy, oyaw = self._lap_delta
+            return p[0] + laps * ox, p[1] + laps * oy, p[2] + laps * oyaw
+        return p
 
     def intent(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pose, velocity and acceleration by central differences of the pose."""
+        return tuple(np.array(v) for v in self.intent3(t))
+
+    def intent3(self, t: float) -> tuple[tuple[float, float, float], ...]:
+        """``intent`` as three triples of floats (the person's step, at the sensor rate)."""
         h = FD_STEP_S
-        p0, pm, pp = self.pose(t), self.pose(t - h), self.pose(t + h)
-        return p0, (pp - pm) / (2 * h), (pp - 2 * p0 + pm) / (h * h)
+        (p0, p1, p2), (m0, m1, m2), (q0, q1, q2) = self.pose3(t), self.pose3(t - h), self.pose3(t + h)
+        h2, hh = 2 * h, h * h
+        return ((p0, p1, p2), ((q0 - m0) / h2, (q1 - m1) / h2, (q2 - m2) / h2),
+                ((q0 - 2 * p0 + m0) / hh, (q1 - 2 * p1 + m1) / hh, (q2 - 2 * p2 + m2) / hh))
 
 
 def builtin_paths() -> list[str]:

@@ -64,6 +64,13 @@ MIN_PACE = 0.3
 TWIST_ARM_M = 0.15
 
 
+def _floats(v) -> list[float]:
+    """A pose or velocity (an array, or a sequence of numbers) as Python floats."""
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    return [float(x) for x in v]
+
+
 def wrap(angle: float) -> float:
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
@@ -74,8 +81,9 @@ class SimulatedPerson:
         self.path = path
         self.mass = cfg.mass_kg
         self.inertia = YAW_INERTIA_PER_KG * cfg.mass_kg
-        self.pose = path.pose(0.0).astype(float)
-        self.vel = np.zeros(3)
+        # the pelvis' pose and velocity (world frame) as floats: the step is scalar arithmetic
+        self._pose: tuple[float, float, float] = path.pose3(0.0)
+        self._vel: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.paused_s = 0.0  # path time spent standing: the walk resumes where it gave way
         self.behind_s = 0.0  # path time lost to a slower pace (comfortable_push_n)
         self.pace = 1.0  # of the path's
@@ -87,6 +95,16 @@ class SimulatedPerson:
         spread = np.random.default_rng((cfg.seed, 0x6A17)).standard_normal(2) * cfg.trial_variability
         self.gait_scale = float(np.exp(spread[0] - 0.5 * cfg.trial_variability ** 2))  # mean 1
         self.step_hz = cfg.gait_step_hz * float(np.exp(0.25 * spread[1]))
+
+    @property
+    def pose(self) -> np.ndarray:
+        """The pelvis' pose (x, y, yaw), world frame."""
+        return np.array(self._pose)
+
+    @property
+    def vel(self) -> np.ndarray:
+        """The pelvis' velocity, world frame."""
+        return np.array(self._vel)
 
     def _gives_way(self, dt: float, push: float, robot_speed: float) -> bool:
         c = self.cfg
@@ -147,10 +165,9 @@ class SimulatedPerson:
         arithmetic: this runs at the sensor rate, and the study runs it for
         hours of simulated walking."""
         c = self.cfg
-        rx, ry, ryaw = (float(v) for v in robot_pose)
-        rvx, rvy, rvw = (float(v) for v in robot_vel_world)
-        hx, hy, hyaw = (float(v) for v in self.pose)
-        hvx, hvy, hvw = (float(v) for v in self.vel)
+        rx, ry, ryaw = _floats(robot_pose)
+        rvx, rvy, rvw = _floats(robot_vel_world)
+        (hx, hy, hyaw), (hvx, hvy, hvw) = self._pose, self._vel
         k, b = c.coupling_stiffness_n_per_m, c.coupling_damping_ns_per_m
         sx, sy, syaw = rx - hx, ry - hy, wrap(ryaw - hyaw)
         push = math.hypot(k * sx, k * sy)
@@ -165,8 +182,7 @@ class SimulatedPerson:
                 self.behind_s += (1.0 - self.pace) * dt
             pace = self.pace
             self.path_time = t - self.paused_s - self.behind_s
-            p_d, v_d, a_d = self.path.intent(self.path_time)
-            (pdx, pdy, pdyaw), (vdx, vdy, vdw), (adx, ady, adw) = p_d.tolist(), v_d.tolist(), a_d.tolist()
+            (pdx, pdy, pdyaw), (vdx, vdy, vdw), (adx, ady, adw) = self.path.intent3(self.path_time)
             if pace != 1.0:
                 vdx, vdy, vdw = pace * vdx, pace * vdy, pace * vdw
                 adx, ady, adw = pace * pace * adx, pace * pace * ady, pace * pace * adw
@@ -194,6 +210,6 @@ class SimulatedPerson:
             mx, my = mx * (c.max_force_n / n), my * (c.max_force_n / n)
         mz = min(max(mz, -c.max_torque_nm), c.max_torque_nm)
         hvx, hvy, hvw = hvx + dt * (mx + fx) / m, hvy + dt * (my + fy) / m, hvw + dt * (mz + fz) / inertia
-        self.vel = np.array([hvx, hvy, hvw])
-        self.pose = np.array([hx + dt * hvx, hy + dt * hvy, hyaw + dt * hvw])
+        self._vel = (hvx, hvy, hvw)
+        self._pose = (hx + dt * hvx, hy + dt * hvy, hyaw + dt * hvw)
         return np.array([-fx, -fy, -fz])
