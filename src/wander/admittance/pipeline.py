@@ -17,7 +17,7 @@ import numpy as np
 
 from wander.config.admittance import AdmittanceConfig
 from wander.admittance.law import Gains, zoh_step
-from wander.motion import decelerate, limit_command
+from wander.motion import limited
 from wander.admittance.supervisor import Supervisor
 from wander.admittance.wrench_filter import WrenchFilter
 from wander.bus.errors import InputRejected, RejectKind, RequestRejected
@@ -37,6 +37,7 @@ STALL_S = 0.05
 INTERLEAVED_DROPS = 10
 INTERLEAVED_WINDOW_S = 0.1
 INTERLEAVED_CLEAR_S = 1.0
+ZERO_VELOCITY = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -78,7 +79,7 @@ class AdmittancePipeline:
         self._range = cfg.sensor_range.force_n + cfg.sensor_range.torque_nm
         self.stamp_bounds = StampBounds(cfg.max_input_age_ms * 1e-3, cfg.max_clock_skew_s, cfg.max_stamp_jump_ms * 1e-3)
         self.supervisor = Supervisor(source, transient_s=cfg.transient_timeout_ms * 1e-3)
-        self.v = np.zeros(3)
+        self._v: tuple[float, float, float] = ZERO_VELOCITY  # the law's state, (vx, vy, wz) as floats (``v``)
         self.last_stamp: float | None = None
         self.last_wall: float | None = None
         self.last_rx: float | None = None
@@ -94,6 +95,11 @@ class AdmittancePipeline:
             self.filter.tare.start(cfg.tare_samples)
         else:
             self.filter.tare.done = True
+
+    @property
+    def v(self) -> np.ndarray:
+        """The commanded velocity, body frame (vx, vy, wz): the law's state."""
+        return np.array(self._v)
 
     # ----- inputs -------------------------------------------------------------
     def validate(self, w: Wrench, wall: float) -> tuple[float, ...]:
@@ -123,7 +129,7 @@ class AdmittancePipeline:
         bridge's own acceleration limit then ramps the base)."""
         m = self.measured
         fresh = m is not None and abs(wall - m.stamp) <= ODOM_FRESH_S
-        self.v = np.array([m.vx, m.vy, m.wz]) if fresh else np.zeros(3)
+        self._v = (m.vx, m.vy, m.wz) if fresh else ZERO_VELOCITY
 
     def on_wrench(self, w: Wrench, rx: float, wall: float) -> VelocityCommand:
         try:
@@ -186,7 +192,7 @@ class AdmittancePipeline:
             "wrench_timeout", f"no valid wrench for more than {self.cfg.wrench_timeout_ms:g} ms", wall
         )
         self._advance((0.0, 0.0, 0.0), dt)
-        if not self.v.any() and rx - self.last_idle_pub_rx < IDLE_REPEAT_S:
+        if self._v == ZERO_VELOCITY and rx - self.last_idle_pub_rx < IDLE_REPEAT_S:
             return None
         self.last_idle_pub_rx = rx
         return self._command(wall, None, None)
@@ -200,13 +206,13 @@ class AdmittancePipeline:
             ready=tare.done and not tare.pending, at_rest=self.filter.deadband.at_rest
         )
         if self.supervisor.estop:
-            self.v = np.zeros(3)
+            self._v = ZERO_VELOCITY
         elif self.allowed:
             # The limited command is the law's state (no wind-up), so a
             # limit releasing never makes the command jump.
-            self.v = limit_command(self.cfg.limits, self.v, zoh_step(self.gains, self.v, t_ext, dt), dt_limit)
+            self._v = limited(self.cfg.limits, self._v, zoh_step(self.gains, self._v, t_ext, dt), dt_limit)
         else:
-            self.v = decelerate(self.cfg.limits, self.v, dt_limit)
+            self._v = limited(self.cfg.limits, self._v, ZERO_VELOCITY, dt_limit)
 
     def _command(self, wall: float, wrench_seq: int | None, wrench_stamp: float | None) -> VelocityCommand:
         self.seq += 1
@@ -215,9 +221,9 @@ class AdmittancePipeline:
             seq=self.seq,
             wrench_seq=wrench_seq,
             wrench_stamp=wrench_stamp,
-            vx=float(self.v[0]),
-            vy=float(self.v[1]),
-            wz=float(self.v[2]),
+            vx=self._v[0],
+            vy=self._v[1],
+            wz=self._v[2],
             stopping=not self.allowed,
         )
 
@@ -304,7 +310,7 @@ class AdmittancePipeline:
     # ----- e-stop and state ----------------------------------------------------
     def engage_estop(self, wall: float, who: str, reason: str) -> VelocityCommand:
         self.supervisor.engage_estop(wall, who, reason)
-        self.v = np.zeros(3)
+        self._v = ZERO_VELOCITY
         self.allowed = False
         return self._command(wall, None, None)
 

@@ -158,7 +158,8 @@ class StandstillMonitor:
                                                                         0.5 * c.max_odom_age_ms * 1e-3):
             self._resumed = now
         self._last_step = now
-        asked = any(abs(v) > ZERO for v in target)
+        t0, t1, t2 = target
+        asked = abs(t0) > ZERO or abs(t1) > ZERO or abs(t2) > ZERO
         odom = self.last
         moving = odom is not None and (_speed_xy(odom) > c.still_xy or abs(odom.wz) > c.still_w)
         self._standing(now, odom, moving)
@@ -167,7 +168,11 @@ class StandstillMonitor:
         elif self._asked_since is None:
             self._asked_since = now
         if asked or moving:
-            heard = max(t for t in (self._asked_since, self.last_received, self._resumed) if t is not None)
+            heard = self._asked_since if self._asked_since is not None else -math.inf
+            if self.last_received is not None and self.last_received > heard:
+                heard = self.last_received
+            if self._resumed is not None and self._resumed > heard:
+                heard = self._resumed
             if now - heard > c.max_odom_age_ms * 1e-3:
                 return self._raise(StandstillFault.ODOMETRY_STALE, now,
                                    f"no odometry for {(now - heard) * 1e3:.0f} ms while the base "

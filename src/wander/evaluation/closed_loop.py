@@ -72,7 +72,12 @@ class ClosedLoop:
 
         self.pipeline.set_params(ParamsRequest(M=m, D=d))
 
-    def step(self) -> tuple[np.ndarray, str]:
+    def safety(self) -> str:
+        """The controller's safety state's name now ("ok", "waiting", "fault", "estop")."""
+        return self.pipeline.safety_key().name
+
+    def step(self) -> np.ndarray:
+        """One step of the whole loop; the sensor's reading."""
         self.t += self.dt
         self.k += 1
         planar = self.person.step(self.t, self.dt, self.seen_pose, self.seen_vel)
@@ -94,7 +99,7 @@ class ClosedLoop:
             if reported is not None:
                 self._escalate(self.monitor.observe(reported, self.t), wall)
             self._escalate(self.monitor.step(self.t, out.target, out.stopping), wall)
-        return reading, self.pipeline.safety_key().name
+        return reading
 
     def _escalate(self, found: Detected | None, wall: float) -> None:
         if found is None:
@@ -111,7 +116,7 @@ class ClosedLoop:
     def run(self, seconds: float, trace_every: int = 1) -> dict[str, np.ndarray]:
         tr = Trace()
         for i in range(int(round(seconds / self.dt))):
-            reading, state = self.step()
+            reading = self.step()
             if i % trace_every == 0:
                 tr.t.append(self.t)
                 tr.cmd.append(self.cmd)
@@ -119,5 +124,5 @@ class ClosedLoop:
                 tr.vel.append(self.base.vel.copy())
                 tr.acc.append(self.base.acc.copy())
                 tr.wrench.append(reading)
-                tr.state.append(state)
+                tr.state.append(self.safety())
         return tr.arrays()

@@ -112,7 +112,7 @@ def _run(loop: ClosedLoop, seconds: float, sink=None) -> tuple[np.ndarray, np.nd
     forces, accs = [], []
     bias = loop.sensor.bias
     for _ in range(int(round(seconds / loop.dt))):
-        reading, _state = loop.step()
+        reading = loop.step()
         forces.append(reading[:2] - bias[:2])
         if loop.odom_due:
             accs.append((loop.t, loop.base.acc[0], loop.base.acc[1]))
