@@ -63,7 +63,11 @@ def test_the_report_names_where_the_simulation_departs_from_the_paper():
     significant = "\n".join(model_limits_lines(_result(PAPER_CHANGE, {("E_A", "LT2"): 0.01})))
     assert "E_A PBO vs LT2: significant here (p = 0.0100), not in the paper" in significant
     changed["E_L"][1] = +3.0
-    assert "E_L PBO vs LT2: opposite direction" in "\n".join(model_limits_lines(_result(changed)))
+    text = "\n".join(model_limits_lines(_result(changed) | {"pbo_mean": [75.0, 60.0]}))
+    assert "E_L PBO vs LT2: opposite direction" in text
+    # why: the paper's E_L means fall with the set's mass (report.energy_plane), this model's need not
+    assert "the paper's E_L changes by -0.7 % of LT1's per 10 N s/m of damping and -3.4 % per 10 kg" in text
+    assert "this simulation's by" in text
 
 
 def test_two_subject_study_reproduces_byte_for_byte(tmp_path):

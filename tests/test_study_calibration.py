@@ -195,3 +195,22 @@ def test_the_study_walks_the_live_stacks_person_and_base():
     # the sensor: the same noise, averaged to the study's rate
     ratio = study.sensor_bridge.sensor.noise_n[0] / live.sensor_bridge.sensor.noise_n[0]
     assert ratio == pytest.approx(math.sqrt(125.0 / 1000.0))
+
+
+def test_the_energy_plane_recovers_a_known_plane_and_reads_the_papers_means():
+    from wander.evaluation.report import PAPER_CHANGE, energy_plane
+    from wander.evaluation.table2 import TABLE_II
+    from wander.params import LT1, LT2
+
+    def e(m, d):  # a known plane: +2 % of LT1's per 10 N s/m, -1 % per 10 kg
+        return 10.0 + 0.02 * d - 0.01 * m
+
+    pbo = (70.0, 50.0)
+    base = e(LT1.M, LT1.D)
+    change = (100.0 * (e(*pbo) - base) / base, 100.0 * (e(*pbo) - e(LT2.M, LT2.D)) / e(LT2.M, LT2.D))
+    b, c = energy_plane(change, pbo)
+    assert b == pytest.approx(100.0 * 10 * 0.02 / base) and c == pytest.approx(-100.0 * 10 * 0.01 / base)
+    # Section V's E_L means, through Table II's mean set: falling with mass, barely with damping
+    mean = tuple(sum(v[k] for v in TABLE_II.values()) / len(TABLE_II) for k in (2, 3))
+    b, c = energy_plane(PAPER_CHANGE["E_L"], mean)
+    assert -1.5 < b < 0.0 and c < -2.0

@@ -64,6 +64,16 @@ class Tare:
     def __init__(self) -> None:
         self.bias = np.zeros(6)
         self.done = False
+
+    @property
+    def bias(self) -> np.ndarray:
+        """The bias, one per axis (Fx, Fy, Fz, Tx, Ty, Tz)."""
+        return self._bias
+
+    @bias.setter
+    def bias(self, value) -> None:
+        self._bias = np.asarray(value, dtype=float)
+        self.values = tuple(self._bias.tolist())  # as floats, for the per-sample subtraction
         self._want = 0
         self._buf: list[np.ndarray] = []
 
@@ -163,7 +173,7 @@ class WrenchFilter:
 
     def __call__(self, raw, dt: float) -> tuple[float, float, float]:
         """``raw``: the six sensor values (Fx, Fy, Fz, Tx, Ty, Tz)."""
-        b0, b1, b2, b3, b4, b5 = self.tare.bias.tolist()
+        b0, b1, b2, b3, b4, b5 = self.tare.values
         fx, fy, fz, tx, ty, tz = raw
         t_ext = self.transform.planar(fx - b0, fy - b1, fz - b2, tx - b3, ty - b4, tz - b5)
         return self.deadband(self.lowpass(t_ext, dt), dt)

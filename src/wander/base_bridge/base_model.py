@@ -62,6 +62,11 @@ class OmniBase:
         return np.array(self._acc)
 
     @property
+    def acc3(self) -> tuple[float, float, float]:
+        """``acc`` as floats."""
+        return self._acc
+
+    @property
     def drive(self) -> np.ndarray:
         """The drives' velocity, body frame, before the rollers' ripple."""
         return np.array(self._drive)

@@ -62,6 +62,7 @@ class ClosedLoop:
         self.t = 0.0
         self.k = 0
         self.cmd = (0.0, 0.0, 0.0)
+        self._odometry = None  # the base's true odometry of the last step that made one
         # What the sensor side knows of the robot: the last odometry sample (floats).
         self.seen_pose = self.base.pose3
         self.seen_vel = self.base.world_velocity3()
@@ -95,7 +96,8 @@ class ClosedLoop:
         if self.odom_due:
             self.seen_pose = self.base.pose3
             self.seen_vel = self.base.world_velocity3()
-            reported = self.faulty.report(self.base.odometry(wall, self.k))
+            self._odometry = self.base.odometry(wall, self.k)
+            reported = self.faulty.report(self._odometry)
             if reported is not None:
                 self._escalate(self.monitor.observe(reported, self.t), wall)
             self._escalate(self.monitor.step(self.t, out.target, out.stopping), wall)
@@ -110,7 +112,11 @@ class ClosedLoop:
         self.base.braked = True
 
     def odometry(self):
-        """The base's state as the base bridge would publish it now."""
+        """The base's state as the base bridge would publish it now (the
+        step's own, when this step made one and the base has not moved since)."""
+        made = self._odometry
+        if made is not None and made.seq == self.k:
+            return made
         return self.base.odometry(self.epoch + self.t, self.k)
 
     def run(self, seconds: float, trace_every: int = 1) -> dict[str, np.ndarray]:

@@ -12,7 +12,8 @@ from scipy import stats
 
 from wander.evaluation.planning import ALPHA
 from wander.evaluation.signed_rank import signed_rank
-from wander.params import H_MAX
+from wander.evaluation.table2 import TABLE_II
+from wander.params import H_MAX, LT1, LT2
 
 METRICS = ("E_L", "E_A", "J_mean")
 CONDS = ("LT1", "LT2", "PBO")
@@ -102,7 +103,21 @@ def analyse(study: dict) -> dict:
                         "change_vs_LT1_LT2": percent_change(metric_values[m])} for m in METRICS},
         "tlx": {t: {"values": tlx_values[t], "wilcoxon": wilcoxon_pairs(tlx_values[t])} for t in TLX_NAMES},
         "pearson_weight_pbo_mass": {"r": float(r), "p": float(p), "n": len(subjects)},
+        "pbo_mean": [float(np.mean(pbo_m)), float(np.mean([s["tuning"]["best"][1] for s in subjects]))],
     }
+
+
+def energy_plane(change_vs_lt1_lt2: tuple[float, float], pbo_mean: tuple[float, float]) -> tuple[float, float]:
+    """How a metric's condition means move with D and M: the plane
+    E = a + b D + c M through its means at LT1, LT2 and the mean PBO set
+    (``pbo_mean`` = (M, D)), given PBO's percent change against LT1 and LT2.
+    Returns (b, c) as percent of LT1's value per 10 N s/m and per 10 kg: a
+    summary of three means, not a model of any subject."""
+    pbo = 1.0 + change_vs_lt1_lt2[0] / 100.0
+    lt2 = pbo / (1.0 + change_vs_lt1_lt2[1] / 100.0)
+    sets = [(1.0, LT1.D, LT1.M), (1.0, LT2.D, LT2.M), (1.0, pbo_mean[1], pbo_mean[0])]
+    _a, b, c = np.linalg.solve(np.array(sets), np.array([1.0, lt2, pbo]))
+    return 1000.0 * float(b), 1000.0 * float(c)
 
 
 def _simulated(study: dict) -> bool:
@@ -387,10 +402,11 @@ def relation_holds(metric: str, k: int, simulated: float, p: float | None) -> tu
 
 # Why a relation may still miss the bar, for the report's list.
 WHY_MISSED = {
-    "E_L": "E_L per metre at a steady pace is the damping along the motion (eta D v, eq. 4); the calibrated "
-           "walker slows against a push above the comfortable one, which is what narrows LT1's cost, and "
-           "the gait's sideways push adds a force every set pays. Subjects whose Table II damping is above "
-           "LT2's (S1, S2, S8) still spend about as much as with LT2.",
+    "E_L": "E_L per metre at a steady pace is the damping along the motion (eta D v, eq. 4), and starts, stops "
+           "and turns add the virtual mass's M a; the calibrated walker slows against a push above the "
+           "comfortable one, which is what narrows LT1's cost, and the gait's sideways push adds a force every "
+           "set pays. Subjects whose Table II damping is above LT2's (S1, S2, S8) still spend about as much as "
+           "with LT2. {plane}",
     "E_A": "E_A is the twist per radian turned, almost all of it on the figure-8; the paper's own discussion "
            "puts its spread on the subjects' differing ways of turning, which a path the same for everyone "
            "does not have.",
@@ -398,6 +414,22 @@ WHY_MISSED = {
               "ringing with low D; the gait filtered by D + i w M, high M the smoothest; the rollers' ripple, "
               "the same for all): the calibration trades them against the energies.",
 }
+
+
+def _plane_text(metric: str, result: dict) -> str:
+    """The paper's and the simulation's condition means as planes in D and M (``energy_plane``)."""
+    mean_m, mean_d = (float(np.mean([v[k] for v in TABLE_II.values()])) for k in (2, 3))
+    pb, pc = energy_plane(PAPER_CHANGE[metric], (mean_m, mean_d))
+    here = ""
+    if result.get("pbo_mean") is not None:
+        sb, sc = energy_plane(result["metrics"][metric]["change_vs_LT1_LT2"], result["pbo_mean"])
+        here = f", this simulation's by {sb:+.1f} % and {sc:+.1f} %"
+    return (f"Through the three conditions' means (LT1, LT2 and the mean PBO set), the paper's {metric} changes "
+            f"by {pb:+.1f} % of LT1's per 10 N s/m of damping and {pc:+.1f} % per 10 kg of mass{here}: "
+            "in the paper, effort per metre falls as the set's "
+            "mass rises and barely depends on its damping, which a walker for whom damping and mass both cost "
+            "force (eq. 4's eta D v, M a) can narrow but not reverse. What the paper's effort follows may be the "
+            "set each person chose (its claim); this person model spends no effort that depends on a preference.")
 
 
 def model_limits_lines(result: dict) -> list[str]:
@@ -412,8 +444,9 @@ def model_limits_lines(result: dict) -> list[str]:
             ok, reason = relation_holds(m, k, sim, wil[f"{base}-PBO"]["p"])
             if not ok:
                 gaps.append(f"- {m} PBO vs {base}: {reason}")
-                if WHY_MISSED[m] not in why:
-                    why.append(WHY_MISSED[m])
+                text = WHY_MISSED[m].format(plane=_plane_text(m, result)) if m == "E_L" else WHY_MISSED[m]
+                if text not in why:
+                    why.append(text)
     lines = ["## What the model does not reproduce, and why", ""]
     lines += gaps or [f"- nothing: every change Section V found significant is in its direction and within "
                       f"{SIZE_FACTOR:g} times its size, J_mean of PBO within +-{JERK_VS_LT1_BAND:g} % of LT1's, "

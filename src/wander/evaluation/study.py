@@ -43,6 +43,7 @@ import math
 import sys
 import time
 from wander.evaluation.workers import worker_pool
+from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -51,6 +52,7 @@ import numpy as np
 from wander.params import CONDITIONS, H_MAX, MD_BOX, ORDERS
 from wander.evaluation.closed_loop import EPOCH, ClosedLoop
 from wander.config import WanderConfig, load_config
+from wander.config.base_bridge import Ros2Config
 from wander.bus.contract import Keys
 from wander.evaluation.calibration import calibrate
 from wander.evaluation.subject.comfort import E_REF, J_REF, ComfortModel, trial_measurements
@@ -63,6 +65,8 @@ from wander.recorder.mcap_log import McapLog
 from wander.evaluation.recordings import file_metrics
 
 
+BASE_COMMAND_HZ = float(Ros2Config.model_fields["rate_hz"].default)
+
 
 @dataclass
 class StudyConfig:
@@ -72,7 +76,10 @@ class StudyConfig:
     comparisons: int = H_MAX
     trial_s: float = TUNING_LAP_S  # one lap of the tuning walk
     settle_s: float = 0.5
-    rate_hz: float = 125.0  # the closed loop's step; the sensor averaged to it (calibration.py)
+    # The closed loop's step: the rate the robot's base takes commands at (the
+    # ROS 2 driver's, 100 Hz), so the simulated base takes a new command as
+    # often as the robot's; the sensor is averaged to it (calibration.py).
+    rate_hz: float = BASE_COMMAND_HZ
     evaluation_path: str = "evaluation"
     tuning_path: str = "tuning"
     workers: int = 2
@@ -109,13 +116,12 @@ def _loop_config(base: WanderConfig, mass: float, path: str, rate_hz: float, see
 
 def _run(loop: ClosedLoop, seconds: float, sink=None) -> tuple[np.ndarray, np.ndarray]:
     """Advance; returns the tared planar forces and (t, ax, ay) odometry samples."""
-    forces, accs = [], []
-    bias = loop.sensor.bias
+    readings, accs = [], []
     for _ in range(int(round(seconds / loop.dt))):
-        reading = loop.step()
-        forces.append(reading[:2] - bias[:2])
+        readings.append(loop.step())
         if loop.odom_due:
-            accs.append((loop.t, loop.base.acc[0], loop.base.acc[1]))
+            ax, ay, _ = loop.base.acc3
+            accs.append((loop.t, ax, ay))
             if sink is not None:
                 sink(loop.last_wrench, loop.odometry())
         elif sink is not None:
@@ -126,7 +132,8 @@ def _run(loop: ClosedLoop, seconds: float, sink=None) -> tuple[np.ndarray, np.nd
         f = loop.faults[0]
         raise RuntimeError(f"the simulated trial was stopped by the standstill monitor at t = {f.at:.2f} s: "
                            f"{f.fault.value}: {f.detail}")
-    return np.array(forces).reshape(-1, 2), np.array(accs).reshape(-1, 3)
+    forces = np.array(readings).reshape(-1, 6)[:, :2] - loop.sensor.bias[:2]
+    return forces, np.array(accs).reshape(-1, 3)
 
 
 # A slowed person's trial (a tuning lap, an evaluation path) is walked on in
@@ -307,7 +314,7 @@ def evaluate(subject: int, pbo: list[float], cfg: StudyConfig, base: WanderConfi
             log.write(keys.wrench, w.to_bytes(), int(w.stamp * 1e9))
             if odom is not None:
                 log.write(keys.odom, odom.to_bytes(), int(odom.stamp * 1e9))
-                (px, py, _), (bx, by, _) = loop.path.pose(loop.t).tolist(), loop.base.pose.tolist()
+                (px, py, _), (bx, by, _) = loop.path.pose3(loop.t), loop.base.pose3
                 lags.append(math.hypot(px - bx, py - by))
 
         # events logged on the simulated clock: the same seed writes the same file
@@ -326,10 +333,11 @@ def evaluate(subject: int, pbo: list[float], cfg: StudyConfig, base: WanderConfi
     return out
 
 
-def run_subject(args) -> dict:
+def tune_subject(args) -> dict:
+    """A subject's tuning: the measured grid (table2), the hidden preference's
+    check, PBO's answers and result; what ``evaluate_subject`` goes on from."""
     subject, cfg, base_json = args
     base = WanderConfig.model_validate_json(base_json)
-    folder = Path(cfg.out_dir) / "recordings"
     t0, cpu0 = time.perf_counter(), time.process_time()
     h, mass, paper_m, paper_d = TABLE_II[subject]
     out = {"subject": subject, "height_cm": h, "weight_kg": mass, "paper_pbo": [paper_m, paper_d],
@@ -345,10 +353,31 @@ def run_subject(args) -> dict:
         out["answers"] = {"wrong": model.wrong_answers, "close_calls": model.close_calls}
         if cfg.robustness_repeats > 0:
             out["robustness"] = robustness(subject, cfg, surface)
-    out["evaluation"] = evaluate(subject, out["tuning"]["best"], cfg, base, folder, model)
     out["seconds"] = time.perf_counter() - t0
     out["cpu_s"] = time.process_time() - cpu0  # what an idle core would take
     return out
+
+
+def evaluate_subject(args) -> dict:
+    """A tuned subject's evaluation (LT1, LT2 and its PBO set, recorded), added to ``tune_subject``'s result."""
+    out, cfg, base_json = args
+    base = WanderConfig.model_validate_json(base_json)
+    t0, cpu0 = time.perf_counter(), time.process_time()
+    subject = out["subject"]
+    s = out.get("surface")
+    surface = None if s is None else MeasuredSurface(s["M"], s["D"], s["effort_n"], s["jerk"])
+    model = hidden_preference(subject, cfg, surface)  # the same person (its preferred set) as in the tuning
+    out = dict(out, evaluation=evaluate(subject, out["tuning"]["best"], cfg, base, Path(cfg.out_dir) / "recordings",
+                                        model))
+    out["seconds"] += time.perf_counter() - t0
+    out["cpu_s"] += time.process_time() - cpu0
+    return out
+
+
+def run_subject(args) -> dict:
+    """One subject's tuning and evaluation, in this process."""
+    subject, cfg, base_json = args
+    return evaluate_subject((tune_subject((subject, cfg, base_json)), cfg, base_json))
 
 
 def _robustness_job(args) -> list[dict]:
@@ -397,15 +426,26 @@ def run_study(cfg: StudyConfig, base: WanderConfig | None = None, progress: bool
     out = Path(cfg.out_dir)
     (out / "recordings").mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    jobs = [(s, cfg, base.model_dump_json()) for s in cfg.subjects]
-    results = []
+    base_json = base.model_dump_json()
+    n, tuned, done = len(cfg.subjects), 0, {}
+    # Two jobs a subject, its evaluation queued when its tuning ends: the
+    # last jobs left are short ones, so neither worker idles long at the end.
     with worker_pool(cfg.workers) as pool:
-        for k, r in enumerate(pool.map(run_subject, jobs), 1):
-            results.append(r)
+        pending = {pool.submit(tune_subject, (s, cfg, base_json)): "tune" for s in cfg.subjects}
+        while pending:
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for f in finished:
+                r = f.result()
+                if pending.pop(f) == "tune":
+                    tuned += 1
+                    pending[pool.submit(evaluate_subject, (r, cfg, base_json))] = "evaluate"
+                else:
+                    done[r["subject"]] = r
             if progress:
-                bar = "#" * int(30 * k / len(jobs))
-                print(f"\r[{bar:<30}] {k}/{len(jobs)} subjects ({time.perf_counter() - t0:5.1f} s)", end="",
-                      file=sys.stderr, flush=True)
+                bar = "#" * int(30 * (tuned + len(done)) / (2 * n))
+                print(f"\r[{bar:<30}] {tuned}/{n} tuned, {len(done)}/{n} evaluated "
+                      f"({time.perf_counter() - t0:5.1f} s)", end="", file=sys.stderr, flush=True)
+    results = [done[s] for s in cfg.subjects]
     if progress:
         print(file=sys.stderr)
     study = {"config": cfg.__dict__ | {"subjects": list(cfg.subjects), "robustness_rates": list(cfg.robustness_rates)},

@@ -7,9 +7,8 @@ import json
 from pathlib import Path
 
 import numpy as np
-from mcap.reader import make_reader
-
 from wander.recorder.mcap_log import EVENTS_TOPIC
+from wander.recorder.mcap_scan import Scanned, scan
 
 
 def wrench_row(d: dict) -> tuple:
@@ -28,34 +27,41 @@ def arrays(wrench: list[tuple], odom: list[tuple]) -> dict:
     return {"wrench": np.array(wrench).reshape(-1, 7), "odom": np.array(odom).reshape(-1, 8)}
 
 
+def _documents(datas: list[bytes]) -> list:
+    """Each message's JSON, parsed as one array (one call of the C scanner
+    instead of one per message); a message that is no JSON document is
+    found by parsing them one by one, and raises as it would alone."""
+    try:
+        docs = json.loads(b"[" + b",".join(datas) + b"]")
+    except ValueError:
+        docs = None
+    if docs is None or len(docs) != len(datas):  # a broken or a multi-value message
+        docs = [json.loads(d) for d in datas]
+    return docs
+
+
 def load(path: Path) -> dict:
     """{"meta": session metadata, "events": [...], "wrench": (t, 6 cols), "odom": (t, x, y, yaw, vx, vy, ax, ay)}"""
-    wrench, odom, events, meta = [], [], [], {}
-    wrench_ns, odom_ns = [], []
-    with open(path, "rb") as fh:
-        reader = make_reader(fh)
-        for rec in reader.iter_metadata():
-            if rec.name == "session":
-                meta = dict(rec.metadata)
-        with open(path, "rb") as fh2:
-            # In file order, then a stable sort by log time: the order the
-            # reader's log-time merge gives, without its heap per message
-            # (most of the reading time of a long recording).
-            for _, channel, msg in make_reader(fh2).iter_messages(log_time_order=False):
-                topic = channel.topic
-                if topic.endswith("/sensor/wrench"):
-                    wrench.append(wrench_row(json.loads(msg.data)))
-                    wrench_ns.append(msg.log_time)
-                elif topic.endswith("/base/odom"):
-                    odom.append(odom_row(json.loads(msg.data)))
-                    odom_ns.append(msg.log_time)
-                elif topic == EVENTS_TOPIC:
-                    events.append(json.loads(msg.data))
-    out = arrays(wrench, odom)
-    for name, ns in (("wrench", wrench_ns), ("odom", odom_ns)):
+    found = Scanned()
+    data: dict[str, list[bytes]] = {"wrench": [], "odom": [], "events": [], "": []}
+    log_ns: dict[str, list[int]] = {"wrench": [], "odom": [], "events": [], "": []}
+    kind: dict[int, str] = {}
+    # In file order, then a stable sort by log time: the order a log-time
+    # merge gives (mcap_scan: the library's reader costs most of the time).
+    for cid, log_time, payload in scan(Path(path).read_bytes(), found):
+        k = kind.get(cid)
+        if k is None:
+            topic = found.topics.get(cid, "")
+            k = kind[cid] = ("wrench" if topic.endswith("/sensor/wrench") else "odom" if topic.endswith("/base/odom")
+                             else "events" if topic == EVENTS_TOPIC else "")
+        data[k].append(payload)
+        log_ns[k].append(log_time)
+    out = arrays([wrench_row(d) for d in _documents(data["wrench"])], [odom_row(d) for d in _documents(data["odom"])])
+    for name in ("wrench", "odom"):
+        ns = log_ns[name]
         if any(b < a for a, b in zip(ns, ns[1:])):
             out[name] = out[name][np.argsort(np.array(ns, dtype=np.int64), kind="stable")]
-    return {"meta": meta, "events": events, **out}
+    return {"meta": dict(found.metadata.get("session", {})), "events": _documents(data["events"]), **out}
 
 
 def trials(rec: dict) -> list[tuple[str, float, float]]:

@@ -45,21 +45,22 @@ def ramped(tau: float, ramp_frac: float) -> float:
     ``ramp_frac`` of its duration (v = v_c min_jerk(t / ramp)), cruises, and
     ramps down over the last ``ramp_frac``. The ramp's distance is the
     integral of min_jerk, v_c r (2.5 x^4 - 3 x^5 + x^6), x = t / r; the
-    whole move covers v_c (T - r), which fixes v_c."""
+    whole move covers v_c (T - r), which fixes v_c. The second half mirrors
+    the first."""
     tau = min(max(tau, 0.0), 1.0)
-    r = ramp_frac
-    if r <= 0.0:
+    if ramp_frac <= 0.0:
         return tau
     if tau > 0.5:
-        return 1.0 - ramped(1.0 - tau, r)
+        return 1.0 - _ramped_first_half(1.0 - tau, ramp_frac)
+    return _ramped_first_half(tau, ramp_frac)
+
+
+def _ramped_first_half(tau: float, r: float) -> float:
     total = 1.0 - r  # v_c (T - r) with T = 1, v_c = 1
-
-    def ramp_dist(x: float) -> float:
-        return r * x**4 * (2.5 - 3.0 * x + x * x)
-
     if tau <= r:
-        return ramp_dist(tau / r) / total
-    return (ramp_dist(1.0) + (tau - r)) / total
+        x = tau / r
+        return r * x**4 * (2.5 - 3.0 * x + x * x) / total
+    return (r * 1.0**4 * (2.5 - 3.0 * 1.0 + 1.0 * 1.0) + (tau - r)) / total
 
 
 def _rot(yaw: float) -> np.ndarray:

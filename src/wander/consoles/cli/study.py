@@ -126,7 +126,7 @@ def _study_parser(sub) -> None:
                         "without walking the trials again")
     p.add_argument("--calibrate", action="store_true",
                    help="fit the simulated person's and base's free parameters to Section V on half of Table II's "
-                        "subjects and report the other half (calibration.md and .json in --out; about 10 minutes)")
+                        "subjects and report the other half (calibration.md and .json in --out; about 4 minutes)")
     add_common(p)
     p.set_defaults(fn=cmd_study)
 
