@@ -66,3 +66,20 @@ def test_a_cut_or_foreign_file_is_an_error(tmp_path):
         list(scan(data[:first_chunk_end]))
     with pytest.raises(McapFormatError):
         list(scan(b"{\"not\": \"mcap\"}" + data))
+
+
+def test_a_damaged_record_is_an_error(tmp_path):
+    path = tmp_path / "a.mcap"
+    _write(path, compression=CompressionType.ZSTD, chunk_size=4096)
+    data = bytearray(path.read_bytes())
+    at = 8
+    while data[at] != 0x06:  # the first chunk
+        at += 9 + int.from_bytes(data[at + 1:at + 9], "little")
+    compression_length = at + 9 + 28
+    data[compression_length:compression_length + 4] = (10 ** 6).to_bytes(4, "little")  # "zstd" claims a megabyte
+    with pytest.raises(McapFormatError, match="runs past"):
+        list(scan(bytes(data)))
+    data[compression_length:compression_length + 4] = (4).to_bytes(4, "little")
+    data[compression_length + 4 + 4 + 8 + 20] ^= 0xFF  # a byte inside the compressed records
+    with pytest.raises(McapFormatError):
+        list(scan(bytes(data)))

@@ -66,7 +66,7 @@ def test_the_report_names_where_the_simulation_departs_from_the_paper():
     text = "\n".join(model_limits_lines(_result(changed) | {"pbo_mean": [75.0, 60.0]}))
     assert "E_L PBO vs LT2: opposite direction" in text
     # why: the paper's E_L means fall with the set's mass (report.energy_plane), this model's need not
-    assert "the paper's E_L changes by -0.7 % of LT1's per 10 N s/m of damping and -3.4 % per 10 kg" in text
+    assert "the paper's E_L change by -0.7 % of LT1's per 10 N s/m of damping and -3.4 % per 10 kg" in text
     assert "this simulation's by" in text
 
 

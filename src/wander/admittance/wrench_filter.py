@@ -60,22 +60,23 @@ class SensorToBase:
 class Tare:
     """Bias estimate: the mean of N raw samples taken at rest."""
 
-
     def __init__(self) -> None:
         self.bias = np.zeros(6)
         self.done = False
+        self._want = 0
+        self._buf: list[np.ndarray] = []
 
     @property
     def bias(self) -> np.ndarray:
-        """The bias, one per axis (Fx, Fy, Fz, Tx, Ty, Tz)."""
+        """The bias, one per axis (Fx, Fy, Fz, Tx, Ty, Tz); read-only: assign a new one."""
         return self._bias
 
     @bias.setter
     def bias(self, value) -> None:
-        self._bias = np.asarray(value, dtype=float)
-        self.values = tuple(self._bias.tolist())  # as floats, for the per-sample subtraction
-        self._want = 0
-        self._buf: list[np.ndarray] = []
+        # a copy, frozen: the floats the filter subtracts (``values``) can never drift from it
+        self._bias = np.array(value, dtype=float)
+        self._bias.flags.writeable = False
+        self.values = tuple(self._bias.tolist())
 
     @property
     def pending(self) -> bool:

@@ -417,19 +417,27 @@ WHY_MISSED = {
 
 
 def _plane_text(metric: str, result: dict) -> str:
-    """The paper's and the simulation's condition means as planes in D and M (``energy_plane``)."""
+    """The paper's and the simulation's condition means as planes in D and M
+    (``energy_plane``); "" where the means give no plane (a missing mean, or
+    a mean PBO set on the line through LT1 and LT2)."""
     mean_m, mean_d = (float(np.mean([v[k] for v in TABLE_II.values()])) for k in (2, 3))
-    pb, pc = energy_plane(PAPER_CHANGE[metric], (mean_m, mean_d))
-    here = ""
-    if result.get("pbo_mean") is not None:
-        sb, sc = energy_plane(result["metrics"][metric]["change_vs_LT1_LT2"], result["pbo_mean"])
-        here = f", this simulation's by {sb:+.1f} % and {sc:+.1f} %"
-    return (f"Through the three conditions' means (LT1, LT2 and the mean PBO set), the paper's {metric} changes "
-            f"by {pb:+.1f} % of LT1's per 10 N s/m of damping and {pc:+.1f} % per 10 kg of mass{here}: "
-            "in the paper, effort per metre falls as the set's "
-            "mass rises and barely depends on its damping, which a walker for whom damping and mass both cost "
-            "force (eq. 4's eta D v, M a) can narrow but not reverse. What the paper's effort follows may be the "
-            "set each person chose (its claim); this person model spends no effort that depends on a preference.")
+    try:
+        pb, pc = energy_plane(PAPER_CHANGE[metric], (mean_m, mean_d))
+        here = ""
+        change, pbo_mean = result["metrics"][metric]["change_vs_LT1_LT2"], result.get("pbo_mean")
+        if pbo_mean is not None and np.all(np.isfinite(change)):
+            sb, sc = energy_plane(change, pbo_mean)
+            here = f", this simulation's by {sb:+.1f} % and {sc:+.1f} %"
+    except np.linalg.LinAlgError:
+        return ""
+    return (f"A plane through the three conditions' means (LT1, LT2 and the subjects' mean PBO set; an "
+            f"interpolation of three means, not a measurement at each set) has the paper's {metric} change by "
+            f"{pb:+.1f} % of LT1's per 10 N s/m of damping and {pc:+.1f} % per 10 kg of mass{here}. In the "
+            "paper's means, effort per metre is lower for the heavier sets and barely depends on damping; in "
+            "this person model damping and mass both cost force (eq. 4's eta D v, and M a in starts, stops "
+            "and turns): the comfortable push flattens the damping's slope, and nothing in it makes a heavier "
+            "set cost less. What the paper's effort follows may be the set each person chose (its claim); "
+            "this person model spends no effort that depends on a preference.")
 
 
 def model_limits_lines(result: dict) -> list[str]:

@@ -30,7 +30,8 @@ def _r_plus(d: np.ndarray, axis: int = -1) -> np.ndarray:
 
 def signed_rank(x, y) -> tuple[float, float]:
     """(statistic, p) of ``scipy.stats.wilcoxon(x, y)`` with its defaults
-    (two-sided, zeros dropped)."""
+    (two-sided, zeros dropped), for finite x and y (the report drops a pair
+    with a missing value before it asks)."""
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     d = x - y
     nonzero = np.abs(d[d != 0])

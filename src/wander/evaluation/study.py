@@ -432,19 +432,24 @@ def run_study(cfg: StudyConfig, base: WanderConfig | None = None, progress: bool
     # last jobs left are short ones, so neither worker idles long at the end.
     with worker_pool(cfg.workers) as pool:
         pending = {pool.submit(tune_subject, (s, cfg, base_json)): "tune" for s in cfg.subjects}
-        while pending:
-            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for f in finished:
-                r = f.result()
-                if pending.pop(f) == "tune":
-                    tuned += 1
-                    pending[pool.submit(evaluate_subject, (r, cfg, base_json))] = "evaluate"
-                else:
-                    done[r["subject"]] = r
-            if progress:
-                bar = "#" * int(30 * (tuned + len(done)) / (2 * n))
-                print(f"\r[{bar:<30}] {tuned}/{n} tuned, {len(done)}/{n} evaluated "
-                      f"({time.perf_counter() - t0:5.1f} s)", end="", file=sys.stderr, flush=True)
+        try:
+            while pending:
+                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for f in finished:
+                    r = f.result()
+                    if pending.pop(f) == "tune":
+                        tuned += 1
+                        pending[pool.submit(evaluate_subject, (r, cfg, base_json))] = "evaluate"
+                    else:
+                        done[r["subject"]] = r
+                if progress:
+                    bar = "#" * int(30 * (tuned + len(done)) / (2 * n))
+                    print(f"\r[{bar:<30}] {tuned}/{n} tuned, {len(done)}/{n} evaluated "
+                          f"({time.perf_counter() - t0:5.1f} s)", end="", file=sys.stderr, flush=True)
+        except BaseException:
+            for f in pending:  # a failed subject (or Ctrl-C) ends the study now, not after every queued job
+                f.cancel()
+            raise
     results = [done[s] for s in cfg.subjects]
     if progress:
         print(file=sys.stderr)

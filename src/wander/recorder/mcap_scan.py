@@ -55,6 +55,8 @@ class Scanned:
 def _string(buf: bytes, at: int) -> tuple[str, int]:
     (n,) = _U32.unpack_from(buf, at)
     at += 4
+    if at + n > len(buf):
+        raise McapFormatError(f"a string of {n} bytes runs past its record at byte {at}")
     return buf[at:at + n].decode(), at + n
 
 
@@ -92,23 +94,28 @@ def _records(buf: bytes, at: int, end: int, found: Scanned, top: bool = False) -
         body, at = at + 9, at + 9 + length
         if at > end:
             raise McapFormatError(f"a record (opcode 0x{op:02x}) cut short at byte {body}")
-        if op == OP_MESSAGE:
-            cid, _seq, log_time, _pub = unpack_message(buf, body)
-            yield cid, log_time, buf[body + 22:at]
-        elif op == OP_CHUNK:
-            _start, _stop, size, _crc = _CHUNK.unpack_from(buf, body)
-            compression, p = _string(buf, body + 28)
-            (n,) = _U64.unpack_from(buf, p)
-            inner = _decompress(compression, buf[p + 8:p + 8 + n], size)
-            yield from _records(inner, 0, len(inner), found)
-        elif op == OP_CHANNEL:
-            (cid,) = _U16.unpack_from(buf, body)
-            found.topics[cid], _ = _string(buf, body + 4)
-        elif op == OP_METADATA:
-            name, p = _string(buf, body)
-            found.metadata[name], _ = _map(buf, p)
-        elif op == OP_DATA_END:
-            return
+        try:
+            if op == OP_MESSAGE:
+                cid, _seq, log_time, _pub = unpack_message(buf, body)
+                yield cid, log_time, buf[body + 22:at]
+            elif op == OP_CHUNK:
+                _start, _stop, size, _crc = _CHUNK.unpack_from(buf, body)
+                compression, p = _string(buf, body + 28)
+                (n,) = _U64.unpack_from(buf, p)
+                if p + 8 + n > at:
+                    raise McapFormatError(f"a chunk's records run past the chunk at byte {body}")
+                inner = _decompress(compression, buf[p + 8:p + 8 + n], size)
+                yield from _records(inner, 0, len(inner), found)
+            elif op == OP_CHANNEL:
+                (cid,) = _U16.unpack_from(buf, body)
+                found.topics[cid], _ = _string(buf, body + 4)
+            elif op == OP_METADATA:
+                name, p = _string(buf, body)
+                found.metadata[name], _ = _map(buf, p)
+            elif op == OP_DATA_END:
+                return
+        except (struct.error, UnicodeDecodeError, zstandard.ZstdError, RuntimeError) as exc:
+            raise McapFormatError(f"a damaged record (opcode 0x{op:02x}) at byte {body}: {exc}") from exc
     if top:
         raise McapFormatError("the file ends before its Data End record: cut short")
 

@@ -52,8 +52,10 @@ def load(path: Path) -> dict:
         k = kind.get(cid)
         if k is None:
             topic = found.topics.get(cid, "")
-            k = kind[cid] = ("wrench" if topic.endswith("/sensor/wrench") else "odom" if topic.endswith("/base/odom")
-                             else "events" if topic == EVENTS_TOPIC else "")
+            k = ("wrench" if topic.endswith("/sensor/wrench") else "odom" if topic.endswith("/base/odom")
+                 else "events" if topic == EVENTS_TOPIC else "")
+            if cid in found.topics:  # a channel is known before its messages (the format's rule); else ask again
+                kind[cid] = k
         data[k].append(payload)
         log_ns[k].append(log_time)
     out = arrays([wrench_row(d) for d in _documents(data["wrench"])], [odom_row(d) for d in _documents(data["odom"])])

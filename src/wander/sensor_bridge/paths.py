@@ -125,6 +125,8 @@ class _Figure8(_Segment):
         """``np.interp(u, self._u, self._heading)`` in scalar arithmetic, the
         same operations in the same order (numpy's per-call cost is most of
         a figure-8 pose, and the person asks for three a step)."""
+        if u != u:  # NaN in, NaN out, as numpy's
+            return math.nan
         xs, ys = self._u_list, self._heading_list
         j = bisect.bisect_right(xs, u) - 1
         if j < 0:
