@@ -37,6 +37,13 @@ BUFFER_S = 120.0
 LATENCY_S = 0.1
 
 
+def plausible_force(fx: float, fy: float, force_range) -> bool:
+    """A planar force the sensor can measure: finite and within its range
+    (``admittance.sensor_range``). Anything else on the wrench key (a
+    foreign publisher, a corrupt sample) is no force of the person's."""
+    return bool(np.isfinite(fx) and np.isfinite(fy) and abs(fx) <= force_range[0] and abs(fy) <= force_range[1])
+
+
 class SimulatedSubjectNode(Service):
     name = "simulated_subject"
 
@@ -47,6 +54,8 @@ class SimulatedSubjectNode(Service):
         self.forces: deque = deque(maxlen=int(BUFFER_S * self.cfg.sensor_bridge.rate_hz))
         self.accs: deque = deque(maxlen=int(BUFFER_S * self.cfg.base_bridge.rate_hz))
         self.bias_buf: list[tuple[float, float]] = []
+        self.force_range = tuple(self.cfg.admittance.sensor_range.force_n[:2])
+        self.implausible = 0  # wrench samples beyond the sensor's range, dropped
         self.bias_file = Path(self.cfg.optimizer.data_dir).expanduser() / f"simulated_subject-{self.cfg.robot_id}.json"
         self.bias: np.ndarray | None = self._load_bias()
         self.robot_still = False
@@ -62,6 +71,12 @@ class SimulatedSubjectNode(Service):
                       self.model.body_mass_kg, self.model.m_pref, self.model.d_pref)
 
     def on_wrench(self, w: Wrench) -> None:
+        if not plausible_force(w.force.x, w.force.y, self.force_range):
+            self.implausible += 1
+            if self.implausible == 1 or self.implausible % 1000 == 0:
+                self.log.warning("%d wrench samples beyond the sensor's range dropped (the latest: %g, %g N)",
+                                 self.implausible, w.force.x, w.force.y)
+            return
         with self.lock:
             if self.bias is None:
                 # the sensor's bias, from the person standing still at the start
@@ -76,9 +91,14 @@ class SimulatedSubjectNode(Service):
     def _load_bias(self) -> np.ndarray | None:
         try:
             doc = json.loads(self.bias_file.read_text())
-            return np.array([float(doc["fx"]), float(doc["fy"])])
+            bias = np.array([float(doc["fx"]), float(doc["fy"])])
         except (OSError, ValueError, KeyError, TypeError):
             return None  # none yet (or damaged): estimated again at rest
+        if not plausible_force(bias[0], bias[1], self.force_range):
+            self.log.warning("the kept sensor bias %s (%s) is beyond the sensor's range: estimated again at rest",
+                             bias.tolist(), self.bias_file)
+            return None
+        return bias
 
     def _save_bias(self) -> None:
         self.bias_file.parent.mkdir(parents=True, exist_ok=True)
@@ -126,6 +146,11 @@ class SimulatedSubjectNode(Service):
         f = self._window(self.forces, t0, t1)
         a = self._window(self.accs, t0, t1)
         effort, jerk = trial_measurements(f[:, 1:], a[:, 0], a[:, 1:])
+        if not (np.isfinite(effort) and np.isfinite(jerk)):
+            self.measured[t.trial_id] = None  # never an answer from a broken measurement; the console runs it again
+            self.log.warning("comparison %d, set %s: effort %s, jerk %s are no measurement; not judged",
+                             t.iteration + 1, t.which, effort, jerk)
+            return
         p = t.params
         cost = self.model.cost(effort, jerk, p.M, p.D)
         self.measured[t.trial_id] = (WindowMeasurement(t0=t0, t1=t1, effort_n=effort, jerk=jerk, samples=len(f)), cost)
