@@ -165,6 +165,28 @@ def test_the_robot_router_refuses_every_lab_write_wildcard_and_mixed_identity(ho
     assert not after["latched"] and not after["base_latched"]
 
 
+def test_the_robot_runs_its_loop_under_sched_fifo_and_its_router_just_below(hosts):
+    """The router carries every console's query and the lab's e-stop: normally
+    scheduled, a busy robot computer starved it (no query through it for
+    40 s beside a second stack); just below the loop, the loop still preempts it."""
+    from wander.bus.runtime import ROUTER_BELOW_LOOP
+    from wander.processes import CONTROL_LOOP, ROBOT_RT_PRIORITY
+
+    pids = subprocess.run(["ip", "netns", "pids", hosts.robot_ns], capture_output=True, text=True).stdout.split()
+    scheduling = {}
+    for pid in map(int, pids):
+        try:
+            argv = [a for a in Path(f"/proc/{pid}/cmdline").read_text().split("\0") if a]
+        except OSError:
+            continue
+        if "wander.consoles.cli" in argv and argv[-2:-1] == ["run"]:  # a service: ... cli run <name>
+            scheduling[argv[-1]] = (os.sched_getscheduler(pid), os.sched_getparam(pid).sched_priority)
+    assert set(scheduling) == {"router", *CONTROL_LOOP}, scheduling
+    for name in CONTROL_LOOP:
+        assert scheduling[name] == (os.SCHED_FIFO, ROBOT_RT_PRIORITY), (name, scheduling)
+    assert scheduling["router"] == (os.SCHED_FIFO, ROBOT_RT_PRIORITY - ROUTER_BELOW_LOOP), scheduling
+
+
 def test_roles_do_what_they_may_and_nothing_reaches_a_robot_service_directly(hosts):
     h = hosts
     lab = lambda cmd, who: h.wander(h.lab_ns, f"{cmd} --config {who}.toml", h.lab_dir)  # noqa: E731
@@ -186,12 +208,12 @@ def test_roles_do_what_they_may_and_nothing_reaches_a_robot_service_directly(hos
     p = subprocess.Popen(["ip", "netns", "exec", h.lab_ns, *CLI, *up[0].split()[1:], "--quiet"], cwd=h.lab_dir,
                          env=h.env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     h.procs.append(p)
-    deadline, out = time.monotonic() + 40, ""
+    deadline, out, seen = time.monotonic() + 40, "", None
     while time.monotonic() < deadline and not ("optimizer" in out and "recorder" in out):
         time.sleep(1.0)
-        out = lab("wander status", "viewer").stdout  # seen by the viewer, through the robot's router
-        out = next((line for line in out.splitlines() if line.startswith("services alive")), "")
-    assert "optimizer" in out and "recorder" in out, out
+        seen = lab("wander status", "viewer")  # seen by the viewer, through the robot's router
+        out = next((line for line in seen.stdout.splitlines() if line.startswith("services alive")), "")
+    assert "optimizer" in out and "recorder" in out, (time.monotonic() - deadline + 40, seen.returncode, seen.stdout, seen.stderr)
     profiles = lab("wander profiles", "lab1")
     assert profiles.returncode == 0, profiles.stdout + profiles.stderr
     assert lab("wander profiles", "viewer").returncode != 0  # subjects' data: the operator's

@@ -309,13 +309,18 @@ def _rss_kb(pid: int) -> int:
     raise AssertionError("no VmRSS")
 
 
-async def _burst(port: int, n: int, host: str | None = None) -> tuple[float, int]:
+async def _burst(port: int, n: int, host: str | None = None, sent: threading.Event | None = None) -> tuple[float, int]:
+    """``sent`` is set the moment the last message is sent: closing the socket
+    afterwards waits for the console to work through the backlog, which is no
+    part of the operator's release."""
     async with aiohttp.ClientSession() as http:
         async with http.ws_connect(f"http://127.0.0.1:{port}/ws") as ws:
             await ws.receive(timeout=10)  # hello
             for i in range(n):
                 await ws.send_str(json.dumps({"op": "estop", "id": i}))
             ended = time.monotonic()
+            if sent is not None:
+                sent.set()
             return ended, 0
 
 
@@ -349,12 +354,16 @@ def test_a_viewer_pages_estop_burst_latches_once_and_an_operator_release_is_conf
     poller = threading.Thread(target=status_throughout)
     poller.start()
     result: dict = {}
-    burst = threading.Thread(target=lambda: result.update(r=asyncio.run(_burst(port, 20_000))))
+    sent = threading.Event()
+    burst = threading.Thread(target=lambda: result.update(r=asyncio.run(_burst(port, 20_000, sent=sent))))
     burst.start()
+    assert sent.wait(120), "the burst was not sent in 120 s"
+    # The operator releases as the burst ends, while the viewer's socket is still closing.
+    released = release_estop(session, keys, "operator", "after the burst", deadline_s=1.0)
+    confirmed_at = time.monotonic()
     burst.join(120)
     ended, replies = result["r"]
-    released = release_estop(session, keys, "operator", "after the burst", deadline_s=1.0)
-    took = time.monotonic() - ended
+    took = confirmed_at - ended
     time.sleep(3.0)
     stop.set()
     poller.join()

@@ -177,12 +177,18 @@ class Publisher:
         self._pub.undeclare()
 
 
+ROUTER_BELOW_LOOP = 1  # the router's SCHED_FIFO priority: this much below the control loop's
+
+
 class Service:
     """Base of every node. Subclasses implement ``setup()`` (declare inputs,
     outputs and loops) and may override ``teardown()`` and ``values()``."""
 
     name = "service"
     control_loop = False  # on the wrench -> command -> base path (cpu_wakeup_latency_us)
+    # Forwards the lab's e-stop and every console's query (the router): with a
+    # realtime_priority, it runs under SCHED_FIFO just below the control loop.
+    forwards_estop = False
     # Zenoh's runtime for this process (the ZENOH_RUNTIME variable, unless it is
     # set already); None keeps Zenoh's defaults.
     zenoh_runtime: str | None = None
@@ -375,10 +381,18 @@ class Service:
                 pass
 
     def _set_priority(self) -> None:
-        """Before any thread starts, so that every thread (Zenoh's included) inherits it."""
+        """Before any thread starts, so that every thread (Zenoh's included) inherits it.
+
+        The router too, one priority below the loop: normally scheduled, it
+        was starved on a busy robot computer (a recording streaming to the
+        lab, ordinary processes on both cores) until no console's query and
+        no lab e-stop got through it for 40 s, while the loop ran on. Below
+        the loop, the loop still preempts it."""
         prio = self.cfg.realtime_priority
-        if prio is None or not self.control_loop:
+        if prio is None or not (self.control_loop or self.forwards_estop):
             return
+        if not self.control_loop:
+            prio = max(1, prio - ROUTER_BELOW_LOOP)
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
             self.log.info("running under SCHED_FIFO priority %d", prio)
