@@ -140,9 +140,11 @@ services:
     <<: *robot
     command: ["wander", "run", "router", "--config", "/etc/wander/router.toml"]
     depends_on: []
+    cap_add: [SYS_NICE]  # SCHED_FIFO one below the loop, as `wander up --profile robot` runs it
     environment:
       WANDER_ROBOT_ID:
       WANDER_LOG_LEVEL:
+      WANDER_REALTIME_PRIORITY: ${WANDER_REALTIME_PRIORITY:-10}
 
   robot_base_bridge:
     <<: *robot-loop

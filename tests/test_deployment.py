@@ -72,6 +72,9 @@ def test_the_robot_profile_runs_the_secured_router_on_the_hosts_network():
         assert "${ROBOT_CONFIG_DIR:-./deploy/robot}:/etc/wander:ro" in svc["volumes"], name
     router = robot["robot_router"]
     assert router["command"] == ["wander", "run", "router", "--config", "/etc/wander/router.toml"]
+    # under SCHED_FIFO one below the loop (runtime.ROUTER_BELOW_LOOP), as wander up --profile robot runs it
+    assert "SYS_NICE" in router["cap_add"], router
+    assert router["environment"]["WANDER_REALTIME_PRIORITY"] == "${WANDER_REALTIME_PRIORITY:-10}", router
     for name in ("robot_base_bridge", "robot_admittance", "robot_sensor_bridge"):
         svc = robot[name]
         assert "SYS_NICE" in svc["cap_add"] and "/dev/cpu_dma_latency:/dev/cpu_dma_latency" in svc["devices"], name

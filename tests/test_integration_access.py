@@ -173,18 +173,24 @@ def test_the_robot_runs_its_loop_under_sched_fifo_and_its_router_just_below(host
     from wander.processes import CONTROL_LOOP, ROBOT_RT_PRIORITY
 
     pids = subprocess.run(["ip", "netns", "pids", hosts.robot_ns], capture_output=True, text=True).stdout.split()
+    # service: the set of (policy, priority) of its main thread and of Zenoh's (named ones: app-0,
+    # net-0, acc-0, ...). Python's own threads are named "python"; one of them, numpy's BLAS worker,
+    # starts at import, before the priority is set, and stays normally scheduled (and idle).
     scheduling = {}
     for pid in map(int, pids):
         try:
             argv = [a for a in Path(f"/proc/{pid}/cmdline").read_text().split("\0") if a]
-        except OSError:
+            if "wander.consoles.cli" in argv and argv[-2:-1] == ["run"]:  # a service: ... cli run <name>
+                tids = [int(t) for t in os.listdir(f"/proc/{pid}/task")]
+                named = [t for t in tids if t == pid or Path(f"/proc/{pid}/task/{t}/comm").read_text().strip() != "python"]
+                assert len(named) > 1, (argv[-1], "no Zenoh thread")
+                scheduling[argv[-1]] = {(os.sched_getscheduler(t), os.sched_getparam(t).sched_priority) for t in named}
+        except (OSError, ProcessLookupError):
             continue
-        if "wander.consoles.cli" in argv and argv[-2:-1] == ["run"]:  # a service: ... cli run <name>
-            scheduling[argv[-1]] = (os.sched_getscheduler(pid), os.sched_getparam(pid).sched_priority)
     assert set(scheduling) == {"router", *CONTROL_LOOP}, scheduling
     for name in CONTROL_LOOP:
-        assert scheduling[name] == (os.SCHED_FIFO, ROBOT_RT_PRIORITY), (name, scheduling)
-    assert scheduling["router"] == (os.SCHED_FIFO, ROBOT_RT_PRIORITY - ROUTER_BELOW_LOOP), scheduling
+        assert scheduling[name] == {(os.SCHED_FIFO, ROBOT_RT_PRIORITY)}, (name, scheduling)
+    assert scheduling["router"] == {(os.SCHED_FIFO, ROBOT_RT_PRIORITY - ROUTER_BELOW_LOOP)}, scheduling
 
 
 def test_roles_do_what_they_may_and_nothing_reaches_a_robot_service_directly(hosts):

@@ -10,7 +10,7 @@ from wander.ready import ephemeral
 
 class RouterNode(Service):
     name = "router"
-    forwards_estop = True  # under the robot's real-time settings, SCHED_FIFO just below the loop
+    routes_traffic = True  # under the robot's real-time settings, SCHED_FIFO just below the loop
 
     def setup(self) -> None:
         if self.cfg.zenoh.mode != "router":

@@ -186,9 +186,9 @@ class Service:
 
     name = "service"
     control_loop = False  # on the wrench -> command -> base path (cpu_wakeup_latency_us)
-    # Forwards the lab's e-stop and every console's query (the router): with a
+    # The router: the lab's e-stop and every console's query pass through it. With a
     # realtime_priority, it runs under SCHED_FIFO just below the control loop.
-    forwards_estop = False
+    routes_traffic = False
     # Zenoh's runtime for this process (the ZENOH_RUNTIME variable, unless it is
     # set already); None keeps Zenoh's defaults.
     zenoh_runtime: str | None = None
@@ -384,15 +384,20 @@ class Service:
         """Before any thread starts, so that every thread (Zenoh's included) inherits it.
 
         The router too, one priority below the loop: normally scheduled, it
-        was starved on a busy robot computer (a recording streaming to the
-        lab, ordinary processes on both cores) until no console's query and
+        was starved on a busy computer (the test's robot beside a second
+        running stack on 2 cores, a recording streaming to the lab) until no console's query and
         no lab e-stop got through it for 40 s, while the loop ran on. Below
-        the loop, the loop still preempts it."""
+        the loop, the loop still preempts it; with the loop at priority 1
+        there is no room below, and the router stays normally scheduled."""
         prio = self.cfg.realtime_priority
-        if prio is None or not (self.control_loop or self.forwards_estop):
+        if prio is None or not (self.control_loop or self.routes_traffic):
             return
         if not self.control_loop:
-            prio = max(1, prio - ROUTER_BELOW_LOOP)
+            prio -= ROUTER_BELOW_LOOP
+            if prio < 1:
+                self.log.warning("realtime_priority %d leaves no SCHED_FIFO priority below the loop; the router "
+                                 "runs normally scheduled", self.cfg.realtime_priority)
+                return
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
             self.log.info("running under SCHED_FIFO priority %d", prio)

@@ -105,8 +105,8 @@ class WanderConfig(Section):
     realtime_priority: int | None = Field(
         None, ge=1, le=99,
         description="run the control loop's services (sensor bridge, admittance, base bridge) under "
-                    "SCHED_FIFO at this priority, and the router one below (needs root or CAP_SYS_NICE); the robot "
-                    "profile uses 10")
+                    "SCHED_FIFO at this priority, and the router one below (from 2; needs root or CAP_SYS_NICE); the "
+                    "robot profile uses 10")
     cpu_wakeup_latency_us: int | None = Field(
         None, ge=0, le=10_000,
         description="while a control-loop service runs, ask Linux (PM QoS, /dev/cpu_dma_latency) to keep idle "
