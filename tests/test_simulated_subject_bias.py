@@ -9,6 +9,7 @@ import logging
 from types import SimpleNamespace
 
 from wander.config import load_config
+from wander.config.admittance import SensorRange
 from wander.evaluation.subject.node import SimulatedSubjectNode, plausible_force
 
 
@@ -16,7 +17,7 @@ def _subject(tmp_path, bias: dict):
     cfg = load_config(env={})
     path = tmp_path / "simulated_subject-wander1.json"
     path.write_text(json.dumps(bias))
-    return SimpleNamespace(bias_file=path, force_range=tuple(cfg.admittance.sensor_range.force_n[:2]),
+    return SimpleNamespace(bias_file=path, sensor_range=cfg.admittance.sensor_range,
                            log=logging.getLogger("test"))
 
 
@@ -28,7 +29,7 @@ def test_a_kept_bias_beyond_the_sensors_range_is_estimated_again(tmp_path):
 
 
 def test_only_a_force_the_sensor_can_measure_is_the_persons():
-    rng = (4000.0, 1800.0)
+    rng = SensorRange(force_n=(4000.0, 1800.0, 1800.0))
     assert plausible_force(30.0, -12.0, rng) and plausible_force(-4000.0, 1800.0, rng)
     assert not plausible_force(1e305, 0.0, rng) and not plausible_force(0.0, -1800.5, rng)
     assert not plausible_force(float("nan"), 0.0, rng) and not plausible_force(0.0, float("inf"), rng)

@@ -76,7 +76,7 @@ class AdmittancePipeline:
         jz, dz, eta = cfg.planned(cfg.initial.M, cfg.initial.D)
         self.gains = Gains(M=cfg.initial.M, D=cfg.initial.D, Jz=jz, Dz=dz, eta=eta)
         self.filter = WrenchFilter(cfg)
-        self._range = cfg.sensor_range.force_n + cfg.sensor_range.torque_nm
+        self.sensor_range = cfg.sensor_range
         self.stamp_bounds = StampBounds(cfg.max_input_age_ms * 1e-3, cfg.max_clock_skew_s, cfg.max_stamp_jump_ms * 1e-3)
         self.supervisor = Supervisor(source, transient_s=cfg.transient_timeout_ms * 1e-3)
         self._v: tuple[float, float, float] = ZERO_VELOCITY  # the law's state, (vx, vy, wz) as floats (``v``)
@@ -109,11 +109,9 @@ class AdmittancePipeline:
         ``max_stamp_jump_ms``: a second stream must not make the real one stale)."""
         f, t = w.force, w.torque
         values = (f.x, f.y, f.z, t.x, t.y, t.z)
-        for x, r in zip(values, self._range):
-            if abs(x) > r:
-                axes = ",".join(n for n, v, r in zip(("Fx", "Fy", "Fz", "Tx", "Ty", "Tz"), values, self._range)
-                                if abs(v) > r)
-                raise InputRejected(RejectKind.INVALID, f"wrench beyond the sensor range on {axes}")
+        axes = self.sensor_range.beyond(values)
+        if axes:
+            raise InputRejected(RejectKind.INVALID, f"wrench beyond the sensor range on {','.join(axes)}")
         last = None if self.last_stamp is None else (self.last_stamp, self.last_wall)
         check_stamp("wrench", w.stamp, wall, last, self.stamp_bounds)
         return values

@@ -55,11 +55,20 @@ class SensorMount(Section):
     lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
+WRENCH_AXES = ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz")
+
+
 class SensorRange(Section):
     # Paper Section II-A: 4000 N perpendicular to the torso (x), 1800 N on the
     # other axes. The torque range is not stated there; 150 N m is our default.
     force_n: tuple[float, float, float] = (4000.0, 1800.0, 1800.0)
     torque_nm: tuple[float, float, float] = (150.0, 150.0, 150.0)
+
+    def beyond(self, values) -> list[str]:
+        """The axes (Fx, Fy, Fz, Tx, Ty, Tz: as many as values given) whose
+        value the sensor cannot measure: beyond its range, or not finite."""
+        limits = self.force_n + self.torque_nm
+        return [axis for axis, v, r in zip(WRENCH_AXES, values, limits) if not abs(v) <= r]
 
 
 class AdmittanceConfig(Section):

@@ -31,17 +31,18 @@ from wander.bus.messages import Answer, Odometry, SessionState, Trial, WindowMea
 from wander.evaluation.subject.comfort import ComfortModel, trial_measurements
 from wander.bus.runtime import Service
 from wander.bus.session import Unreachable, request
+from wander.config.admittance import SensorRange
 
 BUFFER_S = 120.0
 # Data of a window's last instant is here this long after it (bus latency).
 LATENCY_S = 0.1
 
 
-def plausible_force(fx: float, fy: float, force_range) -> bool:
+def plausible_force(fx: float, fy: float, sensor_range: SensorRange) -> bool:
     """A planar force the sensor can measure: finite and within its range
-    (``admittance.sensor_range``). Anything else on the wrench key (a
-    foreign publisher, a corrupt sample) is no force of the person's."""
-    return bool(np.isfinite(fx) and np.isfinite(fy) and abs(fx) <= force_range[0] and abs(fy) <= force_range[1])
+    (``admittance.sensor_range``, the controller's rule). Anything else on the
+    wrench key (a foreign publisher, a corrupt sample) is no force of the person's."""
+    return not sensor_range.beyond((fx, fy))
 
 
 class SimulatedSubjectNode(Service):
@@ -54,7 +55,7 @@ class SimulatedSubjectNode(Service):
         self.forces: deque = deque(maxlen=int(BUFFER_S * self.cfg.sensor_bridge.rate_hz))
         self.accs: deque = deque(maxlen=int(BUFFER_S * self.cfg.base_bridge.rate_hz))
         self.bias_buf: list[tuple[float, float]] = []
-        self.force_range = tuple(self.cfg.admittance.sensor_range.force_n[:2])
+        self.sensor_range = self.cfg.admittance.sensor_range
         self.implausible = 0  # wrench samples beyond the sensor's range, dropped
         self.bias_file = Path(self.cfg.optimizer.data_dir).expanduser() / f"simulated_subject-{self.cfg.robot_id}.json"
         self.bias: np.ndarray | None = self._load_bias()
@@ -71,7 +72,7 @@ class SimulatedSubjectNode(Service):
                       self.model.body_mass_kg, self.model.m_pref, self.model.d_pref)
 
     def on_wrench(self, w: Wrench) -> None:
-        if not plausible_force(w.force.x, w.force.y, self.force_range):
+        if not plausible_force(w.force.x, w.force.y, self.sensor_range):
             self.implausible += 1
             if self.implausible == 1 or self.implausible % 1000 == 0:
                 self.log.warning("%d wrench samples beyond the sensor's range dropped (the latest: %g, %g N)",
@@ -94,7 +95,7 @@ class SimulatedSubjectNode(Service):
             bias = np.array([float(doc["fx"]), float(doc["fy"])])
         except (OSError, ValueError, KeyError, TypeError):
             return None  # none yet (or damaged): estimated again at rest
-        if not plausible_force(bias[0], bias[1], self.force_range):
+        if not plausible_force(bias[0], bias[1], self.sensor_range):
             self.log.warning("the kept sensor bias %s (%s) is beyond the sensor's range: estimated again at rest",
                              bias.tolist(), self.bias_file)
             return None
