@@ -190,8 +190,10 @@ def test_the_study_walks_the_live_stacks_person_and_base():
     per_subject = {"mass_kg", "path", "seed"}
     assert study.sensor_bridge.person.model_dump(exclude=per_subject) == \
         live.sensor_bridge.person.model_dump(exclude=per_subject)
-    assert study.base_bridge.model == live.base_bridge.model
-    assert study.sensor_bridge.person.sway_force_n == CALIBRATED["sway_force_n"] > 0.0
+    assert study.base_bridge.model.model_dump(exclude={"seed"}) == live.base_bridge.model.model_dump(exclude={"seed"})
+    assert study.base_bridge.model.seed == 7  # the odometry noise, seeded per trial as the person
+    assert study.sensor_bridge.person.lateral_push_ratio == CALIBRATED["lateral_push_ratio"] < 1.0
+    assert study.base_bridge.model.odom_speed_noise_m_s == CALIBRATED["odom_speed_noise_m_s"] > 0.0
     # the sensor: the same noise, averaged to the study's rate
     ratio = study.sensor_bridge.sensor.noise_n[0] / live.sensor_bridge.sensor.noise_n[0]
     assert ratio == pytest.approx(math.sqrt(125.0 / 1000.0))
@@ -214,3 +216,24 @@ def test_the_energy_plane_recovers_a_known_plane_and_reads_the_papers_means():
     mean = tuple(sum(v[k] for v in TABLE_II.values()) / len(TABLE_II) for k in (2, 3))
     b, c = energy_plane(PAPER_CHANGE["E_L"], mean)
     assert -1.5 < b < 0.0 and c < -2.0
+
+
+def test_the_odometry_reports_a_measured_speed_and_its_differences_as_accelerations():
+    noisy = OmniBase(BaseModelConfig(odom_speed_noise_m_s=1e-3, seed=5))
+    exact = OmniBase(BaseModelConfig(odom_speed_noise_m_s=0.0))
+    readings, errors = [], []
+    for k in range(400):
+        for base in (noisy, exact):
+            base.step(np.array([0.3, 0.0, 0.0]), 0.01)
+        od, true = noisy.odometry(1.0 + 0.01 * k, k), exact.odometry(1.0 + 0.01 * k, k)
+        assert (od.x, od.y, od.yaw) == (true.x, true.y, true.yaw)  # the chassis moves as commanded
+        readings.append(od)
+        errors.append(od.vx - true.vx)
+    assert np.std(errors) == pytest.approx(1e-3, rel=0.15)
+    for prev, od in zip(readings, readings[1:]):  # what the ROS 2 driver reports: consecutive differences
+        assert od.ax == pytest.approx((od.vx - prev.vx) / 0.01)
+    again = OmniBase(BaseModelConfig(odom_speed_noise_m_s=1e-3, seed=5))
+    other = OmniBase(BaseModelConfig(odom_speed_noise_m_s=1e-3, seed=6))
+    for base in (again, other):
+        base.step(np.array([0.3, 0.0, 0.0]), 0.01)
+    assert again.odometry(1.0, 0).vx == readings[0].vx != other.odometry(1.0, 0).vx

@@ -65,12 +65,18 @@ class FaultyBase:
         if dt <= 0:
             return
         self.t += dt
-        t0, t1, t2 = target = tuple(float(v) for v in target)
+        t0, t1, t2 = target
+        target = t0, t1, t2 = float(t0), float(t1), float(t2)
         commanded = abs(t0) > ZERO or abs(t1) > ZERO or abs(t2) > ZERO
         if commanded:
             self.moving_s += dt
             self._last_nonzero = target
-        if self.cfg.fault != "none" and not self.active and self.moving_s >= self.cfg.fault_after_s:
+        if self.cfg.fault == "none":  # the common case, at the loop's rate
+            self.base.step(target, dt)
+            vx, vy, _ = self.base.vel3
+            self.travelled += dt * math.hypot(vx, vy)
+            return
+        if not self.active and self.moving_s >= self.cfg.fault_after_s:
             self.active_since, self.began_wall = self.t, wall
             self._stuck = tuple(float(v) for v in self.base.vel)
         fault = self.cfg.fault if self.active else "none"

@@ -17,6 +17,7 @@ commanded.
 from __future__ import annotations
 
 import math
+import random
 
 import numpy as np
 
@@ -36,6 +37,10 @@ class OmniBase:
         self._inner = (0.0, 0.0, 0.0)  # the second-order loop's first stage
         self._roller_phase = 0.0
         self.braked = False  # the base's own hard stop (BaseDriver.hard_stop)
+        # The odometry's speed is measured (odom_speed_noise_m_s), seeded; its
+        # accelerations are consecutive readings' differences, as the ROS 2 driver's.
+        self._odom_noise = random.Random(cfg.seed)
+        self._odom_last: tuple[float, float, float] | None = None  # (stamp, vx, vy) last reported
 
     @property
     def pose(self) -> np.ndarray:
@@ -135,6 +140,13 @@ class OmniBase:
     def odometry(self, stamp: float, seq: int) -> Odometry:
         """Its state as the base bridge publishes it."""
         (x, y, yaw), (vx, vy, wz), (ax, ay, al) = self._pose, self._vel, self._acc
+        noise = self.cfg.odom_speed_noise_m_s
+        if noise > 0.0:
+            vx, vy = vx + noise * self._odom_noise.gauss(0.0, 1.0), vy + noise * self._odom_noise.gauss(0.0, 1.0)
+            last = self._odom_last
+            if last is not None and stamp > last[0]:
+                ax, ay = (vx - last[1]) / (stamp - last[0]), (vy - last[2]) / (stamp - last[0])
+            self._odom_last = (stamp, vx, vy)
         return Odometry(stamp=stamp, seq=seq, x=x, y=y, yaw=yaw, vx=vx, vy=vy, wz=wz, ax=ax, ay=ay, alpha=al)
 
     def world_velocity(self) -> np.ndarray:

@@ -51,7 +51,7 @@ class PersonConfig(Section):
     # parameters, fore-aft at the step frequency and sideways at the stride
     # frequency, scaled with the walking speed like the oscillation above.
     sway_force_n: float = Field(
-        10.0, ge=0.0, le=100.0, description="lateral force amplitude at the stride frequency, at full walking speed",
+        0.0, ge=0.0, le=100.0, description="lateral force amplitude at the stride frequency, at full walking speed",
         json_schema_extra=fitted(0.0, 30.0, "the gait's lateral push on a pelvis-attached interface: up to tens of "
                                             "newtons (our statement, not a measurement)"))
     step_force_n: float = Field(
@@ -64,6 +64,20 @@ class PersonConfig(Section):
                     "the path's pace whatever the push",
         json_schema_extra=fitted(14.0, 38.0, "a walker's steady push on a walking aid: tens of newtons; a resisted "
                                              "walker slows (our statement, not a measurement)"))
+    lateral_push_ratio: float = Field(
+        0.4, ge=0.2, le=1.0,
+        description="the comfortable push sideways, as a fraction of the comfortable push ahead "
+                    "(comfortable_push_n): a sideways push counts that much more",
+        json_schema_extra=fitted(0.4, 1.0, "side-stepping is slower and weaker than walking ahead: the same push "
+                                           "sideways is the harder one (our statement, not a measurement)"))
+    roll_out: float = Field(
+        0.0, ge=0.0, le=1.0,
+        description="into a stop, how far the person lets the support roll on its own damping instead of braking "
+                    "it along the path's ramp (0: brakes along the ramp; 1: goes with the support from where it "
+                    "would roll to the stop), judged by the support's felt time constant M / C",
+        json_schema_extra=fitted(0.0, 1.0, "people plan with an internal model of what they move (Flanagan and "
+                                           "Wing 1997; Dingwell, Mah and Mussa-Ivaldi 2002): from not at all to "
+                                           "fully"))
     trial_variability: float = Field(0.1, ge=0.0, le=0.5,  # stated, not fitted
                                      description="the person's own variability between trials: the coefficient of "
                                                  "variation of the gait's amplitude (a quarter of it for the step "

@@ -14,6 +14,13 @@ What decides the relations between LT1, LT2 and Table II's sets:
   person slows (``comfortable_push_n``), so LT1's heavy damping (D = 120)
   costs less per metre than eta D v at the path's pace says, and E_L orders
   Table II < LT2 < LT1 by the paper's sizes rather than by D's.
+* A walker plans with what they have felt of the support (an internal
+  model, ``wander.sensor_bridge.felt``): into a stop, they let a support
+  that rolls on for seconds (M / (eta D) of a heavy, lightly damped set) roll
+  there on its own damping instead of braking it along the path's ramp
+  (``roll_out``), so the force spent per metre falls with the set's mass, as
+  in Section V's means; and a push sideways is felt as the harder one
+  (``lateral_push_ratio``), so a heavily damped set slows the side-steps too.
 * The gait pushes on the interface whatever the robot's parameters, sideways
   at the stride frequency (``sway_force_n``) and fore-aft at the step
   frequency (``step_force_n``): a force that does not vanish with D.
@@ -22,6 +29,12 @@ What decides the relations between LT1, LT2 and Table II's sets:
   transients, which ring longer with low D; the gait, filtered by the
   robot's impedance D + i w M (high M the smoothest); the rollers' ripple
   (``roller_ripple``), the same for every set at the same speed.
+* J_mean is computed from the base's odometry, and odometry is measured: its
+  speed carries the encoders' noise (``odom_speed_noise_m_s``), and its
+  accelerations are the differences of consecutive readings, as the ROS 2
+  driver's. Differentiated once more for the jerk, that noise is a floor
+  every condition shares, which the person does not feel (the tuning trials
+  measure the chassis' own motion).
 * The sensor's noise is stated per sample at the live rate (1 kHz); a study
   that simulates at ``rate_hz`` samples the same sensor averaged over
   1 kHz / rate_hz readings, so its per-sample noise is sqrt(rate_hz / 1 kHz)
@@ -56,7 +69,9 @@ CALIBRATED: dict[str, float] = {name: float(_SECTIONS[part].model_fields[name].d
 
 # The model before issue 31: no gait push, no rollers, a walker who keeps the
 # path's pace whatever the push (0: off). For the calibration's "before" column.
-BEFORE: dict[str, float] = {"sway_force_n": 0.0, "step_force_n": 0.0, "comfortable_push_n": 0.0, "roller_ripple": 0.0}
+BEFORE: dict[str, float] = {"sway_force_n": 0.0, "step_force_n": 0.0, "comfortable_push_n": 0.0, "roller_ripple": 0.0,
+                             "roll_out": 0.0, "lateral_push_ratio": 1.0,
+                             "odom_speed_noise_m_s": 0.0}
 
 
 def apply_physics(cfg: WanderConfig, values: dict[str, float], strict: bool = True) -> None:

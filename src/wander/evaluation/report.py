@@ -404,15 +404,17 @@ def relation_holds(metric: str, k: int, simulated: float, p: float | None) -> tu
 WHY_MISSED = {
     "E_L": "E_L per metre at a steady pace is the damping along the motion (eta D v, eq. 4), and starts, stops "
            "and turns add the virtual mass's M a; the calibrated walker slows against a push above the "
-           "comfortable one, which is what narrows LT1's cost, and the gait's sideways push adds a force every "
-           "set pays. Subjects whose Table II damping is above LT2's (S1, S2, S8) still spend about as much as "
+           "comfortable one (sideways sooner than ahead), which flattens the damping's cost, and may let a heavy, "
+           "lightly damped set roll into its stops (roll_out) rather than brake it, which is what makes a heavier "
+           "set cheaper. Subjects whose Table II damping is above LT2's (S1, S2, S8) still spend about as much as "
            "with LT2. {plane}",
     "E_A": "E_A is the twist per radian turned, almost all of it on the figure-8; the paper's own discussion "
            "puts its spread on the subjects' differing ways of turning, which a path the same for everyone "
            "does not have.",
     "J_mean": "J_mean has sources of opposite trend (the sensor's noise / M, LT1 the jerkiest; start and stop "
-              "ringing with low D; the gait filtered by D + i w M, high M the smoothest; the rollers' ripple, "
-              "the same for all): the calibration trades them against the energies.",
+              "ringing with low D; the gait filtered by D + i w M, high M the smoothest) and one every condition "
+              "shares (the odometry's measured speed, differentiated twice): the calibration trades them against "
+              "the energies.",
 }
 
 

@@ -108,6 +108,7 @@ def _loop_config(base: WanderConfig, mass: float, path: str, rate_hz: float, see
     cfg.sensor_bridge.person.mass_kg = mass
     cfg.sensor_bridge.person.path = path
     cfg.sensor_bridge.person.seed = seed
+    cfg.base_bridge.model.seed = seed
     cfg.admittance.tare_samples = int(rate_hz)  # one second of the opening pause
     if calibrated:
         calibrate(cfg, rate_hz, physics=physics)

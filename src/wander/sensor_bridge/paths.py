@@ -27,6 +27,7 @@ import bisect
 import json
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from importlib import resources
 from pathlib import Path as FsPath
 
@@ -225,6 +226,50 @@ class WalkingPath:
             ox, oy, oyaw = self._lap_delta
             return p[0] + laps * ox, p[1] + laps * oy, p[2] + laps * oyaw
         return p
+
+    def stop_ahead(self, t: float) -> tuple[float, float, float, float, float, float] | None:
+        """Where the straight move walked at time ``t`` comes to rest, if it
+        ends in a pause (or the path's end): (x, y, ux, uy, t_start, t_end),
+        the stop point, the move's unit direction (world frame) and the path
+        times the move starts and ends at; None in a pause, a figure-8, a
+        turn on the spot or the intro. A walker who knows the path sees the
+        stop coming. (The person asks at every step: segments are found by
+        bisection in a table made once.)"""
+        if t < self.intro_duration:
+            return None
+        t -= self.intro_duration
+        laps = 0.0
+        if self.loop:
+            laps, t = divmod(t, self.period)
+        ends, stops = self._stop_table
+        i = bisect.bisect_left(ends, t)
+        if i >= len(stops) or stops[i] is None:
+            return None
+        x, y, ux, uy, t0, t1 = stops[i]
+        if laps and self._lap_delta is not None:
+            x, y = x + laps * self._lap_delta[0], y + laps * self._lap_delta[1]
+        begun = self.intro_duration + laps * self.period
+        return x, y, ux, uy, begun + t0, begun + t1
+
+    @cached_property
+    def _stop_table(self) -> tuple[list[float], list[tuple[float, ...] | None]]:
+        """Each segment's end time (from the first segment's start) and, for
+        a straight move that ends in a pause or the path's end, its stop."""
+        ends, stops, begun = [], [], 0.0
+        segs = self._segments
+        for i, seg in enumerate(segs):
+            after = segs[i + 1] if i + 1 < len(segs) else (segs[0] if self.loop else None)
+            stop = None
+            if isinstance(seg, _Move) and (after is None or isinstance(after, _Pause)):
+                dx, dy = seg._delta[0], seg._delta[1]
+                n = math.hypot(dx, dy)
+                if n >= 1e-9:
+                    x, y, _yaw = seg.pose3(1.0)
+                    stop = (x, y, dx / n, dy / n, begun, begun + seg.duration)
+            begun += seg.duration
+            ends.append(begun)
+            stops.append(stop)
+        return ends, stops
 
     def intent(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pose, velocity and acceleration by central differences of the pose."""

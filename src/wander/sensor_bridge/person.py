@@ -27,7 +27,14 @@ spends whatever the robot's parameters. Against a robot that takes more
 than a comfortable push to move (``comfortable_push_n``; a twist counts as
 its torque over TWIST_ARM_M), the person slows: the path's intent is walked
 at a pace that falls while the push's recent mean is above the comfortable
-one and recovers below it. Each walk's gait amplitude varies about the
+one and recovers below it; a push sideways counts 1 / ``lateral_push_ratio``
+times a push ahead. Into a stop the person does not brake a support that
+would roll there by itself: from the support's felt time constant
+(``wander.sensor_bridge.felt``, learned while walking with it), once its
+speed times that constant reaches the stop, the pelvis goes with the
+support (``roll_out`` of the way) and the path's time follows the
+support's progress, until it is slow or past the stop; what is left is
+walked. Each walk's gait amplitude varies about the
 configured one by ``trial_variability`` (a coefficient of variation; a
 quarter of it for the step frequency), seeded. All of
 these are the live stack's and the study's alike, fitted to Section V by
@@ -43,6 +50,7 @@ import math
 import numpy as np
 
 from wander.config.sensor_bridge import PersonConfig
+from wander.sensor_bridge.felt import FeltDynamics
 from wander.sensor_bridge.paths import WalkingPath
 
 # Tracking gains per unit mass (1/s^2, 1/s): a critically damped ~1 Hz loop.
@@ -62,6 +70,12 @@ MIN_PACE = 0.3
 # A twist is felt like a push at the hips: the yaw torque over half an
 # adult's hip breadth (about 0.3 m across).
 TWIST_ARM_M = 0.15
+# Rolling into a stop (``roll_out``): begun above this speed towards the
+# stop, ended below the second (the rest is walked), or once past the stop.
+ROLL_MIN_SPEED = 0.1  # m/s
+ROLL_END_SPEED = 0.05  # m/s
+RETIME_ITERATIONS = 30
+ROLL_BLEND_S = 0.5  # a person goes over from braking to rolling, and back, within about half a second
 
 
 def _floats(v) -> list[float]:
@@ -91,6 +105,10 @@ class SimulatedPerson:
         self.path_time = 0.0
         self.held_s = 0.0  # how long the robot has held still against a push
         self.standing_s: float | None = None  # while given way: for how long
+        self.felt = FeltDynamics()  # the person's model of the support (roll_out)
+        self.rolling: tuple[float, ...] | None = None  # the stop being rolled into (stop_ahead's tuple)
+        self._rolled_to: float | None = None  # the path time of the stop last rolled into
+        self.roll_weight = 0.0  # how far the pelvis goes with the support rather than the path, 0 to roll_out
         # This walk's gait: the person's own, varied from walk to walk (seeded).
         spread = np.random.default_rng((cfg.seed, 0x6A17)).standard_normal(2) * cfg.trial_variability
         self.gait_scale = float(np.exp(spread[0] - 0.5 * cfg.trial_variability ** 2))  # mean 1
@@ -105,6 +123,18 @@ class SimulatedPerson:
     def vel(self) -> np.ndarray:
         """The pelvis' velocity, world frame."""
         return np.array(self._vel)
+
+    def _felt_push(self, fx: float, fy: float, yaw: float) -> float:
+        """The push (world frame) as the person feels it against their
+        comfortable one: a sideways push counts 1 / ``lateral_push_ratio``
+        times a push ahead (side-stepping is slower and weaker than walking
+        ahead), the pelvis' heading telling which is which."""
+        ratio = self.cfg.lateral_push_ratio
+        if ratio >= 1.0:
+            return math.hypot(fx, fy)
+        c, s = math.cos(yaw), math.sin(yaw)
+        ahead, across = c * fx + s * fy, -s * fx + c * fy
+        return math.hypot(ahead, across / ratio)
 
     def _gives_way(self, dt: float, push: float, robot_speed: float) -> bool:
         c = self.cfg
@@ -159,6 +189,39 @@ class SimulatedPerson:
         across = scale * c.sway_force_n * math.sin(0.5 * w * t)
         return ex * along - ey * across, ey * along + ex * across
 
+    def _rolled_path_time(self, rx: float, ry: float, rvx: float, rvy: float) -> float | None:
+        """While the person lets the support roll into the stop ahead
+        (``roll_out``): the path time at which the path is as far along as
+        the support is; None walking the path as it comes. Rolling begins
+        where the support, left to its felt damping, would roll on to the
+        stop (its speed times the felt time constant reaches the stop), and
+        ends once it is slow or past the stop."""
+        if self.rolling is None:
+            tau = self.felt.tau_s
+            stop = self.path.stop_ahead(self.path_time) if tau is not None else None
+            if stop is None:
+                return None
+            x, y, ux, uy, _t0, t1 = stop
+            v, d = rvx * ux + rvy * uy, (x - rx) * ux + (y - ry) * uy
+            if t1 == self._rolled_to or v < ROLL_MIN_SPEED or d <= 0.0 or d > v * tau:
+                return None
+            self.rolling, self._rolled_to = stop, t1  # one roll a stop: what is left is walked
+        x, y, ux, uy, t0, t1 = self.rolling
+        v, d = rvx * ux + rvy * uy, (x - rx) * ux + (y - ry) * uy
+        if d <= 0.0 or v < ROLL_END_SPEED:
+            self.rolling = None
+            return None
+        # the move's progress is monotone in its time: bisect for the support's
+        lo, hi = t0, t1
+        for _ in range(RETIME_ITERATIONS):
+            mid = 0.5 * (lo + hi)
+            px, py, _yaw = self.path.pose3(mid)
+            if (x - px) * ux + (y - py) * uy > d:
+                lo = mid
+            else:
+                hi = mid
+        return 0.5 * (lo + hi)
+
     def step(self, t: float, dt: float, robot_pose: np.ndarray, robot_vel_world: np.ndarray) -> np.ndarray:
         """Advance to time t (path time) by dt; returns the wrench the person
         exerts on the robot, (Fx, Fy, tau_z), in the world frame. Scalar
@@ -175,17 +238,33 @@ class SimulatedPerson:
             self.paused_s += dt
             pdx, pdy, pdyaw, vdx, vdy, vdw, adx, ady, adw = rx, ry, ryaw, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         else:
-            if c.comfortable_push_n > 0.0:
+            rolled = None
+            if c.roll_out > 0.0:
+                self.felt.update(t, rvx, rvy)
+                rolled = self._rolled_path_time(rx, ry, rvx, rvy)
+            if rolled is not None:
+                # the path's time follows the support as it rolls: the walk goes on from where it stops
+                self.behind_s = t - self.paused_s - rolled
+            elif c.comfortable_push_n > 0.0:
                 # a push above the comfortable one slows the walk, below it the walk recovers
                 err = (c.comfortable_push_n - self.push_n) / c.comfortable_push_n
                 self.pace = min(max(self.pace + dt / PACE_ADAPT_S * err, MIN_PACE), 1.0)
                 self.behind_s += (1.0 - self.pace) * dt
-            pace = self.pace
+            pace = self.pace if rolled is None else 1.0
             self.path_time = t - self.paused_s - self.behind_s
             (pdx, pdy, pdyaw), (vdx, vdy, vdw), (adx, ady, adw) = self.path.intent3(self.path_time)
             if pace != 1.0:
                 vdx, vdy, vdw = pace * vdx, pace * vdy, pace * vdw
                 adx, ady, adw = pace * pace * adx, pace * pace * ady, pace * pace * adw
+            if c.roll_out > 0.0:
+                # rolling: the pelvis goes with the support instead of braking it (roll_out of the way)
+                aim = c.roll_out if rolled is not None else 0.0
+                self.roll_weight += (aim - self.roll_weight) * min(1.0, dt / ROLL_BLEND_S)
+            if self.roll_weight > 0.0:
+                r = self.roll_weight
+                q = 1.0 - r
+                pdx, pdy = q * pdx + r * rx, q * pdy + r * ry
+                vdx, vdy, adx, ady = q * vdx + r * rvx, q * vdy + r * rvy, q * adx, q * ady
             if c.gait_fore_aft_m > 0.0 or c.gait_lateral_m > 0.0:
                 add = self._gait_offsets(t - self.paused_s, vdx, vdy)
                 if add is not None:
@@ -198,8 +277,10 @@ class SimulatedPerson:
             # the gait's push on the interface: on the robot, and back on the pelvis
             gx, gy = self._gait_force(t - self.paused_s, vdx, vdy)
             fx, fy = fx - gx, fy - gy
+        if c.roll_out > 0.0:
+            self.felt.feel(-fx, -fy, dt)
         if c.comfortable_push_n > 0.0:
-            felt = max(math.hypot(fx, fy), abs(fz) / TWIST_ARM_M)
+            felt = max(self._felt_push(fx, fy, hyaw), abs(fz) / TWIST_ARM_M)
             self.push_n += (felt - self.push_n) * min(1.0, dt / PUSH_MEMORY_S)
         m, inertia = self.mass, self.inertia
         mx = m * (adx + KD * (vdx - hvx) + KP * (pdx - hx))

@@ -1,0 +1,95 @@
+"""Issue 31: the walker's model of the support (its felt time constant),
+the stop the path shows ahead, the roll into a stop instead of braking, and
+the sideways push felt as the harder one."""
+
+import math
+
+import numpy as np
+import pytest
+
+from wander.config import load_config
+from wander.config.sensor_bridge import PersonConfig
+from wander.sensor_bridge.felt import FeltDynamics
+from wander.sensor_bridge.paths import WalkingPath, load_path_spec
+from wander.sensor_bridge.person import SimulatedPerson
+
+
+def _felt_from_a_support(mass: float, damping: float, seconds: float = 12.0) -> FeltDynamics:
+    """The model fed by a first-order support M v' + C v = F under a push
+    that starts, holds and stops, seen at 100 Hz and pushed at 1 kHz."""
+    felt, v, dt = FeltDynamics(), 0.0, 0.001
+    for k in range(int(seconds / dt)):
+        t = k * dt
+        push = 40.0 if (t % 6.0) < 3.0 else 4.0
+        felt.feel(push, 0.0, dt)
+        v += dt * (push - damping * v) / mass
+        if k % 10 == 9:
+            felt.update(t + dt, v, 0.0)
+    return felt
+
+
+@pytest.mark.parametrize("mass, damping", [(100.0, 28.0), (33.0, 50.8), (10.0, 84.0)])
+def test_the_felt_time_constant_is_the_supports_mass_over_its_damping(mass, damping):
+    felt = _felt_from_a_support(mass, damping)
+    assert felt.tau_s == pytest.approx(mass / damping, rel=0.05)
+
+
+def test_a_support_that_never_changes_speed_tells_nothing_of_its_mass():
+    felt = FeltDynamics()
+    for k in range(1000):
+        felt.feel(10.0, 0.0, 0.01)
+        felt.update(0.01 * (k + 1), 0.3 + 1e-9 * k, 0.0)  # steady: no acceleration to tell M from C
+    assert felt.tau_s is None
+
+
+def test_the_path_shows_the_stop_ahead_of_a_straight_move_and_nothing_else():
+    path = WalkingPath(load_path_spec("evaluation"))
+    assert path.stop_ahead(1.0) is None  # the opening pause
+    x, y, ux, uy, t0, t1 = path.stop_ahead(5.0)  # the first move: 4 m ahead in 11 s after 3 s standing
+    assert (x, y, ux, uy, t0, t1) == pytest.approx((4.0, 0.0, 1.0, 0.0, 3.0, 14.0))
+    assert path.stop_ahead(14.5) is None  # its pause
+    x, y, ux, uy, _t0, t1 = path.stop_ahead(20.0)  # and back
+    assert (x, y, ux, uy, t1) == pytest.approx((0.0, 0.0, -1.0, 0.0, 26.0))
+    assert path.stop_ahead(60.0) is None  # the figure-8 turns all along
+
+
+def _first_stop(roll_out: float, m: float, d: float):
+    """The evaluation path's first move and its pause with the robot at
+    (M, D): the push on the robot along the walk and the robot's x."""
+    from wander.evaluation.closed_loop import ClosedLoop
+
+    cfg = load_config(env={}, overrides={"sensor_bridge": {"rate_hz": 250.0, "person": {
+        "path": "evaluation", "roll_out": roll_out, "trial_variability": 0.0}}})
+    loop = ClosedLoop(cfg)
+    loop.set_params(m, d)
+    tr = loop.run(15.0, trace_every=1)
+    # the robot does not turn on this move: the sensor's x is the walk's
+    return loop, tr["wrench"][:, 0] - loop.sensor.bias[0], tr["pose"][:, 0]
+
+
+def test_a_walker_who_rolls_into_the_stop_brakes_less_and_stops_where_the_path_does():
+    heavy = (100.0, 40.0)  # S6's Table II set: it rolls on for seconds once the push stops
+    _l0, push0, x0 = _first_stop(0.0, *heavy)
+    loop, push1, x1 = _first_stop(1.0, *heavy)
+    dt = loop.dt
+    braking0, braking1 = np.sum(np.maximum(-push0, 0.0)) * dt, np.sum(np.maximum(-push1, 0.0)) * dt
+    assert braking1 < 0.5 * braking0, (braking0, braking1)
+    assert np.sum(np.abs(push1)) < np.sum(np.abs(push0))  # less force spent over the move
+    assert loop.person.felt.tau_s == pytest.approx(100.0 / (0.7 * 40.0), rel=0.3)
+    assert abs(x1[-1] - 4.0) < 0.15 and abs(x0[-1] - 4.0) < 0.15  # both stand at the stop
+    assert loop.person._rolled_to == pytest.approx(14.0)  # it rolled into this stop
+
+
+def test_a_walker_who_does_not_roll_out_is_the_walker_before():
+    # roll_out 0: the person never consults its model of the support
+    loop, _push, _x = _first_stop(0.0, 100.0, 40.0)
+    assert loop.person.felt.tau_s is None and loop.person.roll_weight == 0.0
+
+
+def test_a_sideways_push_counts_as_the_harder_one():
+    person = SimulatedPerson(PersonConfig(lateral_push_ratio=0.5), WalkingPath(load_path_spec("demo")))
+    assert person._felt_push(10.0, 0.0, 0.0) == pytest.approx(10.0)  # ahead
+    assert person._felt_push(0.0, 10.0, 0.0) == pytest.approx(20.0)  # sideways
+    assert person._felt_push(10.0, 0.0, math.pi / 2) == pytest.approx(20.0)  # sideways to a person facing +y
+    even = SimulatedPerson(PersonConfig(lateral_push_ratio=1.0), WalkingPath(load_path_spec("demo")))
+    assert even._felt_push(3.0, 4.0, 0.3) == pytest.approx(5.0)
