@@ -80,10 +80,27 @@ def test_a_walker_who_rolls_into_the_stop_brakes_less_and_stops_where_the_path_d
     assert loop.person._rolled_to == pytest.approx(14.0)  # it rolled into this stop
 
 
-def test_a_walker_who_does_not_roll_out_is_the_walker_before():
-    # roll_out 0: the person never consults its model of the support
-    loop, _push, _x = _first_stop(0.0, 100.0, 40.0)
-    assert loop.person.felt.tau_s is None and loop.person.roll_weight == 0.0
+def test_a_walker_who_does_not_roll_out_never_consults_a_model_of_the_support():
+    from wander.evaluation.closed_loop import ClosedLoop
+
+    cfg = load_config(env={}, overrides={"sensor_bridge": {"rate_hz": 250.0, "person": {
+        "path": "evaluation", "roll_out": 0.0}}})
+    loop = ClosedLoop(cfg)
+    loop.set_params(100.0, 40.0)
+    loop.person.felt = None  # any use of it would raise
+    loop.run(15.0, trace_every=1000)
+    assert loop.person.roll_weight == 0.0 and loop.person.rolling is None
+
+
+def test_a_looped_path_shows_each_laps_stop_where_that_lap_ends():
+    path = WalkingPath({"name": "lap", "loop": True, "segments": [
+        {"move": [1.0, 0, 0], "duration": 2.0}, {"pause": 1.0}, {"move": [0, 0, 90], "duration": 1.0}]})
+    first, third = path.stop_ahead(0.5), path.stop_ahead(2 * 4.0 + 0.5)
+    assert first == pytest.approx((1.0, 0.0, 1.0, 0.0, 0.0, 2.0))
+    # each lap goes on from the last one's end, turned a quarter: the lap's offset, as pose3 has it
+    x, y, _yaw = path.pose3(2 * 4.0 + 2.0)
+    assert third == pytest.approx((x, y, 1.0, 0.0, 8.0, 10.0))
+    assert path.stop_ahead(2.5) is None and path.stop_ahead(3.5) is None  # the pause, the turn on the spot
 
 
 def test_a_sideways_push_counts_as_the_harder_one():
@@ -91,5 +108,8 @@ def test_a_sideways_push_counts_as_the_harder_one():
     assert person._felt_push(10.0, 0.0, 0.0) == pytest.approx(10.0)  # ahead
     assert person._felt_push(0.0, 10.0, 0.0) == pytest.approx(20.0)  # sideways
     assert person._felt_push(10.0, 0.0, math.pi / 2) == pytest.approx(20.0)  # sideways to a person facing +y
+    diagonal = person._felt_push(1.0, 1.0, math.pi / 4)  # straight ahead of a person facing +x +y
+    assert diagonal == pytest.approx(math.sqrt(2.0))
+    assert person._felt_push(-1.0, 1.0, math.pi / 4) == pytest.approx(2.0 * math.sqrt(2.0))
     even = SimulatedPerson(PersonConfig(lateral_push_ratio=1.0), WalkingPath(load_path_spec("demo")))
     assert even._felt_push(3.0, 4.0, 0.3) == pytest.approx(5.0)

@@ -237,3 +237,15 @@ def test_the_odometry_reports_a_measured_speed_and_its_differences_as_accelerati
     for base in (again, other):
         base.step(np.array([0.3, 0.0, 0.0]), 0.01)
     assert again.odometry(1.0, 0).vx == readings[0].vx != other.odometry(1.0, 0).vx
+
+
+def test_the_odometry_read_twice_is_the_same_reading_and_a_stamp_going_back_takes_no_difference():
+    base = OmniBase(BaseModelConfig(odom_speed_noise_m_s=1e-3, seed=2))
+    base.step(np.array([0.3, 0.0, 0.0]), 0.01)
+    first = base.odometry(1.0, 1)
+    assert base.odometry(1.0, 1) == first  # the same stamp: the same reading, as the monitor expects of a copy
+    base.step(np.array([0.3, 0.0, 0.0]), 0.01)
+    back = base.odometry(0.99, 2)
+    assert (back.ax, back.ay) == (0.0, 0.0)  # nothing to difference against, as the ROS 2 driver does
+    on = base.odometry(1.01, 3)
+    assert on.ax == pytest.approx((on.vx - first.vx) / 0.01)  # from the last reading kept, not the one that went back

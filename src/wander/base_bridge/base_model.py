@@ -11,7 +11,12 @@ moves at the drives' velocity with the rollers' ripple on it
 ``roller_passes_per_m`` times per metre, and the chassis' speed dips at each
 pass. The pose integrates the chassis' world-frame velocity at the mid-step
 heading. A hard stop brakes at ``brake_xy``/``brake_w``, whatever is
-commanded.
+commanded. The odometry's speed is measured (``odom_speed_noise_m_s``, the
+same per reading at any rate), and its accelerations are then the
+differences of consecutive readings, as the ROS 2 driver computes them:
+differentiated once more, that noise is a floor of jerk (about 0.5 m/s^3 at
+100 Hz at the fitted value, four times that at 200 Hz) that every set
+shares.
 """
 
 from __future__ import annotations
@@ -40,7 +45,7 @@ class OmniBase:
         # The odometry's speed is measured (odom_speed_noise_m_s), seeded; its
         # accelerations are consecutive readings' differences, as the ROS 2 driver's.
         self._odom_noise = random.Random(cfg.seed)
-        self._odom_last: tuple[float, float, float] | None = None  # (stamp, vx, vy) last reported
+        self._odom_last: tuple[float, ...] | None = None  # (stamp, vx, vy, ax, ay) last reported
 
     @property
     def pose(self) -> np.ndarray:
@@ -142,11 +147,18 @@ class OmniBase:
         (x, y, yaw), (vx, vy, wz), (ax, ay, al) = self._pose, self._vel, self._acc
         noise = self.cfg.odom_speed_noise_m_s
         if noise > 0.0:
-            vx, vy = vx + noise * self._odom_noise.gauss(0.0, 1.0), vy + noise * self._odom_noise.gauss(0.0, 1.0)
             last = self._odom_last
-            if last is not None and stamp > last[0]:
-                ax, ay = (vx - last[1]) / (stamp - last[0]), (vy - last[2]) / (stamp - last[0])
-            self._odom_last = (stamp, vx, vy)
+            if last is not None and stamp == last[0]:
+                vx, vy, ax, ay = last[1:]  # the same reading again
+            else:
+                vx, vy = vx + noise * self._odom_noise.gauss(0.0, 1.0), vy + noise * self._odom_noise.gauss(0.0, 1.0)
+                if last is not None and stamp > last[0]:
+                    ax, ay = (vx - last[1]) / (stamp - last[0]), (vy - last[2]) / (stamp - last[0])
+                    self._odom_last = (stamp, vx, vy, ax, ay)
+                elif last is None:
+                    self._odom_last = (stamp, vx, vy, ax, ay)
+                else:  # a stamp going back: no difference to take (the ROS 2 driver's rule), and not kept
+                    ax = ay = 0.0
         return Odometry(stamp=stamp, seq=seq, x=x, y=y, yaw=yaw, vx=vx, vy=vy, wz=wz, ax=ax, ay=ay, alpha=al)
 
     def world_velocity(self) -> np.ndarray:

@@ -29,13 +29,13 @@ class BaseModelConfig(Section):
         json_schema_extra=fitted(0.0, 0.03, "a mecanum wheel's speed dip at a roller pass: a few per cent of the "
                                             "speed (our statement, not a measurement)"))
     odom_speed_noise_m_s: float = Field(
-        5e-5 / 3, ge=0.0, le=0.01,
+        5e-5 / 3, ge=0.0, le=1e-3,  # far below the standstill check's still_xy and its velocity-step bound
         description="the odometry's measured speed: the standard deviation of its noise per reading (m/s), the "
                     "accelerations then the differences of consecutive readings (what the ROS 2 driver reports); "
                     "the chassis itself moves as commanded",
-        json_schema_extra=fitted(0.0, 5e-5, "wheel encoders quantize the speed: a count of a few micrometres of "
-                                            "travel in a 10 ms reading is tens of micrometres per second (our "
-                                            "statement, not a measurement)"))
+        json_schema_extra=fitted(0.0, 5e-5, "wheel encoders quantize the speed: a count of a few tenths of a "
+                                            "micrometre of travel in a 10 ms reading (the ROS 2 base's 100 Hz) is "
+                                            "tens of micrometres per second (our statement, not a measurement)"))
     seed: int = Field(0, description="the odometry noise's seed")
     roller_passes_per_m: float = Field(12.0, gt=0.0, le=100.0,
                                        description="roller passes per metre travelled: rollers per wheel over the "

@@ -437,8 +437,8 @@ def _plane_text(metric: str, result: dict) -> str:
             f"{pb:+.1f} % of LT1's per 10 N s/m of damping and {pc:+.1f} % per 10 kg of mass{here}. In the "
             "paper's means, effort per metre is lower for the heavier sets and barely depends on damping; in "
             "this person model damping and mass both cost force (eq. 4's eta D v, and M a in starts, stops "
-            "and turns): the comfortable push flattens the damping's slope, and nothing in it makes a heavier "
-            "set cost less. What the paper's effort follows may be the set each person chose (its claim); "
+            "and turns): the comfortable push flattens the damping's slope, and only the roll into a stop "
+            "(roll_out) makes a heavier set cost less. What the paper's effort follows may be the set each person chose (its claim); "
             "this person model spends no effort that depends on a preference.")
 
 

@@ -21,7 +21,6 @@ import numpy as np
 from wander.base_bridge.drivers import ros2_wire as ros2
 from wander.base_bridge.base_faults import FaultyBase
 from wander.base_bridge.base_model import OmniBase
-from wander.bus.messages import Odometry
 from wander.bus.errors import InputRejected, RejectKind
 from wander.bus.runtime import Service
 from wander.bus.session import STATE
@@ -94,9 +93,7 @@ class FakeRos2BaseNode(Service):
             target = self.target.copy() if fresh else np.zeros(3)
         with self.lock:
             self.faulty.step(target, dt, time.time())
-        x, y, yaw = self.base.pose
-        vx, vy, wz = self.base.vel
-        sent = self.faulty.report(Odometry(stamp=time.time(), seq=0, x=x, y=y, yaw=yaw, vx=vx, vy=vy, wz=wz))
+        sent = self.faulty.report(self.base.odometry(time.time(), 0))  # measured as the mock base's is
         if sent is None:
             return
         data = ros2.encode_odometry(ros2.OdomSample(sent.stamp, sent.x, sent.y, sent.yaw, sent.vx, sent.vy, sent.wz))
