@@ -71,12 +71,7 @@ class FaultyBase:
         if commanded:
             self.moving_s += dt
             self._last_nonzero = target
-        if self.cfg.fault == "none":  # the common case, at the loop's rate
-            self.base.step(target, dt)
-            vx, vy, _ = self.base.vel3
-            self.travelled += dt * math.hypot(vx, vy)
-            return
-        if not self.active and self.moving_s >= self.cfg.fault_after_s:
+        if self.cfg.fault != "none" and not self.active and self.moving_s >= self.cfg.fault_after_s:
             self.active_since, self.began_wall = self.t, wall
             self._stuck = tuple(float(v) for v in self.base.vel)
         fault = self.cfg.fault if self.active else "none"

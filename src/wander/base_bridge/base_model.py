@@ -152,13 +152,12 @@ class OmniBase:
                 vx, vy, ax, ay = last[1:]  # the same reading again
             else:
                 vx, vy = vx + noise * self._odom_noise.gauss(0.0, 1.0), vy + noise * self._odom_noise.gauss(0.0, 1.0)
-                if last is not None and stamp > last[0]:
-                    ax, ay = (vx - last[1]) / (stamp - last[0]), (vy - last[2]) / (stamp - last[0])
-                    self._odom_last = (stamp, vx, vy, ax, ay)
-                elif last is None:
-                    self._odom_last = (stamp, vx, vy, ax, ay)
-                else:  # a stamp going back: no difference to take (the ROS 2 driver's rule), and not kept
+                if last is not None and stamp < last[0]:  # going back: no difference to take, and not kept
                     ax = ay = 0.0
+                else:
+                    if last is not None:
+                        ax, ay = (vx - last[1]) / (stamp - last[0]), (vy - last[2]) / (stamp - last[0])
+                    self._odom_last = (stamp, vx, vy, ax, ay)
         return Odometry(stamp=stamp, seq=seq, x=x, y=y, yaw=yaw, vx=vx, vy=vy, wz=wz, ax=ax, ay=ay, alpha=al)
 
     def world_velocity(self) -> np.ndarray:
