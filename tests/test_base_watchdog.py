@@ -152,3 +152,20 @@ def test_a_stalled_step_is_not_integrated_whole():
     s = wd.step(6.2)  # the thread stalled for 5 s
     assert s.dt == MAX_RAMP_STEP_S and s.mode is BaseMode.SILENT
     assert s.target[0] == pytest.approx(1.0 - CFG.accel_xy_max * MAX_RAMP_STEP_S)
+
+
+def test_a_command_handed_over_as_fields_is_checked_as_a_message_is():
+    # the in-process loop's path (accept_velocity): no message, the same rules,
+    # and a speed that is not a number (a message could not carry one) is refused
+    wd = BaseWatchdog(CFG)
+    wd.accept_velocity(WALL0 + 1.0, 0.3, 0.0, 0.0, False, 1.0, WALL0 + 1.0)
+    assert wd.commanded == (0.3, 0.0, 0.0)
+    for vx, wz in ((float("nan"), 0.0), (0.0, float("nan")), (2.0 * CFG.model.v_xy_max, 0.0)):
+        with pytest.raises(InputRejected) as exc:
+            wd.accept_velocity(WALL0 + 1.001, vx, 0.0, wz, False, 1.001, WALL0 + 1.001)
+        assert exc.value.kind is RejectKind.INVALID
+    with pytest.raises(InputRejected):  # not after the last one accepted
+        wd.accept_velocity(WALL0 + 0.999, 0.1, 0.0, 0.0, False, 1.002, WALL0 + 1.002)
+    assert wd.commanded == (0.3, 0.0, 0.0)
+    wd.accept_velocity(WALL0 + 1.003, 0.0, 0.0, 0.0, True, 1.003, WALL0 + 1.003)
+    assert wd.step(1.003).stopping  # the supervisor's stop is passed on as the message's flag is

@@ -43,6 +43,22 @@ def test_nan_is_rejected_in_commands_too():
         VelocityCommand(stamp=1.7e9, seq=1, vx=float("nan"), vy=0, wz=0)
     with pytest.raises(ValidationError):
         Odometry(stamp=1.7e9, seq=1, x=float("inf"), y=0, yaw=0, vx=0, vy=0, wz=0)
+    # the constructor without pydantic's __init__ (the loops' rate) validates the same
+    with pytest.raises(ValidationError):
+        VelocityCommand.new(stamp=1.7e9, seq=1, vx=float("nan"), vy=0, wz=0)
+    with pytest.raises(ValidationError):
+        Odometry.new(stamp=1.7e9, seq=1, x=0, y=0, yaw=0, vx=0, vy=0, wz=0, extra=1)
+
+
+def test_the_wire_bytes_are_pydantics_own_json():
+    # to_bytes skips model_dump_json's str round trip: the bytes must be the same
+    w = Wrench(stamp=1.7e9 + 0.001, seq=3, force=Vector3(x=1e-7, y=-2.5), torque=Vector3(z=123456.789))
+    o = Odometry.new(stamp=1.7e9, seq=1, x=0.1, y=-3e-12, yaw=3.141592653589793, vx=0.5, vy=0, wz=1e5 / 3e3)
+    c = VelocityCommand.new(stamp=1.7e9, seq=2, wrench_seq=None, vx=0.1, vy=0.2, wz=0.0, stopping=True)
+    for m in (w, o, c):
+        assert m.to_bytes() == m.model_dump_json().encode()
+        assert type(m).from_bytes(m.to_bytes()) == m
+    assert o == Odometry(stamp=1.7e9, seq=1, x=0.1, y=-3e-12, yaw=3.141592653589793, vx=0.5, vy=0, wz=1e5 / 3e3)
 
 
 def test_config_layers_file_env_overrides(tmp_path):

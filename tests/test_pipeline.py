@@ -214,3 +214,24 @@ def test_parameters_refused_while_estop_is_engaged():
     d.pipe.engage_estop(d.t, "t", "r")
     with pytest.raises(RequestRejected, match="e-stop"):
         d.pipe.set_params(ParamsRequest(M=50.0, D=100.0))
+
+
+def test_a_sample_handed_over_as_fields_moves_the_robot_as_the_wrench_does():
+    # the in-process loop's path (take_sample) against the node's (on_wrench)
+    a, b = Driver(), Driver()
+    fastest = 0.0
+    for i in range(400):
+        fx, tz = (25.0 * math.sin(i / 40), 2.0 * math.sin(i / 30)) if i >= 20 else (0.0, 0.0)  # at rest first
+        w = a.wrench(fx=fx, tz=tz)
+        cmd = a.pipe.on_wrench(w, rx=a.t, wall=a.t)
+        b.t += DT
+        got = b.pipe.take_sample(b.t, (fx, 0.0, 0.0, 0.0, 0.0, tz), False, 0, rx=b.t, wall=b.t)
+        assert got == (cmd.vx, cmd.vy, cmd.wz, cmd.stopping)
+        fastest = max(fastest, a.speed())
+    assert fastest > 0.03  # it did move (25 N against the default damping)
+    b.t += DT
+    with pytest.raises(InputRejected):  # not a number: beyond the sensor's range, as a parsed one would be refused
+        b.pipe.take_sample(b.t, (float("nan"), 0.0, 0.0, 0.0, 0.0, 0.0), False, 0, rx=b.t, wall=b.t)
+    assert "saturated" not in b.pipe.supervisor.faults
+    b.pipe.take_sample(b.t, (10.0, 0.0, 0.0, 0.0, 0.0, 0.0), True, 0, rx=b.t, wall=b.t)
+    assert "saturated" in b.pipe.supervisor.faults

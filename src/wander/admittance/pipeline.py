@@ -102,19 +102,17 @@ class AdmittancePipeline:
         return np.array(self._v)
 
     # ----- inputs -------------------------------------------------------------
-    def validate(self, w: Wrench, wall: float) -> tuple[float, ...]:
-        """The six values, or InputRejected: beyond the sensor range, stamped
-        in the future, older than ``max_input_age_ms``, not after the last
-        one, or ahead of it by more than the receiver's clock advanced (plus
-        ``max_stamp_jump_ms``: a second stream must not make the real one stale)."""
-        f, t = w.force, w.torque
-        values = (f.x, f.y, f.z, t.x, t.y, t.z)
+    def validate(self, stamp: float, values: tuple[float, ...], wall: float) -> None:
+        """InputRejected for a sample of these six values: beyond the sensor
+        range, stamped in the future, older than ``max_input_age_ms``, not
+        after the last one, or ahead of it by more than the receiver's clock
+        advanced (plus ``max_stamp_jump_ms``: a second stream must not make
+        the real one stale)."""
         axes = self.sensor_range.beyond(values)
         if axes:
             raise InputRejected(RejectKind.INVALID, f"wrench beyond the sensor range on {','.join(axes)}")
         last = None if self.last_stamp is None else (self.last_stamp, self.last_wall)
-        check_stamp("wrench", w.stamp, wall, last, self.stamp_bounds)
-        return values
+        check_stamp("wrench", stamp, wall, last, self.stamp_bounds)
 
     def observe_odometry(self, stamp: float, vx: float, vy: float, wz: float) -> None:
         """The base's measured velocity (body frame), for resuming after a gap."""
@@ -130,36 +128,52 @@ class AdmittancePipeline:
         self._v = (m.vx, m.vy, m.wz) if fresh else ZERO_VELOCITY
 
     def on_wrench(self, w: Wrench, rx: float, wall: float) -> VelocityCommand:
+        """A wrench received (``rx``: the receiver's monotonic clock, ``wall``: its wall clock)."""
+        f, t = w.force, w.torque
+        return self.on_sample(w.stamp, w.seq, (f.x, f.y, f.z, t.x, t.y, t.z), w.saturated, w.status, rx, wall)
+
+    def on_sample(self, stamp: float, seq: int, raw: tuple[float, ...], saturated: bool, status: int,
+                  rx: float, wall: float) -> VelocityCommand:
+        """``on_wrench`` for a wrench's fields."""
+        self.take_sample(stamp, raw, saturated, status, rx, wall)
+        return self._command(wall, seq, stamp)
+
+    def take_sample(self, stamp: float, raw: tuple[float, ...], saturated: bool, status: int, rx: float,
+                    wall: float) -> tuple[float, float, float, bool]:
+        """``on_sample`` without the command's message, for an in-process loop
+        that hands its simulated sensor's sample over and the command on (the
+        command's stamp is ``wall``): (vx, vy, wz, stopping)."""
         try:
-            raw = self.validate(w, wall)
+            self.validate(stamp, raw, wall)
         except InputRejected as exc:
-            if exc.kind is RejectKind.STALE and self.last_stamp is not None and w.stamp <= self.last_stamp:
+            if exc.kind is RejectKind.STALE and self.last_stamp is not None and stamp <= self.last_stamp:
                 self._out_of_order(rx, wall)
             raise
         if "second_wrench_stream" in self.supervisor.faults and \
                 (not self._order_drops or rx - self._order_drops[-1] > INTERLEAVED_CLEAR_S):
             self.supervisor.clear_fault("second_wrench_stream", wall)
-        dt = 0.0 if self.last_stamp is None else min(w.stamp - self.last_stamp, self.cfg.dt_max_s)
+        dt = 0.0 if self.last_stamp is None else min(stamp - self.last_stamp, self.cfg.dt_max_s)
         # The law integrates in stamp time (the sensed signal's own clock); the
         # limits act in receipt time, so no backlog or burst can step the command.
         dt_limit = dt if self.last_rx is None else min(dt, max(rx - self.last_rx, 0.0))
         if self._gap(rx) or (self.last_rx is not None and rx - self.last_rx > self.cfg.wrench_timeout_ms * 1e-3):
             self._resync(wall)
-        self.last_stamp, self.last_wall, self.last_rx, self.last_tick_rx = w.stamp, wall, rx, rx
+        self.last_stamp, self.last_wall, self.last_rx, self.last_tick_rx = stamp, wall, rx, rx
         sup = self.supervisor
         sup.clear_fault("wrench_timeout", wall)
-        if w.saturated:
+        if saturated:
             sup.raise_fault("saturated", "the FT sensor reached its range", wall)
         else:
             sup.clear_fault("saturated", wall)
-        if w.status != 0:
-            sup.raise_fault("sensor_status", f"device status 0x{w.status:08x}", wall)
+        if status != 0:
+            sup.raise_fault("sensor_status", f"device status 0x{status:08x}", wall)
         else:
             sup.clear_fault("sensor_status", wall)
         self._feed_tare(raw)
         t_ext = self.filter(raw, dt)
         self._advance(t_ext, dt, dt_limit)
-        return self._command(wall, w.seq, w.stamp)
+        vx, vy, wz = self._v
+        return vx, vy, wz, not self.allowed
 
     def _out_of_order(self, rx: float, wall: float) -> None:
         drops = [t for t in self._order_drops if rx - t <= INTERLEAVED_WINDOW_S] + [rx]
@@ -213,8 +227,8 @@ class AdmittancePipeline:
             self._v = limited(self.cfg.limits, self._v, ZERO_VELOCITY, dt_limit)
 
     def _command(self, wall: float, wrench_seq: int | None, wrench_stamp: float | None) -> VelocityCommand:
-        self.seq += 1
-        return VelocityCommand(
+        self.seq += 1  # the commands sent are numbered
+        return VelocityCommand.new(
             stamp=wall,
             seq=self.seq,
             wrench_seq=wrench_seq,

@@ -158,7 +158,7 @@ class OmniBase:
                     if last is not None:
                         ax, ay = (vx - last[1]) / (stamp - last[0]), (vy - last[2]) / (stamp - last[0])
                     self._odom_last = (stamp, vx, vy, ax, ay)
-        return Odometry(stamp=stamp, seq=seq, x=x, y=y, yaw=yaw, vx=vx, vy=vy, wz=wz, ax=ax, ay=ay, alpha=al)
+        return Odometry.new(stamp=stamp, seq=seq, x=x, y=y, yaw=yaw, vx=vx, vy=vy, wz=wz, ax=ax, ay=ay, alpha=al)
 
     def world_velocity(self) -> np.ndarray:
         return np.array(self.world_velocity3())

@@ -56,7 +56,8 @@ class BaseWatchdog:
         self.w_max = cfg.model.w_max
         self.commanded: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.target: tuple[float, float, float] = (0.0, 0.0, 0.0)
-        self.last_cmd: VelocityCommand | None = None
+        self.last_cmd_stamp: float | None = None  # the last command accepted: its stamp
+        self.last_cmd_stopping = False  # and whether the safety supervisor issued it
         self.last_cmd_at: float | None = None
         self.last_cmd_wall: float | None = None
         self.estop = False
@@ -68,12 +69,19 @@ class BaseWatchdog:
         """Take a command received at ``now`` (monotonic; ``wall``: the wall
         clock then), or raise InputRejected: beyond the base's speed, stamped
         in the future, too old, out of order, or jumping ahead of the stream."""
-        if math.hypot(cmd.vx, cmd.vy) > self.v_xy_max or abs(cmd.wz) > self.w_max:
+        self.accept_velocity(cmd.stamp, cmd.vx, cmd.vy, cmd.wz, cmd.stopping, now, wall)
+
+    def accept_velocity(self, stamp: float, vx: float, vy: float, wz: float, stopping: bool, now: float,
+                        wall: float) -> None:
+        """``accept`` for a command's fields (an in-process loop's controller
+        hands them over without the message); a speed that is not a number
+        is beyond the base's too."""
+        if not (math.hypot(vx, vy) <= self.v_xy_max and abs(wz) <= self.w_max):
             raise InputRejected(RejectKind.INVALID, "command beyond the base's speed")
-        last = None if self.last_cmd is None else (self.last_cmd.stamp, self.last_cmd_wall)
-        check_stamp("command", cmd.stamp, wall, last, self.stamp_bounds)
-        self.last_cmd, self.last_cmd_at, self.last_cmd_wall = cmd, now, wall
-        self.commanded = (cmd.vx, cmd.vy, cmd.wz)
+        last = None if self.last_cmd_stamp is None else (self.last_cmd_stamp, self.last_cmd_wall)
+        check_stamp("command", stamp, wall, last, self.stamp_bounds)
+        self.last_cmd_stamp, self.last_cmd_stopping, self.last_cmd_at, self.last_cmd_wall = stamp, stopping, now, wall
+        self.commanded = (vx, vy, wz)
 
     def engage(self) -> bool:
         """Latch; True if it was not latched."""
@@ -109,5 +117,5 @@ class BaseWatchdog:
             self.timed_out = silent
             changed = silent
         mode = self.mode  # timed_out is silent now (or no command ever came)
-        stopping = mode is not BaseMode.OK or (self.last_cmd is not None and self.last_cmd.stopping)
+        stopping = mode is not BaseMode.OK or self.last_cmd_stopping
         return WatchdogStep(self.target, mode, dt, changed, stopping)

@@ -29,7 +29,14 @@ class Message(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
     def to_bytes(self) -> bytes:
-        return self.model_dump_json().encode()
+        # model_dump_json's own serializer, without its str round trip (the loop's rate)
+        return self.__pydantic_serializer__.to_json(self)
+
+    @classmethod
+    def new(cls, **fields: Any) -> Self:
+        """``cls(**fields)``: the same validation, without pydantic's
+        ``__init__`` around it (a message a step, at the loop's rate)."""
+        return cls.__pydantic_validator__.validate_python(fields)
 
     @classmethod
     def from_bytes(cls, data: bytes | bytearray | memoryview) -> Self:
@@ -98,8 +105,9 @@ class Wrench(Message):
         """From a 6-vector (Fx, Fy, Fz, Tx, Ty, Tz), as the drivers produce it."""
         fx, fy, fz, tx, ty, tz = values.tolist() if hasattr(values, "tolist") else (float(v) for v in values)
         # one validation of the whole (nested dicts), not one per part: the sensor rate
-        return cls.model_validate({"stamp": stamp, "seq": seq, "force": {"x": fx, "y": fy, "z": fz},
-                                   "torque": {"x": tx, "y": ty, "z": tz}, **fields})
+        return cls.__pydantic_validator__.validate_python({"stamp": stamp, "seq": seq,
+                                                          "force": {"x": fx, "y": fy, "z": fz},
+                                                          "torque": {"x": tx, "y": ty, "z": tz}, **fields})
 
 
 class VelocityCommand(Message):

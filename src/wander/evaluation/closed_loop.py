@@ -83,13 +83,14 @@ class ClosedLoop:
         self.k += 1
         planar = self.person.step(self.t, self.dt, self.seen_pose, self.seen_vel)
         reading, saturated = self.sensor.measure(planar, self.seen_pose[2])
-        w = Wrench.of(self.epoch + self.t, self.k, reading, saturated=saturated)
-        self.last_wrench = w
-        wall = self.epoch + self.t
-        cmd = self.pipeline.on_wrench(w, rx=self.t, wall=wall)
-        self.cmd = (cmd.vx, cmd.vy, cmd.wz)
-        # The base bridge's line, as its node runs it: watchdog, base, monitor.
-        self.watchdog.accept(cmd, self.t, wall)
+        wall = self.epoch + self.t  # the sensor's stamp and the controller's clock: one simulated clock
+        values = tuple(reading.tolist())
+        self._sample = (wall, self.k, values, saturated)
+        # The controller and the base bridge's line as their nodes run them, but
+        # handed the sample's and the command's fields: nothing is sent, so no message is built.
+        vx, vy, wz, stopping = self.pipeline.take_sample(wall, values, saturated, 0, rx=self.t, wall=wall)
+        self.cmd = (vx, vy, wz)
+        self.watchdog.accept_velocity(wall, vx, vy, wz, stopping, self.t, wall)
         out = self.watchdog.step(self.t)
         self.faulty.step(out.target, self.dt)
         self.odom_due = self.k % self.odom_every == 0
@@ -110,6 +111,12 @@ class ClosedLoop:
         self.watchdog.engage()
         self.pipeline.engage_estop(wall, "base_bridge", f"{found.fault.value}: {found.detail}")
         self.base.braked = True
+
+    @property
+    def last_wrench(self) -> Wrench:
+        """The last step's sensor sample as the sensor bridge would publish it."""
+        stamp, seq, values, saturated = self._sample
+        return Wrench.of(stamp, seq, values, saturated=saturated)
 
     def odometry(self):
         """The base's state as the base bridge would publish it now (the

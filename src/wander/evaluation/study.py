@@ -42,7 +42,7 @@ import json
 import math
 import sys
 import time
-from wander.evaluation.workers import worker_pool
+from wander.evaluation.workers import settled, worker_pool
 from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -297,6 +297,7 @@ def evaluate(subject: int, pbo: list[float], cfg: StudyConfig, base: WanderConfi
     rng = np.random.default_rng(cfg.seed * 7919 + subject)
     order = ORDERS[(subject - 1) % len(ORDERS)]
     keys = Keys(base.robot_id)
+    wrench_key, odom_key = keys.wrench, keys.odom  # read once: a key is built at each read
     log = McapLog(folder, f"subject-{subject:02d}-evaluation", keys.prefix,
                   {"robot_id": base.robot_id, "subject": f"S{subject:02d}", "height_cm": h, "weight_kg": mass,
                    "order": ",".join(order), "pbo": json.dumps(pbo), "simulated": "true"})
@@ -312,9 +313,11 @@ def evaluate(subject: int, pbo: list[float], cfg: StudyConfig, base: WanderConfi
         lags = []
 
         def sink(w, odom, loop=loop, lags=lags):
-            log.write(keys.wrench, w.to_bytes(), int(w.stamp * 1e9))
+            at = int(w.stamp * 1e9)
+            log.write(wrench_key, w.to_bytes(), at, at)
             if odom is not None:
-                log.write(keys.odom, odom.to_bytes(), int(odom.stamp * 1e9))
+                at = int(odom.stamp * 1e9)
+                log.write(odom_key, odom.to_bytes(), at, at)
                 (px, py, _), (bx, by, _) = loop.path.pose3(loop.t), loop.base.pose3
                 lags.append(math.hypot(px - bx, py - by))
 
@@ -339,6 +342,7 @@ def tune_subject(args) -> dict:
     check, PBO's answers and result; what ``evaluate_subject`` goes on from."""
     subject, cfg, base_json = args
     base = WanderConfig.model_validate_json(base_json)
+    settled()
     t0, cpu0 = time.perf_counter(), time.process_time()
     h, mass, paper_m, paper_d = TABLE_II[subject]
     out = {"subject": subject, "height_cm": h, "weight_kg": mass, "paper_pbo": [paper_m, paper_d],
@@ -363,6 +367,7 @@ def evaluate_subject(args) -> dict:
     """A tuned subject's evaluation (LT1, LT2 and its PBO set, recorded), added to ``tune_subject``'s result."""
     out, cfg, base_json = args
     base = WanderConfig.model_validate_json(base_json)
+    settled()
     t0, cpu0 = time.perf_counter(), time.process_time()
     subject = out["subject"]
     s = out.get("surface")

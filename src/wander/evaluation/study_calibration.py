@@ -39,7 +39,7 @@ from wander.evaluation.study import StudyConfig
 from wander.evaluation.report import (CONDS, METRICS, PAPER_CHANGE, PAPER_SIGNIFICANT, percent_change, relation_holds,
                                       wilcoxon_pairs)
 from wander.evaluation.table2 import TABLE_II
-from wander.evaluation.workers import worker_pool
+from wander.evaluation.workers import settled, worker_pool
 from wander.params import CONDITIONS
 
 BASES = ("LT1", "LT2")
@@ -73,6 +73,7 @@ def trial_metrics(subject: int, condition: str, values: dict[str, float], rate_h
 
 def _job(args):
     subject, condition, values, rate_hz = args
+    settled()
     return subject, condition, trial_metrics(subject, condition, values, rate_hz)
 
 

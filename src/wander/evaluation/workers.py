@@ -8,10 +8,18 @@ this project's 2-core machine: the robustness sweep of 4 subjects took 14.2 s
 of CPU with them and 6.9 s without, for the same 7 s of wall time). The
 limit must be in the environment before numpy loads, so the workers are
 started fresh (spawn) with it.
+
+A simulation job allocates a few small objects a step for hours of simulated
+walking, and the cyclic garbage collector's passes would scan everything the
+process holds each time (its imported modules are most of it): ``settled``,
+at a job's start, freezes what is there, so the passes scan the job's own
+objects (measured with an instruction count: 2.5 % of a tuning and
+evaluation walk's instructions).
 """
 
 from __future__ import annotations
 
+import gc
 import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
@@ -25,3 +33,11 @@ def worker_pool(workers: int, **kwargs) -> ProcessPoolExecutor:
         os.environ.setdefault(name, value)  # inherited by the spawned workers
     return ProcessPoolExecutor(max_workers=max(1, workers), mp_context=multiprocessing.get_context("spawn"),
                                **kwargs)
+
+
+def settled() -> None:
+    """At a long job's start in a worker: collect once, then keep what the
+    process holds now (modules, the previous job's results that are still
+    referenced) out of the collector's later passes."""
+    gc.collect()
+    gc.freeze()

@@ -75,11 +75,13 @@ class McapLog:
             self._channels[topic] = cid
         return cid
 
-    def write(self, key: str, payload: bytes, log_time_ns: int) -> None:
-        """A sample as received. Its stamp (if it has one) is the publish time."""
+    def write(self, key: str, payload: bytes, log_time_ns: int, publish_ns: int | None = None) -> None:
+        """A sample as received. Its stamp (if it has one) is the publish
+        time; ``publish_ns``: the writer made the message and knows it."""
         if payload.lstrip()[:1] not in (b"{", b"["):
             raise ValueError(f"{key}: not JSON")
-        publish_ns = _stamp_ns(leading_stamp(payload), log_time_ns)
+        if publish_ns is None:
+            publish_ns = _stamp_ns(leading_stamp(payload), log_time_ns)
         cid = self._channels.get(key)
         if cid is None:
             cid = self._channel(key)

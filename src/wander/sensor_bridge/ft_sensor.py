@@ -46,7 +46,10 @@ class FTSensorModel:
         the world frame; the sensor frame is the base frame. Returns the
         reading and whether any axis saturated."""
         c, s = math.cos(robot_yaw), math.sin(robot_yaw)
-        fx, fy, tz = wrench_world.tolist() if isinstance(wrench_world, np.ndarray) else map(float, wrench_world)
+        if isinstance(wrench_world, tuple):  # the simulated person's three floats
+            fx, fy, tz = wrench_world
+        else:
+            fx, fy, tz = wrench_world.tolist() if isinstance(wrench_world, np.ndarray) else map(float, wrench_world)
         if self._next >= len(self._normals):
             self._normals, self._next = self.rng.standard_normal((NOISE_BLOCK, 6)).tolist(), 0
         e0, e1, e2, e3, e4, e5 = self._normals[self._next]

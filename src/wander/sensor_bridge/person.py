@@ -78,8 +78,11 @@ RETIME_ITERATIONS = 30
 ROLL_BLEND_S = 0.5  # a person goes over from braking to rolling, and back, within about half a second
 
 
-def _floats(v) -> list[float]:
-    """A pose or velocity (an array, or a sequence of numbers) as Python floats."""
+def _floats(v) -> tuple[float, ...] | list[float]:
+    """A pose or velocity (an array, or a sequence of numbers) as Python
+    floats; a tuple is taken as it is (the base's own state, three floats)."""
+    if type(v) is tuple:
+        return v
     if isinstance(v, np.ndarray):
         return v.tolist()
     return [float(x) for x in v]
@@ -222,7 +225,7 @@ class SimulatedPerson:
                 hi = mid
         return 0.5 * (lo + hi)
 
-    def step(self, t: float, dt: float, robot_pose: np.ndarray, robot_vel_world: np.ndarray) -> np.ndarray:
+    def step(self, t: float, dt: float, robot_pose, robot_vel_world) -> tuple[float, float, float]:
         """Advance to time t (path time) by dt; returns the wrench the person
         exerts on the robot, (Fx, Fy, tau_z), in the world frame. Scalar
         arithmetic: this runs at the sensor rate, and the study runs it for
@@ -293,4 +296,4 @@ class SimulatedPerson:
         hvx, hvy, hvw = hvx + dt * (mx + fx) / m, hvy + dt * (my + fy) / m, hvw + dt * (mz + fz) / inertia
         self._vel = (hvx, hvy, hvw)
         self._pose = (hx + dt * hvx, hy + dt * hvy, hyaw + dt * hvw)
-        return np.array([-fx, -fy, -fz])
+        return -fx, -fy, -fz
