@@ -13,8 +13,11 @@ A simulation job allocates a few small objects a step for hours of simulated
 walking, and the cyclic garbage collector's passes would scan everything the
 process holds each time (its imported modules are most of it): ``settled``,
 at a job's start, freezes what is there, so the passes scan the job's own
-objects (measured with an instruction count: 2.5 % of a tuning and
-evaluation walk's instructions).
+objects, and lets the youngest generation grow to a few thousand objects
+before a pass (Python's default is 700). Measured by instruction count on
+three tuning trials and 30 s of a recorded evaluation walk: the freeze takes
+2.5 % off, the threshold 3 % more (5,000: 3.0 %, 20,000: 2.7 %, 100,000:
+2.0 %).
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
 
+YOUNG_OBJECTS = 5000  # allocations between the collector's passes over the youngest objects
 SINGLE_THREAD = {name: "1" for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
 
 
@@ -41,3 +45,4 @@ def settled() -> None:
     referenced) out of the collector's later passes."""
     gc.collect()
     gc.freeze()
+    gc.set_threshold(YOUNG_OBJECTS, 20, 20)

@@ -21,10 +21,12 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from wander.bus import messages
+from wander.recorder.mcap_write import McapWriter
 from wander.bus.schemas import (EVENT_SCHEMA, EVENTS_TOPIC, MESSAGE_ENCODING, SCHEMA_ENCODING, channel_schema,
                                 leading_stamp, model_for_key, schema_bytes)
 
-COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+# The chunks' compression by the recorder's name for it (mcap_write's names: "" is none).
+COMPRESSION = {"zstd": "zstd", "lz4": "lz4", "none": ""}
 # The channels' topics and schemas are wander.bus.schemas' (the Foxglove bridge serves the same).
 __all__ = ["EVENTS_TOPIC", "EVENT_SCHEMA", "McapLog", "is_complete", "model_for_key", "recover"]
 
@@ -57,7 +59,8 @@ class McapLog:
         path = self.folder / f"{self.name}-{len(self.files):03d}.mcap"
         self._fh = open(path, "wb")
         self.files.append(path)
-        self._writer = Writer(self._fh, chunk_size=self.chunk_size, compression=self.compression)
+        # the mcap library's Writer's file, written with struct (mcap_write: the same bytes, a fraction of the CPU)
+        self._writer = McapWriter(self._fh, chunk_size=self.chunk_size, compression=self.compression)
         self._writer.start(profile="", library="wander")
         self._writer.add_metadata("session", self.metadata | {"part": str(len(self.files) - 1)})
         self._channels: dict[str, int] = {}
