@@ -169,3 +169,14 @@ def test_a_command_handed_over_as_fields_is_checked_as_a_message_is():
     assert wd.commanded == (0.3, 0.0, 0.0)
     wd.accept_velocity(WALL0 + 1.003, 0.0, 0.0, 0.0, True, 1.003, WALL0 + 1.003)
     assert wd.step(1.003).stopping  # the supervisor's stop is passed on as the message's flag is
+
+
+def test_a_command_stamped_with_no_clocks_time_is_refused():
+    wd = BaseWatchdog(CFG)
+    wd.accept_velocity(WALL0 + 1.0, 0.3, 0.0, 0.0, False, 1.0, WALL0 + 1.0)
+    for stamp in (float("nan"), -1.0):
+        with pytest.raises(InputRejected):
+            wd.accept_velocity(stamp, 0.1, 0.0, 0.0, False, 1.001, WALL0 + 1.001)
+    assert wd.last_cmd_stamp == WALL0 + 1.0
+    with pytest.raises(InputRejected):  # the order check still holds after them
+        wd.accept_velocity(WALL0 + 0.99, 0.1, 0.0, 0.0, False, 1.002, WALL0 + 1.002)

@@ -235,3 +235,15 @@ def test_a_sample_handed_over_as_fields_moves_the_robot_as_the_wrench_does():
     assert "saturated" not in b.pipe.supervisor.faults
     b.pipe.take_sample(b.t, (10.0, 0.0, 0.0, 0.0, 0.0, 0.0), True, 0, rx=b.t, wall=b.t)
     assert "saturated" in b.pipe.supervisor.faults
+
+
+def test_a_sample_stamped_with_no_clocks_time_is_refused():
+    # take_sample's stamp is a number, not a parsed message: NaN and zero are
+    # refused as a message's would be, and the stream's last stamp is kept
+    d = Driver()
+    d.push(5)
+    last = d.pipe.last_stamp
+    for stamp in (float("nan"), 0.0, float("inf")):
+        with pytest.raises(InputRejected):
+            d.pipe.take_sample(stamp, (0.0,) * 6, False, 0, rx=d.t, wall=d.t)
+    assert d.pipe.last_stamp == last

@@ -7,6 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from wander.bus.errors import InputRejected, RejectKind
+from wander.bus.messages import STAMP_MAX
 
 
 @dataclass(frozen=True)
@@ -23,6 +24,8 @@ def check_stamp(what: str, stamp: float, wall: float, last: tuple[float, float] 
     accepted one. The jump is the last one's latency minus this one's: with
     ages bounded, one stream on one clock never jumps by more than the age
     bound; a stream stamped ahead does."""
+    if not 0.0 < stamp < STAMP_MAX:  # a message's own rule, for a stamp handed over as a number (NaN too)
+        raise InputRejected(RejectKind.INVALID, f"{what} stamp {stamp!r} is no clock's")
     if stamp > wall + b.max_skew_s:
         raise InputRejected(RejectKind.INVALID, f"{what} stamp {stamp - wall:.3f} s in the future")
     if wall - stamp > b.max_age_s:

@@ -14,10 +14,12 @@ walking, and the cyclic garbage collector's passes would scan everything the
 process holds each time (its imported modules are most of it): ``settled``,
 at a job's start, freezes what is there, so the passes scan the job's own
 objects, and lets the youngest generation grow to a few thousand objects
-before a pass (Python's default is 700). Measured by instruction count on
-three tuning trials and 30 s of a recorded evaluation walk: the freeze takes
-2.5 % off, the threshold 3 % more (5,000: 3.0 %, 20,000: 2.7 %, 100,000:
-2.0 %).
+before a pass (Python's default is 700; the older two are passed over every
+20 passes of the one younger, against 10). Measured by instruction count on
+three tuning trials and 30 s of a recorded evaluation walk (5.70 G
+instructions before this project's 2026-12-24 speed-up): the freeze, with
+the collection before it, takes 1.2 % of that off; the threshold 2.5 % more
+(5,000: 2.7 %, 20,000: 2.3 %, 100,000: 1.7 %, each against the same walk).
 """
 
 from __future__ import annotations
@@ -42,7 +44,9 @@ def worker_pool(workers: int, **kwargs) -> ProcessPoolExecutor:
 def settled() -> None:
     """At a long job's start in a worker: collect once, then keep what the
     process holds now (modules, the previous job's results that are still
-    referenced) out of the collector's later passes."""
+    referenced) out of the collector's later passes. A process that runs a
+    job itself (``study.run_subject``) is settled the same way: its
+    collector passes over the young less often from then on, nothing else."""
     gc.collect()
     gc.freeze()
     gc.set_threshold(YOUNG_OBJECTS, 20, 20)

@@ -59,11 +59,14 @@ def _compress(data: bytes, compression: str) -> bytes:
 
 class McapWriter:
     """An MCAP file on ``stream``: ``start``, then metadata, schemas, channels
-    and messages, then ``finish``. ``compression``: "zstd", "lz4" or "" (none)."""
+    and messages, then ``finish``. ``compression``: "zstd", "lz4" or "" (none).
+    The stream is a buffered one (a file opened "wb", a BytesIO), which
+    writes all it is given: the records' offsets count on it."""
 
     def __init__(self, stream: BinaryIO, chunk_size: int = 1 << 20, compression: str = "zstd"):
         if compression not in COMPRESSIONS:
             raise ValueError(f"compression must be one of {COMPRESSIONS}, not {compression!r}")
+        _compress(b"", compression)  # a missing compressor says so now, not at the first chunk's end
         self._out, self.chunk_size, self.compression = stream, chunk_size, compression
         self._pos = stream.tell() if stream.seekable() else 0  # where the next byte goes (the records' offsets)
         self._schemas: list[bytes] = []  # records, for the summary
@@ -170,8 +173,8 @@ class McapWriter:
         self._new_chunk()
 
     def flush(self) -> None:
-        """Close the open chunk and hand what is written to the stream (a
-        crash after this loses nothing before it)."""
+        """Close the open chunk and hand what is written to the stream's own
+        flush (no fsync: McapLog.flush does that)."""
         self._finish_chunk()
         self._out.flush()
 
