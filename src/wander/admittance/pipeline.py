@@ -130,17 +130,12 @@ class AdmittancePipeline:
     def on_wrench(self, w: Wrench, rx: float, wall: float) -> VelocityCommand:
         """A wrench received (``rx``: the receiver's monotonic clock, ``wall``: its wall clock)."""
         f, t = w.force, w.torque
-        return self.on_sample(w.stamp, w.seq, (f.x, f.y, f.z, t.x, t.y, t.z), w.saturated, w.status, rx, wall)
-
-    def on_sample(self, stamp: float, seq: int, raw: tuple[float, ...], saturated: bool, status: int,
-                  rx: float, wall: float) -> VelocityCommand:
-        """``on_wrench`` for a wrench's fields."""
-        self.take_sample(stamp, raw, saturated, status, rx, wall)
-        return self._command(wall, seq, stamp)
+        self.take_sample(w.stamp, (f.x, f.y, f.z, t.x, t.y, t.z), w.saturated, w.status, rx, wall)
+        return self._command(wall, w.seq, w.stamp)
 
     def take_sample(self, stamp: float, raw: tuple[float, ...], saturated: bool, status: int, rx: float,
                     wall: float) -> tuple[float, float, float, bool]:
-        """``on_sample`` without the command's message, for an in-process loop
+        """``on_wrench`` for a wrench's fields, without the command's message, for an in-process loop
         that hands its simulated sensor's sample over and the command on (the
         command's stamp is ``wall``): (vx, vy, wz, stopping)."""
         try:

@@ -74,9 +74,7 @@ class McapWriter:
         self._chunk_indexes: list[bytes] = []
         self._metadata_indexes: list[bytes] = []
         self._counts: dict[int, int] = {}  # messages per channel, in the order they first came
-        self._messages = 0
-        self._chunks = 0
-        self._start = self._end = 0  # the file's message log times
+        self._spans: list[tuple[int, int]] = []  # each chunk's first and last log time: the file's are theirs
         self._new_chunk()
 
     def _new_chunk(self) -> None:
@@ -123,13 +121,6 @@ class McapWriter:
         return cid
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0) -> None:
-        if self._messages == 0:
-            self._start = log_time
-        elif log_time < self._start:
-            self._start = log_time
-        if log_time > self._end:
-            self._end = log_time
-        self._messages += 1
         self._counts[channel_id] = self._counts.get(channel_id, 0) + 1
         if self._chunk_messages == 0:
             self._chunk_start = log_time
@@ -149,7 +140,7 @@ class McapWriter:
         """The open chunk (if it holds a message), then its message indexes."""
         if self._chunk_messages == 0:
             return
-        self._chunks += 1
+        self._spans.append((self._chunk_start, self._chunk_end))
         data = b"".join(self._chunk)
         packed = _compress(data, self.compression)
         chunk_at = self._pos
@@ -185,9 +176,12 @@ class McapWriter:
         self._write(_record(DATA_END, struct.pack("<I", 0)))
         summary_start = self._pos
         groups, summary = [], b""
-        statistics = _record(STATISTICS, struct.pack("<QHIIIIQQ", self._messages, len(self._schemas),
+        spans = self._spans
+        first = min(start for start, _end in spans) if spans else 0
+        last = max(end for _start, end in spans) if spans else 0
+        statistics = _record(STATISTICS, struct.pack("<QHIIIIQQ", sum(self._counts.values()), len(self._schemas),
                                                      len(self._channels), 0, len(self._metadata_indexes),
-                                                     self._chunks, self._start, self._end) +
+                                                     len(spans), first, last) +
                              struct.pack("<I", 10 * len(self._counts)) +
                              b"".join(struct.pack("<HQ", c, n) for c, n in self._counts.items()))
         for opcode, records in ((SCHEMA, self._schemas), (CHANNEL, self._channels), (STATISTICS, [statistics]),
