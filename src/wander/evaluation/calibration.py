@@ -34,7 +34,8 @@ What decides the relations between LT1, LT2 and Table II's sets:
   accelerations are the differences of consecutive readings, as the ROS 2
   driver's. Differentiated once more for the jerk, that noise is a floor
   every condition shares (about 0.5 m/s^3 at 100 Hz), which the study's
-  person does not feel (its tuning trials measure the chassis' own motion).
+  person does not feel (its tuning trials measure the chassis' own motion),
+  nor the live simulated subject (``comfort.FELT_BELOW_HZ``).
 * The sensor's noise is stated per sample at the live rate (1 kHz); a study
   that simulates at ``rate_hz`` samples the same sensor averaged over
   1 kHz / rate_hz readings, so its per-sample noise is sqrt(rate_hz / 1 kHz)

@@ -5,7 +5,8 @@ A trial yields two measurements from the live streams:
 
 * effort E: the mean planar force the person exerts on the robot [N];
 * smoothness J: the mean jerk magnitude of the base, sqrt(Jx^2 + Jy^2), from
-  its acceleration samples [m/s^3] (the paper's J_mean).
+  its acceleration samples [m/s^3] (the paper's J_mean); read off the
+  odometry (the live subject), of the accelerations below FELT_BELOW_HZ.
 
 The subject's cost of a set (M, D) trades the two off and adds a personal
 preference that depends on body mass (the paper found r = 0.59 between
@@ -38,6 +39,23 @@ W_SMOOTH = 0.5
 W_PERSONAL = 1.0
 SAME_BELOW = 0.02
 FLIP_SCALE = 0.10
+# The live subject reads the base's accelerations off its odometry, which are
+# differences of measured speeds (``odom_speed_noise_m_s``). Differentiated
+# once more, the readings' noise is a jerk floor of about 2.2 m/s^3 at the
+# simulated base's 200 Hz: four times the chassis' own jerk in a tuning trial
+# (0.3-0.8 m/s^3), the same for every set, and nothing a person strapped to
+# the chassis feels. Judged on it, the subject's jerk term is flat and out of
+# order: (70, 40) read 2.17 and (33, 72.6) 2.15, where the chassis moved at
+# 0.47 and 0.69. So the live subject judges the jerk of the accelerations
+# below FELT_BELOW_HZ, where the chassis' motion in these trials is (the gait
+# near 2 Hz, the starts and stops); that leaves about 0.002 m/s^3 of the
+# floor. The in-process study and ``wander bench demo`` measure the chassis
+# itself at 100 Hz, which carries no readings' noise, unfiltered: on one
+# tuning lap of a 70 kg person the two agree within 0.03 m/s^3 from M = 33
+# up, and at LT1's M = 10 the chassis' jerk above 10 Hz (the sensor's noise
+# through a light set) is felt by the study's subject and not by the live
+# one (0.81 against 0.54 m/s^3).
+FELT_BELOW_HZ = 10.0
 
 
 @dataclass
@@ -70,9 +88,11 @@ class ComfortModel:
         return answer
 
 
-def trial_measurements(force_xy: np.ndarray, acc_t: np.ndarray, acc_xy: np.ndarray) -> tuple[float, float]:
+def trial_measurements(force_xy: np.ndarray, acc_t: np.ndarray, acc_xy: np.ndarray,
+                       felt_below_hz: float | None = None) -> tuple[float, float]:
     """(E, J) from a trial's tared planar forces (N x 2) and the base's
     acceleration samples (K x 2) at their stamps (K); J is the paper's
-    J_mean (``wander.evaluation.metrics.mean_jerk``), 0 with no samples."""
+    J_mean (``wander.evaluation.metrics.mean_jerk``) of the accelerations
+    below ``felt_below_hz`` (None: as they are), 0 with no samples."""
     effort = float(np.mean(np.hypot(force_xy[:, 0], force_xy[:, 1]))) if len(force_xy) else 0.0
-    return effort, mean_jerk(acc_t, acc_xy) or 0.0
+    return effort, mean_jerk(acc_t, acc_xy, felt_below_hz) or 0.0

@@ -28,7 +28,7 @@ import numpy as np
 
 from wander.bus.errors import RequestRejected
 from wander.bus.messages import Answer, Odometry, SessionState, Trial, WindowMeasurement, Wrench
-from wander.evaluation.subject.comfort import ComfortModel, trial_measurements
+from wander.evaluation.subject.comfort import FELT_BELOW_HZ, ComfortModel, trial_measurements
 from wander.bus.runtime import Service
 from wander.bus.session import Unreachable, request
 from wander.config.admittance import SensorRange
@@ -146,7 +146,7 @@ class SimulatedSubjectNode(Service):
             return
         f = self._window(self.forces, t0, t1)
         a = self._window(self.accs, t0, t1)
-        effort, jerk = trial_measurements(f[:, 1:], a[:, 0], a[:, 1:])
+        effort, jerk = trial_measurements(f[:, 1:], a[:, 0], a[:, 1:], FELT_BELOW_HZ)  # measured odometry: what is felt
         if not (np.isfinite(effort) and np.isfinite(jerk)):
             self.measured[t.trial_id] = None  # never an answer from a broken measurement; the console runs it again
             self.log.warning("comparison %d, set %s: effort %s, jerk %s are no measurement; not judged",
