@@ -2,23 +2,27 @@
 odometry's noise. It reads the base's accelerations off the published
 odometry (differences of measured speeds at the simulated base's 200 Hz),
 whose readings' noise, differentiated once more, is a jerk floor of about
-2.2 m/s^3 for every set; before this it judged that floor: (70, 40) read
+2 m/s^3 for every set; before this it judged that floor (every set read
+2.1-2.2): (70, 40) read
 2.17 m/s^3 and (33, 72.6) 2.15, where the chassis moved at 0.47 and 0.69.
 These trials are walked in-process by the live stack's person and base
-(the tuning walk of a 70 kg person), and their odometry goes through the
-subject node's own input and measurement."""
+(the tuning walk of a 70 kg person), the whole loop at the base's 200 Hz
+(live, the sensor and controller run at 1 kHz), and their odometry goes
+through the subject node's own input and measurement."""
 
 import logging
 import threading
 
 import numpy as np
 
-from wander.bus.messages import Trial
+from wander.bus.messages import AdmittanceParams, Trial
 from wander.config import load_config
 from wander.evaluation.metrics import mean_jerk
 from wander.evaluation.study import StudyConfig, TrialWalk
 from wander.evaluation.subject.comfort import FELT_BELOW_HZ, ComfortModel
 from wander.evaluation.subject.node import SimulatedSubjectNode
+
+PARAMS = AdmittanceParams(M=40.0, D=60.0, Jz=13.2, Dz=19.8, eta=0.7)
 
 
 def _subject(cfg) -> SimulatedSubjectNode:
@@ -64,3 +68,40 @@ def test_the_live_subject_judges_the_chassis_jerk_not_the_odometrys_noise():
         assert abs(jerk - raw) < 0.05, (key, jerk, raw)  # what the chassis did, at these masses
     # and the sets are in the chassis' order
     assert (judged[(70.0, 40.0)] < judged[(33.0, 72.6)]) == (chassis[(70.0, 40.0)][0] < chassis[(33.0, 72.6)][0])
+
+
+def test_a_window_of_repeated_or_out_of_order_stamps_is_judged_in_order_or_refused():
+    """A second odometry publisher or a replay gives repeated and
+    out-of-order stamps: the felt jerk's filter took its rate from their
+    median step (zero: ZeroDivisionError; negative: ValueError), the tick
+    raised every 0.1 s and the process died. Now the rows are put in stamp
+    order, one per stamp; a window too thin for the filter is not judged."""
+    from wander.evaluation.subject.node import MIN_ODOMETRY_SAMPLES, odometry_in_order
+
+    rows = np.array([[3.0, 1.0, 0.0], [1.0, 2.0, 0.0], [3.0, 9.0, 9.0], [2.0, 3.0, 0.0], [1.0, 8.0, 8.0]])
+    assert odometry_in_order(rows).tolist() == [[1.0, 2.0, 0.0], [2.0, 3.0, 0.0], [3.0, 1.0, 0.0]]
+    base = load_config(env={})
+    opt = base.optimizer
+    node = _subject(base)
+    applied, n = 1.0e9, 2000
+    stamps = applied + np.arange(n) * 0.005
+    for k in range(n):  # every stamp three times, the others from foreign publishers: the median step is 0
+        node.forces.append((stamps[k], 1.0, 0.0))
+        node.accs.append((stamps[k], 0.01 * np.sin(k / 20.0), 0.0))
+        node.accs.append((stamps[k], 5.0, -5.0))
+        node.accs.append((stamps[k], -5.0, 5.0))
+    trial = Trial(trial_id="dup", iteration=0, which="A", params=PARAMS, applied_at=applied,
+                  ended_at=stamps[-1])
+    node._measure(trial, stamps[-1] + 1.0)
+    got = node.measured["dup"]
+    assert got is not None and got[0].jerk < 1.0  # the first reading of each stamp: about 0.06 m/s^3
+    thin = _subject(base)
+    for k in range(0, n, 100):  # an odometry dropout: 20 samples over the window
+        thin.forces.append((stamps[k], 1.0, 0.0))
+        thin.accs.append((stamps[k], 0.0, 0.0))
+    assert len([s for s in stamps[::100] if applied + opt.settle_s <= s]) <= MIN_ODOMETRY_SAMPLES
+    trial = Trial(trial_id="thin", iteration=0, which="A", params=PARAMS, applied_at=applied,
+                  ended_at=stamps[-1])
+    thin._measure(trial, stamps[-1] + 1.0)
+    assert thin.measured["thin"] is None
+

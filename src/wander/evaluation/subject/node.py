@@ -38,6 +38,23 @@ BUFFER_S = 120.0
 LATENCY_S = 0.1
 
 
+# The fewest odometry samples a window is judged on: the felt jerk's filter
+# (``metrics.jerk_magnitudes``) needs more than 30, and a 5 s trial
+# (optimizer.min_trial_s) at the base's 200 Hz has 1,000.
+MIN_ODOMETRY_SAMPLES = 30
+
+
+def odometry_in_order(rows: np.ndarray) -> np.ndarray:
+    """A window's (stamp, ax, ay) rows in stamp order, one per stamp: the
+    felt jerk's filter takes its rate from the median step, which a repeated
+    or out-of-order stamp (a second publisher, a replay) would make zero or
+    negative."""
+    if len(rows) == 0:
+        return rows
+    _, first = np.unique(rows[:, 0], return_index=True)  # sorted stamps, each one's first row
+    return rows[first]
+
+
 def plausible_force(fx: float, fy: float, sensor_range: SensorRange) -> bool:
     """A planar force the sensor can measure: finite and within its range
     (``admittance.sensor_range``, the controller's rule). Anything else on the
@@ -145,7 +162,12 @@ class SimulatedSubjectNode(Service):
                              t.iteration + 1, t.which)
             return
         f = self._window(self.forces, t0, t1)
-        a = self._window(self.accs, t0, t1)
+        a = odometry_in_order(self._window(self.accs, t0, t1))
+        if len(a) <= MIN_ODOMETRY_SAMPLES:
+            self.measured[t.trial_id] = None  # too thin to be felt: the filter needs more, the console runs it again
+            self.log.warning("comparison %d, set %s: %d odometry samples in its window; not judged",
+                             t.iteration + 1, t.which, len(a))
+            return
         effort, jerk = trial_measurements(f[:, 1:], a[:, 0], a[:, 1:], FELT_BELOW_HZ)  # measured odometry: what is felt
         if not (np.isfinite(effort) and np.isfinite(jerk)):
             self.measured[t.trial_id] = None  # never an answer from a broken measurement; the console runs it again
