@@ -7,9 +7,11 @@ both sets is measured it answers by its hidden comfort model
 
 The body is the sensor bridge's simulated person (same mass and seed). A
 trial's window is [applied_at + settle_s, applied_at + settle_s + trial_s]
-on message stamps, cut at the trial's end; a trial that ran less than
+on message stamps, cut at the trial's end, and measured once both streams
+have passed its end by their stamps; a trial that ran less than
 ``min_trial_s`` is not judged (the optimizer would refuse the answer), and a
-window that began before this subject was listening (it restarted) is not
+window that began before this subject was listening (it restarted), that the
+streams stop short of, or too thin for the felt jerk's filter is not
 measured: the console runs the comparison again. The sensor's bias, estimated
 once with the robot standing still at the start, is kept on disk
 (``<optimizer.data_dir>/simulated_subject-<robot>.json``), so a restarted
@@ -36,6 +38,9 @@ from wander.config.admittance import SensorRange
 BUFFER_S = 120.0
 # Data of a window's last instant is here this long after it (bus latency).
 LATENCY_S = 0.1
+# A window is measured once both streams have passed its end by their stamps;
+# streams that have not within this long after it do not make one.
+STREAM_WAIT_S = 5.0
 
 
 # The fewest odometry samples a window is judged on: the felt jerk's filter
@@ -159,6 +164,16 @@ class SimulatedSubjectNode(Service):
         if not self.forces or not self.accs or self.forces[0][0] > t0 or self.accs[0][0] > t0:
             self.measured[t.trial_id] = None
             self.log.warning("comparison %d, set %s: its window began before I was listening; not measured",
+                             t.iteration + 1, t.which)
+            return
+        if self.forces[-1][0] < t1 or self.accs[-1][0] < t1:
+            # The window's last samples are still on their way: their stamps say so, not the clock (a
+            # trial's end arrives as soon as the console switches; a restarted or starved process
+            # receives the streams late). Streams that stop short of it do not make a window.
+            if now < t1 + STREAM_WAIT_S:
+                return
+            self.measured[t.trial_id] = None
+            self.log.warning("comparison %d, set %s: the streams stopped before its window's end; not measured",
                              t.iteration + 1, t.which)
             return
         f = self._window(self.forces, t0, t1)

@@ -81,7 +81,6 @@ def test_a_window_of_repeated_or_out_of_order_stamps_is_judged_in_order_or_refus
     rows = np.array([[3.0, 1.0, 0.0], [1.0, 2.0, 0.0], [3.0, 9.0, 9.0], [2.0, 3.0, 0.0], [1.0, 8.0, 8.0]])
     assert odometry_in_order(rows).tolist() == [[1.0, 2.0, 0.0], [2.0, 3.0, 0.0], [3.0, 1.0, 0.0]]
     base = load_config(env={})
-    opt = base.optimizer
     node = _subject(base)
     applied, n = 1.0e9, 2000
     stamps = applied + np.arange(n) * 0.005
@@ -96,12 +95,51 @@ def test_a_window_of_repeated_or_out_of_order_stamps_is_judged_in_order_or_refus
     got = node.measured["dup"]
     assert got is not None and got[0].jerk < 1.0  # the first reading of each stamp: about 0.06 m/s^3
     thin = _subject(base)
-    for k in range(0, n, 100):  # an odometry dropout: 20 samples over the window
+    for k in [*range(0, n, 100), n - 1]:  # an odometry dropout: 21 samples over the window, to its end
         thin.forces.append((stamps[k], 1.0, 0.0))
         thin.accs.append((stamps[k], 0.0, 0.0))
-    assert len([s for s in stamps[::100] if applied + opt.settle_s <= s]) <= MIN_ODOMETRY_SAMPLES
+    assert len(thin.accs) <= MIN_ODOMETRY_SAMPLES
     trial = Trial(trial_id="thin", iteration=0, which="A", params=PARAMS, applied_at=applied,
                   ended_at=stamps[-1])
     thin._measure(trial, stamps[-1] + 1.0)
     assert thin.measured["thin"] is None
 
+
+
+def test_a_window_is_measured_once_its_streams_have_passed_its_end_by_their_stamps():
+    """A trial's end reaches the subject as soon as the console switches
+    sets, and a restarted or starved subject receives the streams late:
+    it measured at once, on what had arrived (in CI, after a restart, a
+    window of 0 samples was answered with effort 0). Now it waits for both
+    streams to pass the window's end by their stamps, and a stream that
+    stops short of it for STREAM_WAIT_S makes no window."""
+    from wander.evaluation.subject.node import STREAM_WAIT_S
+
+    base = load_config(env={})
+    opt = base.optimizer
+    applied = 1.0e9
+    t1 = applied + opt.settle_s + opt.trial_s
+    stamps = applied - 1.0 + np.arange(int((t1 - applied + 2.0) / 0.005)) * 0.005
+    node = _subject(base)
+
+    def arrive(upto):
+        for s in stamps[(stamps > (node.accs[-1][0] if node.accs else -1.0)) & (stamps <= upto)]:
+            node.forces.append((s, 10.0, 0.0))
+            node.accs.append((s, 0.0, 0.0))
+
+    trial = Trial(trial_id="late", iteration=0, which="A", params=PARAMS, applied_at=applied, ended_at=t1)
+    arrive(applied + 2.0)  # the trial has ended; its streams are 2 s into it
+    node._measure(trial, t1 + 0.2)
+    assert "late" not in node.measured  # waiting, not judged on a cut window
+    arrive(t1 + 0.5)
+    node._measure(trial, t1 + 0.6)
+    m = node.measured["late"][0]
+    assert m.samples == int(round((m.t1 - m.t0) / 0.005)) + 1 and m.effort_n == 10.0
+    stopped = _subject(base)
+    node = stopped
+    arrive(applied + 2.0)
+    trial = Trial(trial_id="stopped", iteration=0, which="A", params=PARAMS, applied_at=applied, ended_at=t1)
+    stopped._measure(trial, t1 + STREAM_WAIT_S - 0.1)
+    assert "stopped" not in stopped.measured
+    stopped._measure(trial, t1 + STREAM_WAIT_S + 0.1)
+    assert stopped.measured["stopped"] is None
