@@ -10,7 +10,10 @@ clock at the study's rate), for several subject seeds:
    grid of trials walked as the tuning walks (``MeasuredSurface``, cubic
    between the nodes) plus its personal term; the hidden optimum is that
    cost's minimum on a fine grid;
-2. a session of H_max comparisons answered by the subject from the trials it walks;
+2. a session of H_max comparisons answered by the subject from the trials it
+   walks, each judged on ``trial_s`` of the clock after ``settle_s`` (the live
+   subject's window: a slowed walk covers less than a lap in it, and a
+   different part of the lap each time);
 3. the distance of the session's result from the hidden optimum, in box
    units (each axis over its range, ``box_distance``).
 """
@@ -28,9 +31,16 @@ from wander.evaluation.subject.replay import box_distance
 from wander.params import MD_BOX
 
 FINE = 121  # points per axis of the grid the hidden optimum is searched on
+WINDOWS = ("live", "lap")
 
 
-def recovery(seed: int, grid: int = 6, mass: float | None = None, base_json: str | None = None) -> dict:
+def recovery(seed: int, grid: int = 6, mass: float | None = None, base_json: str | None = None,
+             windows: str = "live") -> dict:
+    """One subject seed; ``windows``: the session's trials judged as make run's
+    live subject judges them ("live", ``trial_s`` of the clock) or on whole laps
+    ("lap", the study's rule)."""
+    if windows not in WINDOWS:
+        raise ValueError(f"windows must be one of {', '.join(WINDOWS)}, not {windows!r}")
     base = WanderConfig.model_validate_json(base_json) if base_json else load_config(env={})
     mass = base.sensor_bridge.person.mass_kg if mass is None else mass
     # The live stack's person and sensor (make run's), not the study's calibrated ones.
@@ -44,19 +54,21 @@ def recovery(seed: int, grid: int = 6, mass: float | None = None, base_json: str
     cost = surface.terms(mm, dd) + W_PERSONAL * subject.personal(mm, dd)  # ComfortModel.cost, off the surface
     k = np.unravel_index(int(np.argmin(cost)), cost.shape)
     optimum = [float(mm[k]), float(dd[k])]
-    # The session, with its own walk: the study's tuning, answered by this subject.
-    session = tune(seed, cfg, base, subject, mass=mass)
+    # The session, with its own walk, answered by this subject on make run's
+    # windows: trial_s of the clock after settle_s, as the live subject measures
+    # (the hidden cost above is each set's over a whole lap).
+    session = tune(seed, cfg, base, subject, mass=mass, lap=windows == "lap")
     return {"seed": seed, "mass_kg": mass, "optimum": optimum, "best": session["best"],
             "error_box": box_distance(session["best"], optimum), "m_pref": subject.m_pref, "d_pref": subject.d_pref,
             "surface": {"effort_n": values[..., 0].tolist(), "jerk": values[..., 1].tolist()}}
 
 
-def bench_demo(seeds=range(10), grid: int = 6, workers: int = 2, progress=None) -> dict:
+def bench_demo(seeds=range(10), grid: int = 6, workers: int = 2, progress=None, windows: str = "live") -> dict:
     base_json = load_config(env={}).model_dump_json()
     rows = []
     with ProcessPoolExecutor(max_workers=workers) as pool:
         for row in pool.map(recovery, list(seeds), [grid] * len(seeds), [None] * len(seeds),
-                            [base_json] * len(seeds)):
+                            [base_json] * len(seeds), [windows] * len(seeds)):
             rows.append(row)
             if progress:
                 progress(row)

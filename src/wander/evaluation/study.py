@@ -190,10 +190,17 @@ class TrialWalk:
     """The tuning walk: the person walks the tuning path continuously while
     sets are switched on the fly; each trial is measured after settling."""
 
-    def __init__(self, subject: int, cfg: StudyConfig, base: WanderConfig, mass: float | None = None):
-        """Table II's subject, or (``mass``) a person of that mass whose seed is ``subject``."""
+    def __init__(self, subject: int, cfg: StudyConfig, base: WanderConfig, mass: float | None = None,
+                 lap: bool = True):
+        """Table II's subject, or (``mass``) a person of that mass whose seed
+        is ``subject``. ``lap``: a trial is one lap of the path's time, however
+        slowly the person walks it (the study's); False: ``trial_s`` of the
+        clock, the window the live subject of ``make run`` measures, which
+        covers less than a lap of a slowed walk and a different part of it
+        each time."""
         mass = TABLE_II[subject][1] if mass is None else mass
         self.cfg = cfg
+        self.lap = lap
         self.loop = ClosedLoop(_loop_config(base, mass, cfg.tuning_path, cfg.rate_hz, subject, cfg.calibrated))
         _run(self.loop, self.loop.path.intro_duration)
 
@@ -203,7 +210,10 @@ class TrialWalk:
         walks it, so that A and B are judged on the same walk."""
         self.loop.set_params(*point)
         _run(self.loop, self.cfg.settle_s)
-        f, a = _joined(_walk_for(self.loop, self.cfg.trial_s, TRIAL_STEP_S, self.cfg.trial_s / MIN_PACE))
+        if self.lap:
+            f, a = _joined(_walk_for(self.loop, self.cfg.trial_s, TRIAL_STEP_S, self.cfg.trial_s / MIN_PACE))
+        else:
+            f, a = _run(self.loop, self.cfg.trial_s)
         return trial_measurements(f, a[:, 0], a[:, 1:])
 
 
@@ -230,8 +240,9 @@ def hidden_preference(subject: int, cfg: StudyConfig, surface: MeasuredSurface |
     return ReplayPreference((m, d), surface, cfg.error_rate if error_rate is None else error_rate, seed=seed)
 
 
-def tune(subject: int, cfg: StudyConfig, base: WanderConfig, model, mass: float | None = None) -> dict:
-    walk = TrialWalk(subject, cfg, base, mass=mass)
+def tune(subject: int, cfg: StudyConfig, base: WanderConfig, model, mass: float | None = None,
+         lap: bool = True) -> dict:
+    walk = TrialWalk(subject, cfg, base, mass=mass, lap=lap)
     opt = PreferenceOptimizer(MD_BOX, max_evals=cfg.comparisons + 1, seed=cfg.seed * 1000 + subject)
     opt.ask()
     log = []

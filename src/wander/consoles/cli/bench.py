@@ -216,6 +216,9 @@ def _demo_parser(bsub) -> None:
     b = bsub.add_parser("demo", help="does make run's simulated subject find its hidden optimum? (in-process)")
     b.add_argument("--seeds", type=int, default=10, help="subject seeds 0..N-1")
     b.add_argument("--grid", type=int, default=6, help="trials per axis for the subject's hidden cost")
+    b.add_argument("--windows", choices=("live", "lap"), default="live",
+                   help="live: the session's trials judged on trial_s of the clock, as make run's subject judges "
+                        "them; lap: on whole laps of the path, however slowly walked (the study's rule)")
     b.add_argument("--workers", type=int, default=2)
     b.add_argument("--json", action="store_true")
     b.set_defaults(fn=cmd_bench_demo)
@@ -227,11 +230,11 @@ def cmd_bench_demo(args) -> int:
     say = None if args.json else (lambda r: print(f"  seed {r['seed']}: result ({r['best'][0]:.1f}, {r['best'][1]:.1f})"
                                                    f", hidden optimum ({r['optimum'][0]:.1f}, {r['optimum'][1]:.1f})"
                                                    f": {r['error_box']:.3f} of the box", file=sys.stderr, flush=True))
-    out = bench_demo(range(args.seeds), args.grid, args.workers, progress=say)
+    out = bench_demo(range(args.seeds), args.grid, args.workers, progress=say, windows=args.windows)
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"make run's subject over {args.seeds} seeds: distance of the result from its hidden optimum "
+        print(f"make run's subject over {args.seeds} seeds ({args.windows} windows): distance of the result from its hidden optimum "
               f"median {out['median']:.3f}, worst {out['worst']:.3f}, mean {out['mean']:.3f} of the box")
     return 0
 
