@@ -76,7 +76,7 @@ def test_a_window_of_repeated_or_out_of_order_stamps_is_judged_in_order_or_refus
     median step (zero: ZeroDivisionError; negative: ValueError), the tick
     raised every 0.1 s and the process died. Now the rows are put in stamp
     order, one per stamp; a window too thin for the filter is not judged."""
-    from wander.evaluation.subject.node import MIN_ODOMETRY_SAMPLES, odometry_in_order
+    from wander.evaluation.subject.node import MIN_WINDOW_SAMPLES, odometry_in_order
 
     rows = np.array([[3.0, 1.0, 0.0], [1.0, 2.0, 0.0], [3.0, 9.0, 9.0], [2.0, 3.0, 0.0], [1.0, 8.0, 8.0]])
     assert odometry_in_order(rows).tolist() == [[1.0, 2.0, 0.0], [2.0, 3.0, 0.0], [3.0, 1.0, 0.0]]
@@ -95,14 +95,23 @@ def test_a_window_of_repeated_or_out_of_order_stamps_is_judged_in_order_or_refus
     got = node.measured["dup"]
     assert got is not None and got[0].jerk < 1.0  # the first reading of each stamp: about 0.06 m/s^3
     thin = _subject(base)
-    for k in [*range(0, n, 100), n - 1]:  # an odometry dropout: 21 samples over the window, to its end
+    for k in range(n):  # an odometry dropout: 21 samples over the window, to its end
         thin.forces.append((stamps[k], 1.0, 0.0))
-        thin.accs.append((stamps[k], 0.0, 0.0))
-    assert len(thin.accs) <= MIN_ODOMETRY_SAMPLES
+        if k % 100 == 0 or k == n - 1:
+            thin.accs.append((stamps[k], 0.0, 0.0))
+    assert len(thin.accs) <= MIN_WINDOW_SAMPLES
     trial = Trial(trial_id="thin", iteration=0, which="A", params=PARAMS, applied_at=applied,
                   ended_at=stamps[-1])
     thin._measure(trial, stamps[-1] + 1.0)
     assert thin.measured["thin"] is None
+    gap = _subject(base)  # a gap in the wrench stream over the whole window: it read as effort 0
+    for k in range(n):
+        if k == 0 or k == n - 1:
+            gap.forces.append((stamps[k], 1.0, 0.0))
+        gap.accs.append((stamps[k], 0.0, 0.0))
+    trial = Trial(trial_id="gap", iteration=0, which="A", params=PARAMS, applied_at=applied, ended_at=stamps[-1])
+    gap._measure(trial, stamps[-1] + 1.0)
+    assert gap.measured["gap"] is None
 
 
 

@@ -73,5 +73,5 @@ def bench_demo(seeds=range(10), grid: int = 6, workers: int = 2, progress=None, 
             if progress:
                 progress(row)
     errors = [r["error_box"] for r in rows]
-    return {"rows": rows, "median": float(np.median(errors)), "worst": float(np.max(errors)),
+    return {"windows": windows, "rows": rows, "median": float(np.median(errors)), "worst": float(np.max(errors)),
             "mean": float(np.mean(errors))}

@@ -43,10 +43,12 @@ LATENCY_S = 0.1
 STREAM_WAIT_S = 5.0
 
 
-# The fewest odometry samples a window is judged on: the felt jerk's filter
-# (``metrics.jerk_magnitudes``) needs more than 30, and a 5 s trial
-# (optimizer.min_trial_s) at the base's 200 Hz has 1,000.
-MIN_ODOMETRY_SAMPLES = 30
+# The fewest samples of each stream a window is judged on: the felt jerk's
+# filter (``metrics.jerk_magnitudes``) needs more than 30 odometry samples, and
+# an effort needs forces (a gap in the wrench stream read as effort 0); a 5 s
+# trial (optimizer.min_trial_s) has 1,000 odometry samples at the base's
+# 200 Hz and 5,000 wrenches at the sensor's 1 kHz.
+MIN_WINDOW_SAMPLES = 30
 
 
 def odometry_in_order(rows: np.ndarray) -> np.ndarray:
@@ -173,15 +175,17 @@ class SimulatedSubjectNode(Service):
             if now < t1 + STREAM_WAIT_S:
                 return
             self.measured[t.trial_id] = None
-            self.log.warning("comparison %d, set %s: the streams stopped before its window's end; not measured",
-                             t.iteration + 1, t.which)
+            self.log.warning("comparison %d, set %s: its window ends at %.3f, the last wrench is stamped %.3f and "
+                             "the last odometry %.3f, %.1f s later (a stream stopped, or its clock is behind); "
+                             "not measured", t.iteration + 1, t.which, t1, self.forces[-1][0], self.accs[-1][0],
+                             STREAM_WAIT_S)
             return
         f = self._window(self.forces, t0, t1)
         a = odometry_in_order(self._window(self.accs, t0, t1))
-        if len(a) <= MIN_ODOMETRY_SAMPLES:
-            self.measured[t.trial_id] = None  # too thin to be felt: the filter needs more, the console runs it again
-            self.log.warning("comparison %d, set %s: %d odometry samples in its window; not judged",
-                             t.iteration + 1, t.which, len(a))
+        if len(a) <= MIN_WINDOW_SAMPLES or len(f) <= MIN_WINDOW_SAMPLES:
+            self.measured[t.trial_id] = None  # too thin to be judged; the console runs it again
+            self.log.warning("comparison %d, set %s: %d odometry samples and %d wrenches in its window; not judged",
+                             t.iteration + 1, t.which, len(a), len(f))
             return
         effort, jerk = trial_measurements(f[:, 1:], a[:, 0], a[:, 1:], FELT_BELOW_HZ)  # measured odometry: what is felt
         if not (np.isfinite(effort) and np.isfinite(jerk)):
