@@ -3,8 +3,8 @@ odometry's noise. It reads the base's accelerations off the published
 odometry (differences of measured speeds at the simulated base's 200 Hz),
 whose readings' noise, differentiated once more, is a jerk floor of about
 2 m/s^3 for every set; before this it judged that floor (every set read
-2.1-2.2): (70, 40) read
-2.17 m/s^3 and (33, 72.6) 2.15, where the chassis moved at 0.47 and 0.69.
+2.1-2.2): (70, 40) read 2.17 m/s^3 and (33, 72.6) 2.15, where the chassis
+moved at 0.47 and 0.69.
 These trials are walked in-process by the live stack's person and base
 (the tuning walk of a 70 kg person), the whole loop at the base's 200 Hz
 (live, the sensor and controller run at 1 kHz), and their odometry goes
@@ -114,7 +114,6 @@ def test_a_window_of_repeated_or_out_of_order_stamps_is_judged_in_order_or_refus
     assert gap.measured["gap"] is None
 
 
-
 def test_a_window_is_measured_once_its_streams_have_passed_its_end_by_their_stamps():
     """A trial's end reaches the subject as soon as the console switches
     sets, and a restarted or starved subject receives the streams late:
@@ -131,22 +130,21 @@ def test_a_window_is_measured_once_its_streams_have_passed_its_end_by_their_stam
     stamps = applied - 1.0 + np.arange(int((t1 - applied + 2.0) / 0.005)) * 0.005
     node = _subject(base)
 
-    def arrive(upto):
+    def arrive(node, upto):
         for s in stamps[(stamps > (node.accs[-1][0] if node.accs else -1.0)) & (stamps <= upto)]:
             node.forces.append((s, 10.0, 0.0))
             node.accs.append((s, 0.0, 0.0))
 
     trial = Trial(trial_id="late", iteration=0, which="A", params=PARAMS, applied_at=applied, ended_at=t1)
-    arrive(applied + 2.0)  # the trial has ended; its streams are 2 s into it
+    arrive(node, applied + 2.0)  # the trial has ended; its streams are 2 s into it
     node._measure(trial, t1 + 0.2)
     assert "late" not in node.measured  # waiting, not judged on a cut window
-    arrive(t1 + 0.5)
+    arrive(node, t1 + 0.5)
     node._measure(trial, t1 + 0.6)
     m = node.measured["late"][0]
     assert m.samples == int(round((m.t1 - m.t0) / 0.005)) + 1 and m.effort_n == 10.0
     stopped = _subject(base)
-    node = stopped
-    arrive(applied + 2.0)
+    arrive(stopped, applied + 2.0)
     trial = Trial(trial_id="stopped", iteration=0, which="A", params=PARAMS, applied_at=applied, ended_at=t1)
     stopped._measure(trial, t1 + STREAM_WAIT_S - 0.1)
     assert "stopped" not in stopped.measured

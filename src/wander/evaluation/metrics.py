@@ -29,6 +29,10 @@ import numpy as np
 
 MIN_DISTANCE_M = 1e-3
 MIN_ANGLE_RAD = 1e-3
+# The fewest acceleration samples the jerk's low-pass is applied to: the
+# forward-backward filter pads 15 samples at each end (three times its five
+# coefficients); fewer than twice that are differenced as they are.
+FILTER_MIN_SAMPLES = 30
 
 
 @dataclass
@@ -53,7 +57,7 @@ def _trapezoid_weighted(values_at_odom: np.ndarray, increments: np.ndarray) -> f
 def jerk_magnitudes(t: np.ndarray, acc_xy: np.ndarray, filter_hz: float | None = None) -> np.ndarray:
     acc = np.asarray(acc_xy, dtype=float)
     t = np.asarray(t, dtype=float)
-    if filter_hz is not None and len(t) > 30:
+    if filter_hz is not None and len(t) > FILTER_MIN_SAMPLES:
         from scipy.signal import butter, filtfilt
 
         fs = 1.0 / float(np.median(np.diff(t)))

@@ -205,9 +205,10 @@ class TrialWalk:
         _run(self.loop, self.loop.path.intro_duration)
 
     def trial(self, point) -> tuple[float, float]:
-        """(effort, jerk) of a trial of ``point`` = (M, D): ``trial_s`` of the
-        path's time, one lap of the tuning walk, however slowly the person
-        walks it, so that A and B are judged on the same walk."""
+        """(effort, jerk) of a trial of ``point`` = (M, D), after ``settle_s``:
+        with ``lap``, ``trial_s`` of the path's time, one lap of the tuning
+        walk, however slowly the person walks it, so that A and B are judged
+        on the same walk; without, ``trial_s`` of the clock."""
         self.loop.set_params(*point)
         _run(self.loop, self.cfg.settle_s)
         if self.lap:

@@ -43,17 +43,17 @@ FLIP_SCALE = 0.10
 # differences of measured speeds (``odom_speed_noise_m_s``). Differentiated
 # once more, the readings' noise is a jerk floor of about 2 m/s^3 at the
 # simulated base's 200 Hz: three to six times the chassis' own jerk in a
-# tuning trial (0.3-0.8 m/s^3), the same for every set, and nothing a person strapped to
-# the chassis feels. Judged on it, the subject's jerk term is flat and out of
+# tuning trial (0.3-0.8 m/s^3), the same for every set, and nothing a person
+# strapped to the chassis feels. Judged on it, the subject's jerk term is flat and out of
 # order: on one tuning lap of a 70 kg person (the loop in-process at
 # 200 Hz), (70, 40) read 2.17 and (33, 72.6) 2.15, where the chassis moved
 # at 0.47 and 0.69. So the live subject judges the jerk of the accelerations
 # below FELT_BELOW_HZ, where the chassis' motion in these trials is (the gait
 # near 2 Hz, the starts and stops); that leaves about 0.01 m/s^3 of the
 # floor on a standing base (2.01 unfiltered). The in-process study and
-# ``wander bench demo`` measure the chassis itself at 100 Hz, which carries no readings' noise, unfiltered: on one
-# tuning lap of a 70 kg person the two agree within 0.03 m/s^3 from M = 33
-# up, and at LT1's M = 10 the chassis' jerk above 10 Hz (the sensor's noise
+# ``wander bench demo`` measure the chassis itself at 100 Hz, which carries
+# no readings' noise, unfiltered: on one tuning lap of a 70 kg person the
+# two agree within 0.03 m/s^3 from M = 33 up, and at LT1's M = 10 the chassis' jerk above 10 Hz (the sensor's noise
 # through a light set) is felt by the study's subject and not by the live
 # one (0.81 against 0.54 m/s^3).
 FELT_BELOW_HZ = 10.0

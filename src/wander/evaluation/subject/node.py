@@ -30,6 +30,7 @@ import numpy as np
 
 from wander.bus.errors import RequestRejected
 from wander.bus.messages import Answer, Odometry, SessionState, Trial, WindowMeasurement, Wrench
+from wander.evaluation.metrics import FILTER_MIN_SAMPLES
 from wander.evaluation.subject.comfort import FELT_BELOW_HZ, ComfortModel, trial_measurements
 from wander.bus.runtime import Service
 from wander.bus.session import Unreachable, request
@@ -44,11 +45,11 @@ STREAM_WAIT_S = 5.0
 
 
 # The fewest samples of each stream a window is judged on: the felt jerk's
-# filter (``metrics.jerk_magnitudes``) needs more than 30 odometry samples, and
-# an effort needs forces (a gap in the wrench stream read as effort 0); a 5 s
-# trial (optimizer.min_trial_s) has 1,000 odometry samples at the base's
+# filter needs more odometry samples than this (``metrics.FILTER_MIN_SAMPLES``),
+# and an effort needs forces (a gap in the wrench stream read as effort 0); a
+# 5 s trial (optimizer.min_trial_s) has 1,000 odometry samples at the base's
 # 200 Hz and 5,000 wrenches at the sensor's 1 kHz.
-MIN_WINDOW_SAMPLES = 30
+MIN_WINDOW_SAMPLES = FILTER_MIN_SAMPLES
 
 
 def odometry_in_order(rows: np.ndarray) -> np.ndarray:
@@ -56,8 +57,6 @@ def odometry_in_order(rows: np.ndarray) -> np.ndarray:
     felt jerk's filter takes its rate from the median step, which a repeated
     or out-of-order stamp (a second publisher, a replay) would make zero or
     negative."""
-    if len(rows) == 0:
-        return rows
     _, first = np.unique(rows[:, 0], return_index=True)  # sorted stamps, each one's first row
     return rows[first]
 
