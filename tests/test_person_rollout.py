@@ -53,7 +53,7 @@ def test_the_path_shows_the_stop_ahead_of_a_straight_move_and_nothing_else():
     assert path.stop_ahead(60.0) is None  # the figure-8 turns all along
 
 
-def _first_stop(roll_out: float, m: float, d: float):
+def _first_stop(roll_out: float, m: float, d: float, seconds: float = 15.0):
     """The evaluation path's first move and its pause with the robot at
     (M, D): the push on the robot along the walk and the robot's x."""
     from wander.evaluation.closed_loop import ClosedLoop
@@ -62,7 +62,7 @@ def _first_stop(roll_out: float, m: float, d: float):
         "path": "evaluation", "roll_out": roll_out, "trial_variability": 0.0}}})
     loop = ClosedLoop(cfg)
     loop.set_params(m, d)
-    tr = loop.run(15.0, trace_every=1)
+    tr = loop.run(seconds, trace_every=1)
     # the robot does not turn on this move: the sensor's x is the walk's
     return loop, tr["wrench"][:, 0] - loop.sensor.bias[0], tr["pose"][:, 0]
 
@@ -76,8 +76,10 @@ def test_a_walker_who_rolls_into_the_stop_brakes_less_and_stops_where_the_path_d
     assert braking1 < 0.5 * braking0, (braking0, braking1)
     assert np.sum(np.abs(push1)) < np.sum(np.abs(push0))  # less force spent over the move
     assert loop.person.felt.tau_s == pytest.approx(100.0 / (0.7 * 40.0), rel=0.3)
-    assert abs(x1[-1] - 4.0) < 0.15 and abs(x0[-1] - 4.0) < 0.15  # both stand at the stop
-    assert loop.person._rolled_to == pytest.approx(14.0)  # it rolled into this stop
+    assert abs(x0[-1] - 4.0) < 0.15  # braked, it stands at the stop on the path's time
+    assert loop.person._rolled_to == pytest.approx(14.0)  # rolled into this stop, it gets there later:
+    _l, _p, x2 = _first_stop(1.0, *heavy, seconds=19.0)  # the walk goes on from where the support stops
+    assert abs(x2[-1] - 4.0) < 0.02
 
 
 def test_a_walker_who_does_not_roll_out_never_consults_a_model_of_the_support():
@@ -113,3 +115,26 @@ def test_a_sideways_push_counts_as_the_harder_one():
     assert person._felt_push(-1.0, 1.0, math.pi / 4) == pytest.approx(2.0 * math.sqrt(2.0))
     even = SimulatedPerson(PersonConfig(lateral_push_ratio=1.0), WalkingPath(load_path_spec("demo")))
     assert even._felt_push(3.0, 4.0, 0.3) == pytest.approx(5.0)
+
+
+def test_a_walker_who_rolls_into_the_stop_lets_the_support_slow_by_itself_and_not_past_the_stop():
+    """Going with the support is moving as it moves, slowing too. A pelvis
+    that only matched the support's position and speed lagged it as it
+    slowed and pushed it on: in S5's evaluation trial (Table II's M = 90,
+    D = 40, the study's rate and sensor) it rolled past the stop at 0.17 m/s
+    and was braked and pulled back."""
+    from wander.config import load_config as load
+    from wander.evaluation.calibration import CALIBRATED
+    from wander.evaluation.closed_loop import ClosedLoop
+    from wander.evaluation.study import _loop_config, trial_seed
+    from wander.evaluation.study_calibration import RATE_HZ
+    from wander.evaluation.table2 import TABLE_II
+
+    _h, mass, m, d = TABLE_II[5]
+    cfg = _loop_config(load(env={}), mass, "evaluation", RATE_HZ, trial_seed(5, "PBO"), calibrated=True,
+                       physics=dict(CALIBRATED, roll_out=1.0))
+    loop = ClosedLoop(cfg)
+    loop.set_params(m, d)
+    x = loop.run(18.0, trace_every=1)["pose"][:, 0]
+    assert loop.person._rolled_to == pytest.approx(14.0)  # it rolled into the first stop
+    assert x.max() < 4.0 + 0.01, x.max()  # not past it (it went 7 cm past)

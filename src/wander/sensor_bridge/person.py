@@ -266,8 +266,13 @@ class SimulatedPerson:
             if self.roll_weight > 0.0:
                 r = self.roll_weight
                 q = 1.0 - r
+                # going with the support is moving as it moves: at its position and speed, and slowing as the
+                # walker's model says it slows by itself (v / tau). Without that last part the pelvis lags
+                # the slowing support and pushes it on (it rolled a third further than felt, past the stop)
+                slowing = -r / self.felt.tau_s if self.felt.tau_s else 0.0
                 pdx, pdy = q * pdx + r * rx, q * pdy + r * ry
-                vdx, vdy, adx, ady = q * vdx + r * rvx, q * vdy + r * rvy, q * adx, q * ady
+                vdx, vdy = q * vdx + r * rvx, q * vdy + r * rvy
+                adx, ady = q * adx + slowing * rvx, q * ady + slowing * rvy
             if c.gait_fore_aft_m > 0.0 or c.gait_lateral_m > 0.0:
                 add = self._gait_offsets(t - self.paused_s, vdx, vdy)
                 if add is not None:
