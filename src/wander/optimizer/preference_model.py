@@ -65,29 +65,46 @@ def answer_bounds(pi: np.ndarray, tau: float, kappa: float) -> tuple[np.ndarray,
     return lo, hi
 
 
+class AnswerLikelihood:
+    """log P(pi | d) of a fixed list of answers, as a function of their
+    felt differences d: the ordinal probit P = Phi(hi - d) - Phi(lo - d)
+    over each answer's interval (answer_bounds). The intervals depend on the
+    answers and widths only, so they are worked out once per fit, not at
+    every Newton step (that was two fifths of an ask's CPU time)."""
+
+    def __init__(self, pi: np.ndarray, tau: float, kappa: float = math.inf):
+        lo, hi = answer_bounds(pi, tau, kappa)
+        # An open-ended interval: log Phi(s d - t), s = +1 above lo = t, s = -1 below hi = -t.
+        self.s = np.where(np.isinf(hi), 1.0, -1.0)
+        self.t = np.where(np.isinf(hi), lo, -hi)
+        closed = np.isfinite(lo) & np.isfinite(hi)
+        self.closed = closed if np.any(closed) else None
+        self.lo, self.hi = lo[closed], hi[closed]
+
+    def __call__(self, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """log P(pi | d) of each answer and its first and second derivatives in d."""
+        s = self.s
+        z = s * d - self.t
+        lz = log_ndtr(z)
+        r = np.exp(_log_pdf(z) - lz)  # phi(z) / Phi(z), stable in the tail
+        ll, g, h = lz, s * r, -r * (z + r)
+        closed = self.closed
+        if closed is not None:
+            dc = d[closed]
+            b, a = self.hi - dc, self.lo - dc
+            zt = np.maximum(ndtr(b) - ndtr(a), 1e-300)
+            pb, pa = np.exp(_log_pdf(b)), np.exp(_log_pdf(a))
+            g1 = -(pb - pa) / zt
+            g2 = -(b * pb - a * pa) / zt - g1 * g1
+            ll[closed], g[closed], h[closed] = np.log(zt), g1, g2
+        return ll, g, h
+
+
 def _log_lik(d: np.ndarray, pi: np.ndarray, tau: float, kappa: float = math.inf
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """log P(pi | d) of each answer and its first and second derivatives in
-    d: the ordinal probit P = Phi(hi - d) - Phi(lo - d) over the answer's
-    interval (answer_bounds)."""
-    lo, hi = answer_bounds(pi, tau, kappa)
-    # An open-ended interval: log Phi(s d - t), s = +1 above lo = t, s = -1 below hi = -t.
-    s = np.where(np.isinf(hi), 1.0, -1.0)
-    t = np.where(np.isinf(hi), lo, -hi)
-    z = s * d - t
-    lz = log_ndtr(z)
-    r = np.exp(_log_pdf(z) - lz)  # phi(z) / Phi(z), stable in the tail
-    ll, g, h = lz, s * r, -r * (z + r)
-    closed = np.isfinite(lo) & np.isfinite(hi)
-    if np.any(closed):
-        b, a = hi[closed] - d[closed], lo[closed] - d[closed]
-        zt = np.maximum(ndtr(b) - ndtr(a), 1e-300)
-        pb, pa = np.exp(_log_pdf(b)), np.exp(_log_pdf(a))
-        g1 = -(pb - pa) / zt
-        g2 = -(b * pb - a * pa) / zt - g1 * g1
-        ll, g, h = ll.copy(), g.copy(), h.copy()
-        ll[closed], g[closed], h[closed] = np.log(zt), g1, g2
-    return ll, g, h
+    d (AnswerLikelihood, for one d)."""
+    return AnswerLikelihood(pi, tau, kappa)(d)
 
 
 @dataclass
@@ -169,24 +186,35 @@ def _difference_matrix(prefs: list[Preference], n: int) -> tuple[np.ndarray, np.
     return dm, np.array([p.pi for p in prefs], dtype=float)
 
 
-def fit_posterior(x: np.ndarray, prefs: list[Preference], gamma: float, rbf: str, amplitude: float,
-                  tau: float, kappa: float = math.inf) -> Posterior:
-    """The posterior mode by Newton's method with backtracking on
-    psi(u) = -sum_h log P(pi_h | d_h) + |u|^2 / 2, and its Laplace evidence."""
+def _prior(x: np.ndarray, prefs: list[Preference], gamma: float, rbf: str, amplitude: float
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(L, D L, pi): the prior's Cholesky factor L L^T = a^2 K + jitter, the
+    answers' differences d = D L u and the answers; the same for every tie
+    and grade width."""
     n = len(x)
     a2 = amplitude ** 2
     c = a2 * rbf_matrix(x, x, gamma, rbf) + JITTER * a2 * np.eye(n)
     chol = cholesky(c, lower=True, check_finite=False)
     dm, pi = _difference_matrix(prefs, n)
-    dl = dm @ chol  # d = dl u
+    return chol, dm @ chol, pi
+
+
+def fit_posterior(x: np.ndarray, prefs: list[Preference], gamma: float, rbf: str, amplitude: float,
+                  tau: float, kappa: float = math.inf, prior=None) -> Posterior:
+    """The posterior mode by Newton's method with backtracking on
+    psi(u) = -sum_h log P(pi_h | d_h) + |u|^2 / 2, and its Laplace evidence.
+    ``prior``: ``_prior``'s result for these (x, prefs, gamma, rbf, amplitude)."""
+    n = len(x)
+    chol, dl, pi = _prior(x, prefs, gamma, rbf, amplitude) if prior is None else prior  # d = dl u
+    log_lik = AnswerLikelihood(pi, tau, kappa)
 
     def psi(u):
-        return -float(np.sum(_log_lik(dl @ u, pi, tau, kappa)[0])) + 0.5 * float(u @ u)
+        return -float(np.sum(log_lik(dl @ u)[0])) + 0.5 * float(u @ u)
 
     u = np.zeros(n)
     val = psi(u)
     for _ in range(NEWTON_ITERS):
-        _, g, h = _log_lik(dl @ u, pi, tau, kappa)
+        _, g, h = log_lik(dl @ u)
         grad = u - dl.T @ g
         hess = np.eye(n) + dl.T @ (-h[:, None] * dl)
         step = cho_solve((cholesky(hess, lower=True, check_finite=False), True), grad, check_finite=False)
@@ -203,7 +231,7 @@ def fit_posterior(x: np.ndarray, prefs: list[Preference], gamma: float, rbf: str
         u, val = cand, cval
         if done:
             break
-    _, _, h = _log_lik(dl @ u, pi, tau, kappa)
+    _, _, h = log_lik(dl @ u)
     hess_chol = cholesky(np.eye(n) + dl.T @ (-h[:, None] * dl), lower=True, check_finite=False)
     log_ev = -val - float(np.sum(np.log(np.diag(hess_chol))))
     return Posterior(x, gamma, rbf, amplitude, tau, chol, u, hess_chol, log_ev, kappa)
@@ -213,7 +241,8 @@ def fit_grid(x: np.ndarray, prefs: list[Preference], gammas, rbf: str, amplitude
              grades=(math.inf,)) -> list[Posterior]:
     """The posterior at every grid point (gamma, amplitude, tie width, and
     the width beyond it at which a difference is "much"), in grid order."""
-    return [fit_posterior(x, prefs, g, rbf, a, t, t + w)
+    priors = {(g, a): _prior(x, prefs, g, rbf, a) for g, a in product(gammas, amplitudes)}
+    return [fit_posterior(x, prefs, g, rbf, a, t, t + w, priors[(g, a)])
             for g, a, t, w in product(gammas, amplitudes, taus, grades)]
 
 
