@@ -43,6 +43,20 @@ def test_polynomial_trajectory_has_its_analytic_jerk():
     assert r.J_mean == pytest.approx(np.mean(np.hypot(2 * mid, 6.0)), rel=1e-9)
 
 
+def test_the_filtered_jerk_takes_repeated_and_out_of_order_stamps():
+    """``wander metrics --jerk-filter-hz`` of a recording with two publishers
+    of the odometry (each stamp twice) or a replayed stretch (stamps going
+    back): the filter's rate came from a median step of 0 (ZeroDivisionError)
+    or below 0 (ValueError). Now each stamp counts once, in stamp order."""
+    t = np.linspace(0, 2, 401)
+    acc = np.column_stack([t**2, 6 * t])  # J = (2 t, 6)
+    clean = jerk_magnitudes(t, acc, 10.0)
+    twice = np.repeat(t, 2), np.repeat(acc, 2, axis=0)
+    assert np.allclose(jerk_magnitudes(*twice, 10.0), clean)
+    back = np.r_[t[200:], t[:200]], np.r_[acc[200:], acc[:200]]
+    assert np.allclose(jerk_magnitudes(*back, 10.0), clean)
+
+
 def test_pure_rotation():
     t = np.linspace(0, 4, 801)
     yaw = np.unwrap(np.mod(0.9 * t + math.pi, 2 * math.pi) - math.pi)  # wraps through +-pi on the way

@@ -54,9 +54,20 @@ def _trapezoid_weighted(values_at_odom: np.ndarray, increments: np.ndarray) -> f
     return float(np.sum(mid * increments))
 
 
+def one_per_stamp(t: np.ndarray) -> np.ndarray:
+    """The indices of samples in stamp order, the first of each stamp. The
+    filter below takes its rate from the median step, which repeated or
+    out-of-order stamps (a second publisher, a replay) make zero or negative."""
+    _, first = np.unique(np.asarray(t, dtype=float), return_index=True)
+    return first
+
+
 def jerk_magnitudes(t: np.ndarray, acc_xy: np.ndarray, filter_hz: float | None = None) -> np.ndarray:
     acc = np.asarray(acc_xy, dtype=float)
     t = np.asarray(t, dtype=float)
+    if filter_hz is not None:
+        keep = one_per_stamp(t)
+        t, acc = t[keep], acc[keep]
     if filter_hz is not None and len(t) > FILTER_MIN_SAMPLES:
         from scipy.signal import butter, filtfilt
 

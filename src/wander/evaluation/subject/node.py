@@ -30,7 +30,7 @@ import numpy as np
 
 from wander.bus.errors import RequestRejected
 from wander.bus.messages import Answer, Odometry, SessionState, Trial, WindowMeasurement, Wrench
-from wander.evaluation.metrics import FILTER_MIN_SAMPLES
+from wander.evaluation.metrics import FILTER_MIN_SAMPLES, one_per_stamp
 from wander.evaluation.subject.comfort import FELT_BELOW_HZ, ComfortModel, trial_measurements
 from wander.bus.runtime import Service
 from wander.bus.session import Unreachable, request
@@ -53,12 +53,9 @@ MIN_WINDOW_SAMPLES = FILTER_MIN_SAMPLES
 
 
 def odometry_in_order(rows: np.ndarray) -> np.ndarray:
-    """A window's (stamp, ax, ay) rows in stamp order, one per stamp: the
-    felt jerk's filter takes its rate from the median step, which a repeated
-    or out-of-order stamp (a second publisher, a replay) would make zero or
-    negative."""
-    _, first = np.unique(rows[:, 0], return_index=True)  # sorted stamps, each one's first row
-    return rows[first]
+    """A window's (stamp, ax, ay) rows in stamp order, one per stamp
+    (``metrics.one_per_stamp``: the felt jerk's filter needs a rate)."""
+    return rows[one_per_stamp(rows[:, 0])]
 
 
 def plausible_force(fx: float, fy: float, sensor_range: SensorRange) -> bool:
