@@ -28,10 +28,10 @@ from wander.config import WanderConfig, load_config
 from wander.evaluation.study import MeasuredSurface, StudyConfig, TrialWalk, grid_points, tune
 from wander.evaluation.subject.comfort import W_PERSONAL, ComfortModel
 from wander.evaluation.subject.replay import box_distance
+from wander.evaluation.trial_windows import WINDOWS
 from wander.params import MD_BOX
 
 FINE = 121  # points per axis of the grid the hidden optimum is searched on
-WINDOWS = ("live", "lap")
 
 
 def recovery(seed: int, grid: int = 6, mass: float | None = None, base_json: str | None = None,

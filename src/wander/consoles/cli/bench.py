@@ -216,9 +216,10 @@ def _demo_parser(bsub) -> None:
     b = bsub.add_parser("demo", help="does make run's simulated subject find its hidden optimum? (in-process)")
     b.add_argument("--seeds", type=int, default=10, help="subject seeds 0..N-1")
     b.add_argument("--grid", type=int, default=6, help="trials per axis for the subject's hidden cost")
-    b.add_argument("--windows", choices=("live", "lap"), default="live",
-                   help="live: the session's trials judged on trial_s of the clock, as make run's subject judges "
-                        "them; lap: on whole laps of the path, however slowly walked (the study's rule)")
+    from wander.evaluation.trial_windows import WINDOWS
+
+    b.add_argument("--windows", choices=tuple(WINDOWS), default="live",
+                   help="the session's trials judged on " + "; ".join(f"{k}: {v}" for k, v in WINDOWS.items()))
     b.add_argument("--workers", type=int, default=2)
     b.add_argument("--json", action="store_true")
     b.set_defaults(fn=cmd_bench_demo)
