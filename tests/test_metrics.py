@@ -43,18 +43,33 @@ def test_polynomial_trajectory_has_its_analytic_jerk():
     assert r.J_mean == pytest.approx(np.mean(np.hypot(2 * mid, 6.0)), rel=1e-9)
 
 
-def test_the_filtered_jerk_takes_repeated_and_out_of_order_stamps():
-    """``wander metrics --jerk-filter-hz`` of a recording with two publishers
-    of the odometry (each stamp twice) or a replayed stretch (stamps going
-    back): the filter's rate came from a median step of 0 (ZeroDivisionError)
-    or below 0 (ValueError). Now each stamp counts once, in stamp order."""
+def test_the_jerk_takes_repeated_and_out_of_order_stamps():
+    """``wander metrics`` of a recording with two publishers of the odometry
+    (each stamp twice), a replayed stretch (stamps going back) or stamps in
+    reverse: with ``--jerk-filter-hz`` the filter's rate came from a median
+    step of 0 (ZeroDivisionError) or below 0 (ValueError), and without it
+    the jerk was differenced across stamps that go back. Each stamp now
+    counts once, its first sample, in stamp order."""
     t = np.linspace(0, 2, 401)
     acc = np.column_stack([t**2, 6 * t])  # J = (2 t, 6)
-    clean = jerk_magnitudes(t, acc, 10.0)
-    twice = np.repeat(t, 2), np.repeat(acc, 2, axis=0)
-    assert np.allclose(jerk_magnitudes(*twice, 10.0), clean)
-    back = np.r_[t[200:], t[:200]], np.r_[acc[200:], acc[:200]]
-    assert np.allclose(jerk_magnitudes(*back, 10.0), clean)
+    for hz in (None, 10.0):
+        clean = jerk_magnitudes(t, acc, hz)
+        assert len(clean) == 400
+        twice = np.repeat(t, 2), np.repeat(acc, 2, axis=0) + np.tile([[0.0, 0.0], [9.0, 9.0]], (401, 1))
+        assert np.allclose(jerk_magnitudes(*twice, hz), clean)  # the second of each stamp (off by 9) is dropped
+        replayed = np.r_[t, t[200:]], np.r_[acc, acc[200:]]
+        assert np.allclose(jerk_magnitudes(*replayed, hz), clean)
+        assert np.allclose(jerk_magnitudes(t[::-1], acc[::-1], hz), clean)
+
+
+def test_the_energy_takes_repeated_and_out_of_order_stamps():
+    t = np.linspace(0, 10, 1001)
+    f = np.column_stack([np.full_like(t, 10.0), np.zeros_like(t)])
+    pose, acc = np.column_stack([0.1 * t, 0 * t, 0 * t]), np.zeros((len(t), 2))
+    clean = compute(t, f, 0 * t, t, pose, acc)
+    shuffled = np.random.default_rng(0).permutation(len(t))
+    again = compute(t[shuffled], f[shuffled], 0 * t, np.r_[t, t[:300]], np.r_[pose, pose[:300] + 5.0], np.r_[acc, acc[:300]])
+    assert again.E_L == pytest.approx(clean.E_L) and again.distance_m == pytest.approx(clean.distance_m)
 
 
 def test_pure_rotation():

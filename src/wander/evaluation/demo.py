@@ -28,17 +28,16 @@ from wander.config import WanderConfig, load_config
 from wander.evaluation.study import MeasuredSurface, StudyConfig, TrialWalk, grid_points, tune
 from wander.evaluation.subject.comfort import W_PERSONAL, ComfortModel
 from wander.evaluation.subject.replay import box_distance
-from wander.evaluation.trial_windows import WINDOWS
+from wander.evaluation.trial_windows import DEFAULT_WINDOWS, WINDOWS
 from wander.params import MD_BOX
 
 FINE = 121  # points per axis of the grid the hidden optimum is searched on
 
 
 def recovery(seed: int, grid: int = 6, mass: float | None = None, base_json: str | None = None,
-             windows: str = "live") -> dict:
-    """One subject seed; ``windows``: the session's trials judged as make run's
-    live subject judges them ("live", ``trial_s`` of the clock) or on whole laps
-    ("lap", the study's rule)."""
+             windows: str = DEFAULT_WINDOWS) -> dict:
+    """One subject seed; ``windows``: what the session's trials are judged on
+    (``trial_windows.WINDOWS``)."""
     if windows not in WINDOWS:
         raise ValueError(f"windows must be one of {', '.join(WINDOWS)}, not {windows!r}")
     base = WanderConfig.model_validate_json(base_json) if base_json else load_config(env={})
@@ -54,16 +53,15 @@ def recovery(seed: int, grid: int = 6, mass: float | None = None, base_json: str
     cost = surface.terms(mm, dd) + W_PERSONAL * subject.personal(mm, dd)  # ComfortModel.cost, off the surface
     k = np.unravel_index(int(np.argmin(cost)), cost.shape)
     optimum = [float(mm[k]), float(dd[k])]
-    # The session, with its own walk, answered by this subject on make run's
-    # windows: trial_s of the clock after settle_s, as the live subject measures
-    # (the hidden cost above is each set's over a whole lap).
+    # The session, with its own walk, answered by this subject on the windows
+    # asked for (the hidden cost above is each set's over a whole lap).
     session = tune(seed, cfg, base, subject, mass=mass, lap=windows == "lap")
     return {"seed": seed, "mass_kg": mass, "optimum": optimum, "best": session["best"],
             "error_box": box_distance(session["best"], optimum), "m_pref": subject.m_pref, "d_pref": subject.d_pref,
             "surface": {"effort_n": values[..., 0].tolist(), "jerk": values[..., 1].tolist()}}
 
 
-def bench_demo(seeds=range(10), grid: int = 6, workers: int = 2, progress=None, windows: str = "live") -> dict:
+def bench_demo(seeds=range(10), grid: int = 6, workers: int = 2, progress=None, windows: str = DEFAULT_WINDOWS) -> dict:
     base_json = load_config(env={}).model_dump_json()
     rows = []
     with ProcessPoolExecutor(max_workers=workers) as pool:

@@ -19,6 +19,11 @@ Numerical choices:
   stamps' differences. Differentiation amplifies noise, so a zero-phase
   low-pass (``jerk_filter_hz``, 4th-order Butterworth, forward-backward) may
   be applied to the accelerations first; it is off by default.
+- Each stream is taken in stamp order, the first sample of each stamp
+  (``one_per_stamp``): a recording with two publishers of a key, or a
+  replayed stretch, would otherwise differentiate across stamps that go
+  back, interpolate the force over unsorted stamps and give the filter a
+  rate of zero. On stamps that only increase this changes nothing.
 """
 
 from __future__ import annotations
@@ -55,28 +60,25 @@ def _trapezoid_weighted(values_at_odom: np.ndarray, increments: np.ndarray) -> f
 
 
 def one_per_stamp(t: np.ndarray) -> np.ndarray:
-    """The indices of samples in stamp order, the first of each stamp. The
-    filter below takes its rate from the median step, which repeated or
-    out-of-order stamps (a second publisher, a replay) make zero or negative."""
-    _, first = np.unique(np.asarray(t, dtype=float), return_index=True)
-    return first
+    """The indices of samples in stamp order, the first of each stamp, none
+    of a stamp that is not a number: the differences, the interpolation and
+    the filter's rate (its median step) all need stamps that increase."""
+    t = np.asarray(t, dtype=float)
+    _, first = np.unique(t, return_index=True)
+    return first[np.isfinite(t[first])]
 
 
 def jerk_magnitudes(t: np.ndarray, acc_xy: np.ndarray, filter_hz: float | None = None) -> np.ndarray:
-    acc = np.asarray(acc_xy, dtype=float)
     t = np.asarray(t, dtype=float)
-    if filter_hz is not None:
-        keep = one_per_stamp(t)
-        t, acc = t[keep], acc[keep]
+    keep = one_per_stamp(t)
+    t, acc = t[keep], np.asarray(acc_xy, dtype=float)[keep]
     if filter_hz is not None and len(t) > FILTER_MIN_SAMPLES:
         from scipy.signal import butter, filtfilt
 
         fs = 1.0 / float(np.median(np.diff(t)))
         b, a = butter(4, min(filter_hz / (0.5 * fs), 0.99))
         acc = filtfilt(b, a, acc, axis=0)
-    dt = np.diff(t)
-    ok = dt > 0
-    jerk = np.diff(acc, axis=0)[ok] / dt[ok][:, None]
+    jerk = np.diff(acc, axis=0) / np.diff(t)[:, None]  # the steps are > 0: one sample per stamp, in order
     return np.hypot(jerk[:, 0], jerk[:, 1])
 
 
@@ -103,10 +105,12 @@ def compute(
     the person's wrench (bias removed); odom_t (K), pose (K x 3: x, y, yaw),
     acc_xy (K x 2): the base."""
     wrench_t, odom_t = np.asarray(wrench_t, dtype=float), np.asarray(odom_t, dtype=float)
-    pose = np.asarray(pose, dtype=float)
-    f_mag = np.hypot(np.asarray(force_xy)[:, 0], np.asarray(force_xy)[:, 1])
+    w, o = one_per_stamp(wrench_t), one_per_stamp(odom_t)
+    wrench_t, force_xy, torque_z = wrench_t[w], np.asarray(force_xy, dtype=float)[w], np.asarray(torque_z, dtype=float)[w]
+    odom_t, pose, acc_xy = odom_t[o], np.asarray(pose, dtype=float)[o], np.asarray(acc_xy, dtype=float)[o]
+    f_mag = np.hypot(force_xy[:, 0], force_xy[:, 1])
     f_at = np.interp(odom_t, wrench_t, f_mag)
-    tau_at = np.interp(odom_t, wrench_t, np.abs(np.asarray(torque_z, dtype=float)))
+    tau_at = np.interp(odom_t, wrench_t, np.abs(torque_z))
     ds = np.hypot(np.diff(pose[:, 0]), np.diff(pose[:, 1]))
     dtheta = np.abs(np.diff(np.unwrap(pose[:, 2])))
     s, theta = float(ds.sum()), float(dtheta.sum())

@@ -186,8 +186,8 @@ def _difference_matrix(prefs: list[Preference], n: int) -> tuple[np.ndarray, np.
     return dm, np.array([p.pi for p in prefs], dtype=float)
 
 
-def _prior(x: np.ndarray, prefs: list[Preference], gamma: float, rbf: str, amplitude: float
-           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _factor(x: np.ndarray, prefs: list[Preference], gamma: float, rbf: str, amplitude: float
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(L, D L, pi): the prior's Cholesky factor L L^T = a^2 K + jitter, the
     answers' differences d = D L u and the answers; the same for every tie
     and grade width."""
@@ -200,12 +200,13 @@ def _prior(x: np.ndarray, prefs: list[Preference], gamma: float, rbf: str, ampli
 
 
 def fit_posterior(x: np.ndarray, prefs: list[Preference], gamma: float, rbf: str, amplitude: float,
-                  tau: float, kappa: float = math.inf, prior=None) -> Posterior:
+                  tau: float, kappa: float = math.inf, factor=None) -> Posterior:
     """The posterior mode by Newton's method with backtracking on
     psi(u) = -sum_h log P(pi_h | d_h) + |u|^2 / 2, and its Laplace evidence.
-    ``prior``: ``_prior``'s result for these (x, prefs, gamma, rbf, amplitude)."""
+    ``factor``: ``_factor``'s result for these same (x, prefs, gamma, rbf,
+    amplitude), which ``fit_grid`` shares between tie and grade widths."""
     n = len(x)
-    chol, dl, pi = _prior(x, prefs, gamma, rbf, amplitude) if prior is None else prior  # d = dl u
+    chol, dl, pi = _factor(x, prefs, gamma, rbf, amplitude) if factor is None else factor  # d = dl u
     log_lik = AnswerLikelihood(pi, tau, kappa)
 
     def psi(u):
@@ -241,8 +242,9 @@ def fit_grid(x: np.ndarray, prefs: list[Preference], gammas, rbf: str, amplitude
              grades=(math.inf,)) -> list[Posterior]:
     """The posterior at every grid point (gamma, amplitude, tie width, and
     the width beyond it at which a difference is "much"), in grid order."""
-    priors = {(g, a): _prior(x, prefs, g, rbf, a) for g, a in product(gammas, amplitudes)}
-    return [fit_posterior(x, prefs, g, rbf, a, t, t + w, priors[(g, a)])
+    gammas, amplitudes = tuple(gammas), tuple(amplitudes)  # read twice below
+    factors = {(g, a): _factor(x, prefs, g, rbf, a) for g, a in product(gammas, amplitudes)}
+    return [fit_posterior(x, prefs, g, rbf, a, t, t + w, factors[(g, a)])
             for g, a, t, w in product(gammas, amplitudes, taus, grades)]
 
 

@@ -268,7 +268,8 @@ class SimulatedPerson:
                 q = 1.0 - r
                 # going with the support is moving as it moves: at its position and speed, and slowing as the
                 # walker's model says it slows by itself (v / tau). Without that last part the pelvis lags
-                # the slowing support and pushes it on (it rolled a third further than felt, past the stop)
+                # the slowing support and pushes it on: in S5's evaluation trial (M = 90, D = 40) the support
+                # coasted with 4.0 s where the walker's model said 3.1 s, and rolled 7 cm past the stop
                 slowing = -r / self.felt.tau_s if self.felt.tau_s else 0.0
                 pdx, pdy = q * pdx + r * rx, q * pdy + r * ry
                 vdx, vdy = q * vdx + r * rvx, q * vdy + r * rvy

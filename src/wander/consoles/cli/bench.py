@@ -216,9 +216,9 @@ def _demo_parser(bsub) -> None:
     b = bsub.add_parser("demo", help="does make run's simulated subject find its hidden optimum? (in-process)")
     b.add_argument("--seeds", type=int, default=10, help="subject seeds 0..N-1")
     b.add_argument("--grid", type=int, default=6, help="trials per axis for the subject's hidden cost")
-    from wander.evaluation.trial_windows import WINDOWS
+    from wander.evaluation.trial_windows import DEFAULT_WINDOWS, WINDOWS
 
-    b.add_argument("--windows", choices=tuple(WINDOWS), default="live",
+    b.add_argument("--windows", choices=tuple(WINDOWS), default=DEFAULT_WINDOWS,
                    help="the session's trials judged on " + "; ".join(f"{k}: {v}" for k, v in WINDOWS.items()))
     b.add_argument("--workers", type=int, default=2)
     b.add_argument("--json", action="store_true")
