@@ -70,7 +70,7 @@ class AnswerLikelihood:
     felt differences d: the ordinal probit P = Phi(hi - d) - Phi(lo - d)
     over each answer's interval (answer_bounds). The intervals depend on the
     answers and widths only, so they are worked out once per fit, not at
-    every Newton step (that was two fifths of an ask's CPU time)."""
+    every Newton step (that was about a quarter of an ask's CPU time)."""
 
     def __init__(self, pi: np.ndarray, tau: float, kappa: float = math.inf):
         lo, hi = answer_bounds(pi, tau, kappa)
