@@ -150,3 +150,16 @@ def test_a_window_is_measured_once_its_streams_have_passed_its_end_by_their_stam
     assert "stopped" not in stopped.measured
     stopped._measure(trial, t1 + STREAM_WAIT_S + 0.1)
     assert stopped.measured["stopped"] is None
+
+
+def test_a_restarted_subject_answers_a_comparison_as_it_would_have():
+    """The live subject's flips come from the comparison's number, not from
+    a running sequence that a restart (a killed process) starts again."""
+    from wander.evaluation.subject.comfort import ComfortModel
+
+    first, restarted = ComfortModel(70.0, seed=3), ComfortModel(70.0, seed=3)
+    close = (1.00, 1.05)  # a close call: flipped with probability about 0.5 exp(-0.05 / (FLIP_SCALE 1.025))
+    straight = [first.compare(*close, first.flip_draw(k)) for k in range(40)]
+    assert [restarted.compare(*close, restarted.flip_draw(k)) for k in range(20, 40)] == straight[20:]
+    assert len(set(straight)) == 2  # some flipped, some not
+    assert ComfortModel(70.0, seed=4).flip_draw(0) != first.flip_draw(0)

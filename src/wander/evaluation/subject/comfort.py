@@ -77,16 +77,25 @@ class ComfortModel:
     def cost(self, effort_n: float, jerk: float, m: float, d: float) -> float:
         return effort_n / E_REF + W_SMOOTH * jerk / J_REF + W_PERSONAL * self.personal(m, d)
 
-    def compare(self, cost_b: float, cost_a: float) -> int:
-        """pi(B, A): -1 B preferred, 0 the same, +1 A preferred."""
+    def compare(self, cost_b: float, cost_a: float, draw: float | None = None) -> int:
+        """pi(B, A): -1 B preferred, 0 the same, +1 A preferred. ``draw``: the
+        uniform number that decides a flip; None takes the model's next one
+        (the study's and the benchmarks' sequence)."""
         mean = max(0.5 * (cost_a + cost_b), 1e-9)
         diff = cost_b - cost_a
         if abs(diff) < SAME_BELOW * mean:
             return 0
         answer = -1 if diff < 0 else 1
-        if self.rng.random() < 0.5 * math.exp(-abs(diff) / (FLIP_SCALE * mean)):
+        if (self.rng.random() if draw is None else draw) < 0.5 * math.exp(-abs(diff) / (FLIP_SCALE * mean)):
             answer = -answer
         return answer
+
+    def flip_draw(self, comparison: int) -> float:
+        """The flip's uniform number for one comparison of a session, from
+        the seed and the comparison's number alone: a subject restarted in the
+        middle of a session answers as it would have (a draw from the running
+        sequence would start again from its seed)."""
+        return float(np.random.default_rng((104729 + self.seed, comparison)).random())
 
 
 def trial_measurements(force_xy: np.ndarray, acc_t: np.ndarray, acc_xy: np.ndarray,

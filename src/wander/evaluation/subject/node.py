@@ -213,7 +213,7 @@ class SimulatedSubjectNode(Service):
                 if m is None:
                     return  # the latest trial of this set is not measured (yet)
                 judged[which] = m
-            pi = self.model.compare(judged["B"][1], judged["A"][1])
+            pi = self.model.compare(judged["B"][1], judged["A"][1], self.model.flip_draw(st.iteration))
         answer = Answer(answer_id=f"{st.session_id}-{st.iteration + 1}-sim", iteration=st.iteration + 1, pi=pi,
                         measured={w: m for w, (m, _) in judged.items()})
         try:
