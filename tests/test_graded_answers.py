@@ -8,8 +8,12 @@ import numpy as np
 import pytest
 from scipy.special import ndtr
 
-from wander.optimizer.preference_model import _log_lik, answer_bounds
+from wander.optimizer.preference_model import AnswerLikelihood, answer_bounds
 from wander.optimizer.preference_optimizer import OptimizerError, PreferenceOptimizer
+
+
+def _log_lik(d, pi, tau, kappa=math.inf):
+    return AnswerLikelihood(pi, tau, kappa)(d)
 
 
 def test_the_five_answers_partition_the_felt_difference_and_plain_answers_are_unchanged():

@@ -53,14 +53,20 @@ def test_the_path_shows_the_stop_ahead_of_a_straight_move_and_nothing_else():
     assert path.stop_ahead(60.0) is None  # the figure-8 turns all along
 
 
-def _walk_on(roll_out: float, m: float, d: float, seconds: float):
-    """(the path's time, the robot's x) every 0.1 s of the same walk."""
+def _evaluation_walk(roll_out: float, m: float, d: float):
+    """The evaluation path walked with the robot at (M, D), at 250 Hz, the gait the same every walk."""
     from wander.evaluation.closed_loop import ClosedLoop
 
     cfg = load_config(env={}, overrides={"sensor_bridge": {"rate_hz": 250.0, "person": {
         "path": "evaluation", "roll_out": roll_out, "trial_variability": 0.0}}})
     loop = ClosedLoop(cfg)
     loop.set_params(m, d)
+    return loop
+
+
+def _walk_on(roll_out: float, m: float, d: float, seconds: float):
+    """(the path's time, the robot's x) every 0.1 s of the same walk."""
+    loop = _evaluation_walk(roll_out, m, d)
     return [(loop.person.path_time, float(loop.run(0.1, trace_every=25)["pose"][-1, 0]))
             for _ in range(round(seconds / 0.1))]
 
@@ -68,12 +74,7 @@ def _walk_on(roll_out: float, m: float, d: float, seconds: float):
 def _first_stop(roll_out: float, m: float, d: float):
     """The evaluation path's first move and its pause with the robot at
     (M, D): the push on the robot along the walk and the robot's x."""
-    from wander.evaluation.closed_loop import ClosedLoop
-
-    cfg = load_config(env={}, overrides={"sensor_bridge": {"rate_hz": 250.0, "person": {
-        "path": "evaluation", "roll_out": roll_out, "trial_variability": 0.0}}})
-    loop = ClosedLoop(cfg)
-    loop.set_params(m, d)
+    loop = _evaluation_walk(roll_out, m, d)
     tr = loop.run(15.0, trace_every=1)
     # the robot does not turn on this move: the sensor's x is the walk's
     return loop, tr["wrench"][:, 0] - loop.sensor.bias[0], tr["pose"][:, 0]

@@ -71,7 +71,11 @@ def one_per_stamp(t: np.ndarray) -> np.ndarray:
 def jerk_magnitudes(t: np.ndarray, acc_xy: np.ndarray, filter_hz: float | None = None) -> np.ndarray:
     t = np.asarray(t, dtype=float)
     keep = one_per_stamp(t)
-    t, acc = t[keep], np.asarray(acc_xy, dtype=float)[keep]
+    return _ordered_jerk(t[keep], np.asarray(acc_xy, dtype=float)[keep], filter_hz)
+
+
+def _ordered_jerk(t: np.ndarray, acc: np.ndarray, filter_hz: float | None) -> np.ndarray:
+    """``jerk_magnitudes`` of samples already one per stamp, in order."""
     if filter_hz is not None and len(t) > FILTER_MIN_SAMPLES:
         from scipy.signal import butter, filtfilt
 
@@ -116,7 +120,7 @@ def compute(
     s, theta = float(ds.sum()), float(dtheta.sum())
     e_l = _trapezoid_weighted(f_at, ds) / s if s > MIN_DISTANCE_M else None
     e_a = _trapezoid_weighted(tau_at, dtheta) / theta if theta > MIN_ANGLE_RAD else None
-    jerk = jerk_magnitudes(odom_t, acc_xy, jerk_filter_hz)
+    jerk = _ordered_jerk(odom_t, acc_xy, jerk_filter_hz)
     return Metrics(
         E_L=e_l, E_A=e_a, J_mean=_mean(jerk),
         distance_m=s, angle_rad=theta, duration_s=float(odom_t[-1] - odom_t[0]) if len(odom_t) else 0.0,

@@ -100,13 +100,6 @@ class AnswerLikelihood:
         return ll, g, h
 
 
-def _log_lik(d: np.ndarray, pi: np.ndarray, tau: float, kappa: float = math.inf
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """log P(pi | d) of each answer and its first and second derivatives in
-    d (AnswerLikelihood, for one d)."""
-    return AnswerLikelihood(pi, tau, kappa)(d)
-
-
 @dataclass
 class Posterior:
     """The Laplace posterior of f given the answers, for one (gamma, a, tau)."""

@@ -44,19 +44,21 @@ FLIP_SCALE = 0.10
 # once more, the readings' noise is a jerk floor of about 2 m/s^3 at the
 # simulated base's 200 Hz: three to six times the chassis' own jerk in a
 # tuning trial (0.3-0.8 m/s^3), the same for every set, and nothing a person
-# strapped to the chassis feels. Judged on it, the subject's jerk term is flat and out of
-# order: on one tuning lap of a 70 kg person (the loop in-process at
-# 200 Hz), (70, 40) read 2.17 and (33, 72.6) 2.15, where the chassis moved
+# strapped to the chassis feels. Judged on it, the subject's jerk term is flat
+# and out of order: on one tuning lap of a 70 kg person (the loop in-process
+# at 200 Hz), (70, 40) read 2.17 and (33, 72.6) 2.15, where the chassis moved
 # at 0.47 and 0.69. So the live subject judges the jerk of the accelerations
 # below FELT_BELOW_HZ, where the chassis' motion in these trials is (the gait
-# near 2 Hz, the starts and stops); that leaves about 0.01 m/s^3 of the
-# floor on a standing base (2.01 unfiltered). The in-process study and
-# ``wander bench demo`` measure the chassis itself at 100 Hz, which carries
-# no readings' noise, unfiltered: on one tuning lap of a 70 kg person the
-# two agree within 0.03 m/s^3 from M = 33 up, and at LT1's M = 10 the chassis' jerk above 10 Hz (the sensor's noise
-# through a light set) is felt by the study's subject and not by the live
-# one (0.81 against 0.54 m/s^3).
+# near 2 Hz, the starts and stops); that leaves about 0.01 m/s^3 of the floor
+# on a standing base (2.01 unfiltered). The in-process study and
+# ``wander bench demo`` measure the chassis itself at 100 Hz, which carries no
+# readings' noise, unfiltered: on one tuning lap of a 70 kg person the two
+# agree within 0.03 m/s^3 from M = 33 up, and at LT1's M = 10 the chassis'
+# jerk above 10 Hz (the sensor's noise through a light set) is felt by the
+# study's subject and not by the live one (0.81 against 0.54 m/s^3).
 FELT_BELOW_HZ = 10.0
+# A subject's wrong answers are drawn from its seed plus this (apart from its preferences' 7919).
+ANSWER_SEED = 104729
 
 
 @dataclass
@@ -68,7 +70,7 @@ class ComfortModel:
         rng = np.random.default_rng(7919 + self.seed)
         self.m_pref = float(np.clip(0.95 * self.body_mass_kg + 8.0 * rng.standard_normal(), *M_RANGE))
         self.d_pref = float(40.0 + 60.0 * rng.random())
-        self.rng = np.random.default_rng(104729 + self.seed)
+        self.rng = np.random.default_rng(ANSWER_SEED + self.seed)
 
     def personal(self, m, d):
         """The personal term's bracket at (m, d) (arrays broadcast)."""
@@ -95,7 +97,7 @@ class ComfortModel:
         the seed and the comparison's number alone: a subject restarted in the
         middle of a session answers as it would have (a draw from the running
         sequence would start again from its seed)."""
-        return float(np.random.default_rng((104729 + self.seed, comparison)).random())
+        return float(np.random.default_rng((ANSWER_SEED + self.seed, comparison)).random())
 
 
 def trial_measurements(force_xy: np.ndarray, acc_t: np.ndarray, acc_xy: np.ndarray,

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wander.evaluation.subject.comfort import E_REF, J_REF, SAME_BELOW, W_SMOOTH
+from wander.evaluation.subject.comfort import ANSWER_SEED, E_REF, J_REF, SAME_BELOW, W_SMOOTH
 from wander.params import D_RANGE, M_RANGE
 
 # 1.0 left 5 of the 12 argmins off Table II (by up to 30 % of the box) on the measured
@@ -102,7 +102,7 @@ class ReplayPreference:
         self.surface = surface
         self.error_rate = float(error_rate)
         self.tilt = -surface.gradient(*self.target)
-        self.rng = np.random.default_rng(104729 + seed)
+        self.rng = np.random.default_rng(ANSWER_SEED + seed)
         self.wrong_answers = 0
         self.close_calls = 0
 
