@@ -3,7 +3,9 @@ velocity loop and rollers, the sensor's filter, the gait's push, the pace a
 pushed walker keeps, the variability between trials) and the calibration
 that fits them to Section V (its pure parts and one small run)."""
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,7 +17,7 @@ from wander.config.sensor_bridge import PersonConfig, SensorModelConfig
 from wander.evaluation import planning
 from wander.evaluation import study_calibration as sc
 from wander.evaluation.calibration import CALIBRATED, PLAUSIBLE, apply_physics
-from wander.evaluation.report import PAPER_CHANGE, percent_change
+from wander.evaluation.report import CONDS, METRICS, PAPER_CHANGE, percent_change
 from wander.sensor_bridge.ft_sensor import FTSensorModel
 from wander.sensor_bridge.paths import WalkingPath, load_path_spec
 from wander.sensor_bridge.person import SimulatedPerson
@@ -143,14 +145,25 @@ def _values(changes: dict[str, tuple[float, float]], n: int = 6, spread: float =
     return out
 
 
+def _scattered_against_lt2(values: dict, metric: str) -> dict:
+    """The same mean change against LT2, but the subjects' differences of both
+    signs (so not significant, as the paper found E_A's)."""
+    lt2 = np.array(values[metric]["LT2"])
+    offsets = np.array([1.0, -1.0] * (len(lt2) // 2)) * 2.0 * np.abs(np.mean(values[metric]["PBO"]) - lt2.mean())
+    return dict(values, **{metric: dict(values[metric], LT2=list(lt2 + offsets))})
+
+
 def test_the_objective_is_zero_at_the_papers_changes_and_one_per_relation_at_twice_them():
-    at_paper = _values(PAPER_CHANGE)
+    at_paper = _scattered_against_lt2(_values(PAPER_CHANGE), "E_A")
     assert sc.objective(at_paper) == pytest.approx(0.0, abs=1e-9)
+    # the same change with every subject's difference of one sign: significant, where the paper found it not
+    assert sc.objective(_values(PAPER_CHANGE)) == pytest.approx(sc.MISSED_NOT_SIGNIFICANT, abs=1e-9)
     twice = {m: (2 * c1 if m != "J_mean" else c1, 2 * c2 if m != "E_A" else c2) for m, (c1, c2) in PAPER_CHANGE.items()}
-    assert sc.objective(_values(twice)) == pytest.approx(4.0, rel=1e-6)  # the four significant relations
+    twice_values = _scattered_against_lt2(_values(twice), "E_A")
+    assert sc.objective(twice_values) == pytest.approx(4.0, rel=1e-6)  # the four significant relations
     opposite = dict(PAPER_CHANGE, E_L=(17.61, -13.93))
     assert sc.objective(_values(opposite)) > 4.0
-    rel = {r.name: r for r in sc.relations(_values(twice))}
+    rel = {r.name: r for r in sc.relations(twice_values)}
     assert rel["E_L PBO vs LT1"].holds() == (True, "")
     assert rel["J_mean PBO vs LT1"].holds() == (True, "")
     far = {r.name: r for r in sc.relations(_values(dict(PAPER_CHANGE, E_L=(-50.0, -13.93))))}
@@ -176,10 +189,59 @@ def test_a_small_calibration_runs_end_to_end_and_writes_its_report(tmp_path):
     assert set(result["fitted"]) == set(PLAUSIBLE)
     assert len(result["candidates"]) >= 1 + len(PLAUSIBLE)
     assert result["objective"] == min(c["objective"] for c in result["candidates"])
+    # each half fitted and judged on the other; the held-out values are both, each from the other's fit
+    one, two = result["folds"]
+    assert (one["fitting_subjects"], one["held_out_subjects"]) == ([7], [11]) == (two["held_out_subjects"],
+                                                                                    two["fitting_subjects"])
+    assert result["held_out_subjects"] == [11, 7] and result["subjects"] == [7, 11]
+    # every fit starts from SEARCH_START, not from the defaults the last calibration wrote
+    assert [f["candidates"][0]["values"] for f in (one, two, result)] == [sc.SEARCH_START] * 3
+    held = result["values"]["held_out"]
+    assert held["E_L"]["PBO"] == one["held_out"]["E_L"]["PBO"] + two["held_out"]["E_L"]["PBO"]
     text = (tmp_path / "calibration.md").read_text()
-    for name in ("E_L PBO vs LT1", "J_mean PBO vs LT2", "held-out half", *PLAUSIBLE):
+    for name in ("E_L PBO vs LT1", "J_mean PBO vs LT2", "held out by fit 2", "fitted on all", *PLAUSIBLE):
         assert name in text
-    assert (tmp_path / "calibration.json").exists()
+    assert json.loads((tmp_path / "calibration.json").read_text())["fitted"] == result["fitted"]
+
+
+def test_the_search_starts_from_values_on_its_own_grid():
+    assert set(sc.SEARCH_START) == set(PLAUSIBLE)
+    for name, value in sc.SEARCH_START.items():
+        assert value in sc._levels(name, sc.LEVELS), name
+
+
+def test_each_subject_is_held_out_by_the_fit_on_the_other_half(tmp_path, monkeypatch):
+    """The bookkeeping, with the search and the trials replaced: each fit's
+    values say which subjects it saw, each measured value which fit and
+    subject it came from."""
+    from contextlib import contextmanager
+
+    def fake_search(pool, start, subjects, *args):
+        return dict(start, roll_out=sum(subjects) / 100.0), 0.0, [{"values": dict(start), "objective": 0.0}]
+
+    def fake_measure(values, subjects, pool, rate_hz=None):
+        return {m: {c: [1000.0 * values["roll_out"] + s for s in subjects] for c in CONDS} for m in METRICS}
+
+    @contextmanager
+    def no_pool(workers):
+        yield None
+
+    monkeypatch.setattr(sc, "search", fake_search)
+    monkeypatch.setattr(sc, "measure", fake_measure)
+    monkeypatch.setattr(sc, "worker_pool", no_pool)
+    result = sc.calibrate_study(str(tmp_path), fitting=(7, 5), held_out=(11, 3), progress=False)
+    one, two = result["folds"]
+    assert one["fitted"]["roll_out"] == 0.12 and two["fitted"]["roll_out"] == 0.14
+    assert result["fitted"]["roll_out"] == 0.26  # the study's values: the fit on all four
+    # subjects 11 and 3 by the fit on 7 and 5 (120 + s), then 7 and 5 by the fit on 11 and 3 (140 + s)
+    assert result["held_out_subjects"] == [11, 3, 7, 5]
+    assert result["values"]["held_out"]["E_L"]["LT2"] == [131.0, 123.0, 147.0, 145.0]
+    assert result["values"]["all"]["J_mean"]["PBO"] == [267.0, 265.0, 271.0, 263.0]
+
+
+def test_the_committed_calibration_is_what_the_configuration_uses():
+    committed = json.loads((Path(__file__).parents[1] / "docs" / "study" / "calibration.json").read_text())
+    assert committed["fitted"] == CALIBRATED
 
 
 def test_the_study_walks_the_live_stacks_person_and_base():

@@ -71,7 +71,7 @@ class PersonConfig(Section):
         json_schema_extra=fitted(0.4, 1.0, "side-stepping is slower and weaker than walking ahead: the same push "
                                            "sideways is the harder one (our statement, not a measurement)"))
     roll_out: float = Field(
-        0.0, ge=0.0, le=1.0,
+        2.0 / 3.0, ge=0.0, le=1.0,
         description="into a stop, how far the person lets the support roll on its own damping instead of braking "
                     "it along the path's ramp (0: brakes along the ramp; 1: goes with the support from where it "
                     "would roll to the stop), judged by the support's felt time constant M / C",

@@ -462,9 +462,10 @@ def model_limits_lines(result: dict) -> list[str]:
                       f"{SIZE_FACTOR:g} times its size, J_mean of PBO within +-{JERK_VS_LT1_BAND:g} % of LT1's, "
                       "and E_A against LT2 not significant"]
     lines += [""] + why + ([""] if why else [])
-    lines += ["The person and base are the live stack's, their free parameters fitted to Section V on half of "
-              "Table II's subjects and checked on the other half (`wander study --calibrate`, "
-              "docs/study/calibration.md, with the intervals and the subjects a study would need).", ""]
+    lines += ["The person and base are the live stack's, their free parameters fitted to Section V on Table II's "
+              "twelve subjects; the same search on either half, judged on the other, is the held-out check "
+              "(`wander study --calibrate`, docs/study/calibration.md, with the intervals and the subjects a study "
+              "would need).", ""]
     return lines
 
 
@@ -493,7 +494,7 @@ def planning_lines(result: dict, simulated: bool) -> list[str]:
                          f"({'p < 0.05' if PAPER_SIGNIFICANT[m][k] else 'n.s.'}) | {sim:+.2f} % | "
                          f"[{lo:+.1f}, {hi:+.1f}] % | {need_text} |")
     lines += ["", ("Simulated subjects: the interval is over draws of these twelve, not of people; "
-                   "docs/study/calibration.md has the held-out half." if simulated else
+                   "docs/study/calibration.md has the held-out figures." if simulated else
                    "The interval and the power resample these participants."), ""]
     return lines
 

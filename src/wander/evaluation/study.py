@@ -16,8 +16,8 @@ Per subject (Table II's heights and weights), with a hidden preference:
   from body mass, D_pref uniform): it shows the pipeline runs, no more.
 
 The person, sensor and base are the live stack's, their free parameters
-fitted to Section V on half of Table II's subjects (``wander study
---calibrate``, ``wander.evaluation.calibration``); the sensor's noise is
+fitted to Section V on Table II's subjects and checked half against half
+(``wander study --calibrate``, ``wander.evaluation.calibration``); the sensor's noise is
 averaged to the study's rate. Each evaluation trial is its own walk (the
 person varies from trial to trial) and lasts until the person has walked the
 whole path, however much they slowed.

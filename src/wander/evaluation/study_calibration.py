@@ -1,6 +1,7 @@
 """``wander study --calibrate``: fit the simulated person's and base's few
-free parameters to Section V's figures on one half of Table II's subjects,
-and report the other half (issue 31).
+free parameters to Section V's figures on Table II's subjects, and check the
+fit on subjects it did not see: each half fitted alone and judged on the
+other (issue 31).
 
 Each candidate is judged by the evaluation trials alone (LT1, LT2 and the
 subject's Table II set on the evaluation path, with the subject's body
@@ -13,9 +14,16 @@ LT2 on E_L, E_A and J_mean; ``relation_error``): for a change the paper found
 significant, the squared log2 of the simulated over the paper's change (1 at
 twice or half the size; 4 plus that if the directions differ); for the two it
 found not significant (J_mean against LT1, E_A against LT2), the squared
-difference in units of 10 percentage points. The search is coordinate-wise
+difference in units of 10 percentage points, and 1 more if the relation
+misses issue 31's bar (E_A significant here, J_mean outside +-10 %). The search is coordinate-wise
 over each parameter's plausible range (``PLAUSIBLE`` in
 ``wander.evaluation.calibration``), twice round.
+
+Held out, each half is judged by the fit on the other (two-fold
+cross-validation, ``FOLDS``): one split is a test of six subjects, and the
+two halves' own fits disagree (``docs/study/calibration.md``), so the
+held-out figures are all twelve subjects', each from the fit that did not
+see it. The study's values are the same search's fit on all twelve.
 
 The pure parts (relations and objective here, intervals and power in
 ``wander.evaluation.planning``) take per-subject metric values;
@@ -33,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wander.evaluation.calibration import BEFORE, CALIBRATED, PLAUSIBLE
+from wander.evaluation.calibration import BEFORE, PLAUSIBLE
 from wander.evaluation.planning import SIZES, bootstrap_interval, subjects_needed
 from wander.evaluation.study import StudyConfig
 from wander.evaluation.report import (CONDS, METRICS, PAPER_CHANGE, PAPER_SIGNIFICANT, percent_change, relation_holds,
@@ -50,6 +58,13 @@ BASES = ("LT1", "LT2")
 BY_WEIGHT = tuple(sorted(TABLE_II, key=lambda s: (TABLE_II[s][1], s)))
 FITTING = BY_WEIGHT[0::2]
 HELD_OUT = BY_WEIGHT[1::2]
+# Where every search starts: fixed, not the configuration's defaults, so that
+# a re-run does not depend on what the last run wrote there. (The first
+# half's fit of commit 0b52f7b, the defaults until the fit on all twelve;
+# every value on the search's grid of LEVELS values per range.)
+SEARCH_START: dict[str, float] = {"sway_force_n": 0.0, "step_force_n": 0.0, "comfortable_push_n": 22.0,
+                                  "lateral_push_ratio": 0.4, "roll_out": 0.0, "roller_ripple": 0.0,
+                                  "odom_speed_noise_m_s": 5e-5 / 3}
 RATE_HZ = StudyConfig().rate_hz  # the study's own step
 LEVELS = 4  # values tried per parameter and round
 ROUNDS = 2
@@ -122,12 +137,20 @@ def relations(values: dict) -> list[Relation]:
     return out
 
 
+# A relation the paper found not significant that misses the bar here (E_A
+# against LT2 significant, J_mean against LT1 outside its band) counts as
+# much as a significant one at twice its size: the difference alone let a
+# fit on all twelve (whose test reaches p < 0.05 with a smaller, less
+# consistent change than six subjects') take a change the paper did not find.
+MISSED_NOT_SIGNIFICANT = 1.0
+
+
 def relation_error(r: Relation) -> float:
     if r.paper_significant:
         if r.ratio <= 0:
             return 4.0 + (abs(r.simulated) / 10.0) ** 2
         return math.log2(r.ratio) ** 2
-    return ((r.simulated - r.paper) / 10.0) ** 2
+    return ((r.simulated - r.paper) / 10.0) ** 2 + (0.0 if r.holds()[0] else MISSED_NOT_SIGNIFICANT)
 
 
 def objective(values: dict) -> float:
@@ -171,58 +194,88 @@ def search(pool, start: dict[str, float], subjects=FITTING, levels: int = LEVELS
     return best, best_f, tried
 
 
+def folds(fitting, held_out) -> tuple[tuple[tuple[int, ...], tuple[int, ...]], ...]:
+    """Two-fold cross-validation: each half fitted, the other held out."""
+    return (tuple(fitting), tuple(held_out)), (tuple(held_out), tuple(fitting))
+
+
 def calibrate_study(out_dir: str = "study-calibration", workers: int = 2, levels: int = LEVELS,
                     rounds: int = ROUNDS, fitting=FITTING, held_out=HELD_OUT, rate_hz: float = RATE_HZ,
                     progress: bool = True) -> dict:
-    """Fit on ``fitting``, report ``held_out``; writes calibration.json and
-    calibration.md in ``out_dir``."""
+    """Fit on each half and measure the fit on the other (``folds``), then
+    fit on both halves together (the study's values); writes
+    calibration.json and calibration.md in ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    everyone = tuple(fitting) + tuple(held_out)
 
-    def say(k, values, f):
-        if progress:
-            shown = ", ".join(f"{n} {v:g}" for n, v in values.items())
-            print(f"[{time.perf_counter() - t0:6.0f} s] candidate {k}: {shown}: objective {f:.3f}", file=sys.stderr,
-                  flush=True)
+    def say(what):
+        def show(k, values, f):
+            if progress:
+                shown = ", ".join(f"{n} {v:g}" for n, v in values.items())
+                print(f"[{time.perf_counter() - t0:6.0f} s] {what}, candidate {k}: {shown}: objective {f:.3f}",
+                      file=sys.stderr, flush=True)
+        return show
 
+    done = []
     with worker_pool(workers) as pool:
-        best, best_f, tried = search(pool, dict(CALIBRATED), fitting, levels, rounds, say, rate_hz)
-        halves = {"fitting": measure(best, fitting, pool, rate_hz), "held_out": measure(best, held_out, pool, rate_hz),
-                  "held_out_before": measure(BEFORE, held_out, pool, rate_hz)}
+        for k, (fit_on, hold) in enumerate(folds(fitting, held_out), 1):
+            best, best_f, tried = search(pool, dict(SEARCH_START), fit_on, levels, rounds,
+                                         say(f"fit {k} of 3 (on {_names(fit_on)})"), rate_hz)
+            done.append({"fitting_subjects": list(fit_on), "held_out_subjects": list(hold), "fitted": best,
+                         "objective": best_f, "candidates": tried, "held_out": measure(best, hold, pool, rate_hz)})
+        best, best_f, tried = search(pool, dict(SEARCH_START), everyone, levels, rounds,
+                                     say("fit 3 of 3 (on all)"), rate_hz)
+        values = {"all": measure(best, everyone, pool, rate_hz), "before": measure(BEFORE, everyone, pool, rate_hz),
+                  "held_out": {m: {c: done[0]["held_out"][m][c] + done[1]["held_out"][m][c] for c in CONDS}
+                               for m in METRICS}}
     result = {"fitted": best, "objective": best_f, "plausible": {k: list(v) for k, v in PLAUSIBLE.items()},
-              "fitting_subjects": list(fitting), "held_out_subjects": list(held_out), "rate_hz": rate_hz,
-              "candidates": tried, "values": halves, "wall_s": time.perf_counter() - t0}
+              "subjects": list(everyone), "held_out_subjects": done[0]["held_out_subjects"] + done[1]["held_out_subjects"],
+              "rate_hz": rate_hz, "candidates": tried, "folds": done, "values": values,
+              "wall_s": time.perf_counter() - t0}
     (out / "calibration.json").write_text(json.dumps(result, indent=1))
     (out / "calibration.md").write_text("\n".join(report_lines(result)) + "\n")
     return result
 
 
+def _names(subjects) -> str:
+    return ", ".join(f"S{s}" for s in subjects)
+
+
 def report_lines(result: dict) -> list[str]:
-    fit, held, before = (result["values"][k] for k in ("fitting", "held_out", "held_out_before"))
-    both = {m: {c: fit[m][c] + held[m][c] for c in fit[m]} for m in METRICS}
+    everyone, held, before = (result["values"][k] for k in ("all", "held_out", "before"))
+    one, two = result["folds"]
     lines = ["# The study's person and base, calibrated to Section V", "",
-             f"Fitted on subjects {', '.join(f'S{s}' for s in result['fitting_subjects'])}; held out: "
-             f"{', '.join(f'S{s}' for s in result['held_out_subjects'])}. Evaluation trials at "
-             f"{result['rate_hz']:g} Hz, PBO = each subject's Table II set. "
-             f"{len(result['candidates'])} candidates, objective {result['objective']:.3f} "
-             "(0 = every relation at the paper's value; 1 per relation at twice or half its size).", "",
-             "| parameter | fitted | plausible range | why that range |", "|---|---|---|---|"]
+             f"Fitted on all twelve subjects: the study's and the live stack's values (objective "
+             f"{result['objective']:.3f}, {len(result['candidates'])} candidates; 0 = every relation at the paper's "
+             "value, 1 per relation at twice or half its size). Held out, two-fold: fit 1 on "
+             f"{_names(one['fitting_subjects'])} (objective {one['objective']:.3f}) judged on "
+             f"{_names(one['held_out_subjects'])}, and fit 2 the other way round (objective {two['objective']:.3f}); "
+             "the held-out column is all twelve subjects, each from the fit that did not see it. Evaluation trials "
+             f"at {result['rate_hz']:g} Hz, PBO = each subject's Table II set.", "",
+             "| parameter | fitted on all | fit 1 | fit 2 | plausible range | why that range |",
+             "|---|---|---|---|---|---|"]
     for name, value in result["fitted"].items():
         lo, hi, why = result["plausible"][name]
-        lines.append(f"| {name} | {value:g} | {lo:g} - {hi:g} | {why} |")
-    lines += ["", "| relation | paper | fitting half | held-out half (95 % interval over subject draws) | "
-              "held-out, before | holds on the held-out half | subjects for p < 0.05 at 80 % power |",
-              "|---|---|---|---|---|---|---|"]
-    for rf, rh, rb in zip(relations(fit), relations(held), relations(before)):
+        lines.append(f"| {name} | {value:g} | {one['fitted'][name]:g} | {two['fitted'][name]:g} | {lo:g} - {hi:g} | "
+                     f"{why} |")
+    lines += ["", "| relation | paper | all, fitted | held out (95 % interval over subject draws) | held out by fit 1 | "
+              "held out by fit 2 | before issue 31 | holds held out | subjects for p < 0.05 at 80 % power |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for ra, rh, r1, r2, rb in zip(relations(everyone), relations(held), relations(one["held_out"]),
+                                  relations(two["held_out"]), relations(before)):
         lo, hi = bootstrap_interval(held, rh.metric, rh.base)
         ok, why = rh.holds()
-        need = subjects_needed(both, rh.metric, rh.base) if rh.paper_significant else None
+        need = subjects_needed(everyone, rh.metric, rh.base) if rh.paper_significant else None
         need_text = (str(need) if need else f"more than {SIZES[-1]}") if rh.paper_significant else "(n.s. in the paper)"
         sig = "p < 0.05" if rh.paper_significant else "n.s."
-        lines.append(f"| {rh.name} | {rh.paper:+.2f} % ({sig}) | {rf.simulated:+.2f} % (p = {rf.p:.3f}) | "
-                     f"{rh.simulated:+.2f} % [{lo:+.1f}, {hi:+.1f}] (p = {rh.p:.3f}) | {rb.simulated:+.2f} % | "
-                     f"{'yes' if ok else 'no: ' + why} | {need_text} |")
-    lines += ["", "The power column resamples all twelve subjects' paired values at the fitted parameters: how many "
-              "subjects a lab would need to see the simulated effect at p < 0.05 four times in five.", ""]
+        lines.append(f"| {rh.name} | {rh.paper:+.2f} % ({sig}) | {ra.simulated:+.2f} % (p = {ra.p:.3f}) | "
+                     f"{rh.simulated:+.2f} % [{lo:+.1f}, {hi:+.1f}] (p = {rh.p:.3f}) | "
+                     f"{r1.simulated:+.2f} % (p = {r1.p:.3f}) | {r2.simulated:+.2f} % (p = {r2.p:.3f}) | "
+                     f"{rb.simulated:+.2f} % | {'yes' if ok else 'no: ' + why} | {need_text} |")
+    lines += ["", "The power column resamples all twelve subjects' paired values at the values fitted on all: how "
+              "many subjects a lab would need to see the simulated effect at p < 0.05 four times in five. Where "
+              "fit 1 and fit 2 differ, six subjects did not decide the value; a half's own column is six "
+              "subjects, whose paired test cannot give p below 0.031.", ""]
     return lines

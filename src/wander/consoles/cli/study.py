@@ -125,8 +125,9 @@ def _study_parser(sub) -> None:
                    help="table2: add the robustness sweep to the finished study in --out (its study.json), "
                         "without walking the trials again")
     p.add_argument("--calibrate", action="store_true",
-                   help="fit the simulated person's and base's free parameters to Section V on half of Table II's "
-                        "subjects and report the other half (calibration.md and .json in --out; about 4 minutes)")
+                   help="fit the simulated person's and base's free parameters to Section V on each half of Table II's "
+                        "subjects, report each fit on the other half, and fit on all twelve (calibration.md and "
+                        ".json in --out; about 17 minutes)")
     add_common(p)
     p.set_defaults(fn=cmd_study)
 
