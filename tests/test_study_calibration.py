@@ -216,11 +216,12 @@ def test_each_subject_is_held_out_by_the_fit_on_the_other_half(tmp_path, monkeyp
     subject it came from."""
     from contextlib import contextmanager
 
-    def fake_search(pool, start, subjects, *args):
-        return dict(start, roll_out=sum(subjects) / 100.0), 0.0, [{"values": dict(start), "objective": 0.0}]
-
     def fake_measure(values, subjects, pool, rate_hz=None):
         return {m: {c: [1000.0 * values["roll_out"] + s for s in subjects] for c in CONDS} for m in METRICS}
+
+    def fake_search(pool, start, subjects, *args):
+        fitted = dict(start, roll_out=sum(subjects) / 100.0)
+        return fitted, 0.0, [{"values": dict(start), "objective": 0.0}], fake_measure(fitted, subjects, pool)
 
     @contextmanager
     def no_pool(workers):

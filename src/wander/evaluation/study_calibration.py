@@ -20,7 +20,7 @@ over each parameter's plausible range (``PLAUSIBLE`` in
 ``wander.evaluation.calibration``), twice round.
 
 Held out, each half is judged by the fit on the other (two-fold
-cross-validation, ``FOLDS``): one split is a test of six subjects, and the
+cross-validation, ``folds``): one split is a test of six subjects, and the
 two halves' own fits disagree (``docs/study/calibration.md``), so the
 held-out figures are all twelve subjects', each from the fit that did not
 see it. The study's values are the same search's fit on all twelve.
@@ -168,7 +168,8 @@ def search(pool, start: dict[str, float], subjects=FITTING, levels: int = LEVELS
            progress=None, rate_hz: float = RATE_HZ) -> tuple[dict, float, list[dict]]:
     """Coordinate search: each parameter over its plausible range in turn,
     the others held, ``rounds`` times round. Returns the best values, their
-    objective and every candidate tried."""
+    objective, every candidate tried and the best values' trials (``measure``'s,
+    so that nobody walks them again)."""
     cache: dict[str, tuple[float, dict]] = {}
     tried: list[dict] = []
 
@@ -191,7 +192,7 @@ def search(pool, start: dict[str, float], subjects=FITTING, levels: int = LEVELS
                 f = judge(cand)
                 if f < best_f:
                     best, best_f = cand, f
-    return best, best_f, tried
+    return best, best_f, tried, cache[json.dumps(best, sort_keys=True)][1]
 
 
 def folds(fitting, held_out) -> tuple[tuple[tuple[int, ...], tuple[int, ...]], ...]:
@@ -221,13 +222,13 @@ def calibrate_study(out_dir: str = "study-calibration", workers: int = 2, levels
     done = []
     with worker_pool(workers) as pool:
         for k, (fit_on, hold) in enumerate(folds(fitting, held_out), 1):
-            best, best_f, tried = search(pool, dict(SEARCH_START), fit_on, levels, rounds,
+            best, best_f, tried, _measured = search(pool, dict(SEARCH_START), fit_on, levels, rounds,
                                          say(f"fit {k} of 3 (on {_names(fit_on)})"), rate_hz)
             done.append({"fitting_subjects": list(fit_on), "held_out_subjects": list(hold), "fitted": best,
                          "objective": best_f, "candidates": tried, "held_out": measure(best, hold, pool, rate_hz)})
-        best, best_f, tried = search(pool, dict(SEARCH_START), everyone, levels, rounds,
-                                     say("fit 3 of 3 (on all)"), rate_hz)
-        values = {"all": measure(best, everyone, pool, rate_hz), "before": measure(BEFORE, everyone, pool, rate_hz),
+        best, best_f, tried, measured = search(pool, dict(SEARCH_START), everyone, levels, rounds,
+                                               say("fit 3 of 3 (on all)"), rate_hz)
+        values = {"all": measured, "before": measure(BEFORE, everyone, pool, rate_hz),
                   "held_out": {m: {c: done[0]["held_out"][m][c] + done[1]["held_out"][m][c] for c in CONDS}
                                for m in METRICS}}
     result = {"fitted": best, "objective": best_f, "plausible": {k: list(v) for k, v in PLAUSIBLE.items()},
@@ -246,13 +247,15 @@ def _names(subjects) -> str:
 def report_lines(result: dict) -> list[str]:
     everyone, held, before = (result["values"][k] for k in ("all", "held_out", "before"))
     one, two = result["folds"]
+    n = len(result["subjects"])
+    half = min(len(one["fitting_subjects"]), len(one["held_out_subjects"]))  # the smaller half
     lines = ["# The study's person and base, calibrated to Section V", "",
-             f"Fitted on all twelve subjects: the study's and the live stack's values (objective "
+             f"Fitted on all {n} subjects: the study's and the live stack's values (objective "
              f"{result['objective']:.3f}, {len(result['candidates'])} candidates; 0 = every relation at the paper's "
              "value, 1 per relation at twice or half its size). Held out, two-fold: fit 1 on "
              f"{_names(one['fitting_subjects'])} (objective {one['objective']:.3f}) judged on "
              f"{_names(one['held_out_subjects'])}, and fit 2 the other way round (objective {two['objective']:.3f}); "
-             "the held-out column is all twelve subjects, each from the fit that did not see it. Evaluation trials "
+             f"the held-out column is all {n} subjects, each from the fit that did not see it. Evaluation trials "
              f"at {result['rate_hz']:g} Hz, PBO = each subject's Table II set.", "",
              "| parameter | fitted on all | fit 1 | fit 2 | plausible range | why that range |",
              "|---|---|---|---|---|---|"]
@@ -274,8 +277,8 @@ def report_lines(result: dict) -> list[str]:
                      f"{rh.simulated:+.2f} % [{lo:+.1f}, {hi:+.1f}] (p = {rh.p:.3f}) | "
                      f"{r1.simulated:+.2f} % (p = {r1.p:.3f}) | {r2.simulated:+.2f} % (p = {r2.p:.3f}) | "
                      f"{rb.simulated:+.2f} % | {'yes' if ok else 'no: ' + why} | {need_text} |")
-    lines += ["", "The power column resamples all twelve subjects' paired values at the values fitted on all: how "
+    lines += ["", f"The power column resamples all {n} subjects' paired values at the values fitted on all: how "
               "many subjects a lab would need to see the simulated effect at p < 0.05 four times in five. Where "
-              "fit 1 and fit 2 differ, six subjects did not decide the value; a half's own column is six "
-              "subjects, whose paired test cannot give p below 0.031.", ""]
+              f"fit 1 and fit 2 differ, {half} subjects did not decide the value; a half's own column is {half} "
+              f"subjects, whose paired test cannot give p below {2 / 2 ** half:.3f}.", ""]
     return lines
