@@ -119,3 +119,17 @@ def test_one_cospar_run_of_the_largest_budget_is_every_smaller_run():
     direct = _one((p, problem_constants(p, ["wrong20"]), 6, "wrong20", 0, "cospar"))
     assert cut[6]["trace"] == direct["trace"] and cut[6]["wrong"] == direct["wrong"] and cut[6]["answers"] == 5
     assert cut[11]["trace"][:6] == direct["trace"] and len(cut[11]["trace"]) == 11
+
+
+def test_a_later_seed_range_gives_the_same_runs_as_a_longer_one():
+    # --first-seed 40 --seeds 40 must be seeds 40-79 of any command, not a re-seeded copy of 0-39
+    bowl = [p for p in PROBLEMS if p["name"] == "admittance_bowl"]
+    both = bench_pbo(bowl, [6], ["wrong20"], 2, ["wander"], workers=1, progress=False)
+    later = bench_pbo(bowl, [6], ["wrong20"], 1, ["wander"], workers=1, progress=False, first_seed=1)
+    assert later["seeds"] == {"first": 1, "count": 1}
+    (run,) = later["runs"]
+    same = [r for r in both["runs"] if r["seed"] == 1][0]
+    assert run["seed"] == 1 and run["trace"] == same["trace"] and run["x_best"] == same["x_best"]
+    assert [r for r in both["runs"] if r["seed"] == 0][0]["trace"] != run["trace"]
+    with pytest.raises(ValueError):
+        bench_pbo(bowl, [6], ["wrong20"], 1, ["wander"], workers=1, progress=False, first_seed=-1)

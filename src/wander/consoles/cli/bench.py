@@ -57,6 +57,8 @@ def _pbo_parser(bsub) -> None:
 
     b = bsub.add_parser("pbo", help="the preference optimizer against the reference glis on test problems")
     b.add_argument("--seeds", type=int, default=40, help="seeds per problem, budget and oracle (0 to N-1)")
+    b.add_argument("--first-seed", type=int, default=0,
+                   help="start the seeds here (--first-seed 40 --seeds 40: seeds 40 to 79, runs no rule was chosen on)")
     b.add_argument("--budgets", type=int, nargs="+", default=[H_MAX + 1, 2 * H_MAX + 1],
                    help="evaluations per run")
     b.add_argument("--oracle", nargs="+", choices=list(PBO_ORACLES), default=["exact", "wrong10", "wrong20", "wrong20-ties", "wrong30"],
@@ -81,9 +83,13 @@ def cmd_bench_pbo(args) -> int:
         print("wander bench pbo: the reference 'glis' is not installed; install the benchmark extra "
               "(pip install -e '.[bench]') or pass --optimizers wander", file=sys.stderr)
         return 2
+    if args.first_seed < 0 or args.seeds < 1:
+        print(f"wander bench pbo: --first-seed must be >= 0 and --seeds >= 1, not {args.first_seed} and "
+              f"{args.seeds}", file=sys.stderr)
+        return 2
     problems = load_problems(args.problems)
     result = bench_pbo(problems, args.budgets, args.oracle, args.seeds, optimizers, workers=args.workers,
-                       progress=True, problems_file=args.problems)
+                       progress=True, problems_file=args.problems, first_seed=args.first_seed)
     if args.json:
         print(json.dumps(result))
     else:

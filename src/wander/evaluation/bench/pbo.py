@@ -199,12 +199,18 @@ def problem_constants(problem: dict, oracles) -> tuple[tuple[float, float], dict
 
 
 def bench_pbo(problems, budgets, oracles, seeds, optimizers, workers: int = 2, progress: bool = True,
-              problems_file: str | None = None) -> dict:
+              problems_file: str | None = None, first_seed: int = 0) -> dict:
+    """Every run of seeds first_seed to first_seed + seeds - 1 per problem,
+    budget, oracle and optimizer. A run depends on its seed only, so seeds
+    40-79 are the same runs in any command that reaches them: a rule chosen
+    on seeds 0-39 can be judged on runs it was not chosen on."""
+    if first_seed < 0 or seeds < 1:
+        raise ValueError(f"the seeds must be first_seed >= 0 and seeds >= 1, not {first_seed} and {seeds}")
     consts = {p["name"]: problem_constants(p, oracles) for p in problems}
     # CoSpar does not know its budget (a question does not depend on how many follow), so one run of the
     # largest budget gives every smaller one: its first answers are the smaller run, answer for answer.
     jobs = [(p, consts[p["name"]], b, o, s, opt) for p in problems for b in budgets for o in oracles
-            for s in range(seeds) for opt in optimizers if opt not in COSPAR_VARIANTS or b == max(budgets)]
+            for s in range(first_seed, first_seed + seeds) for opt in optimizers if opt not in COSPAR_VARIANTS or b == max(budgets)]
     runs = []
     # A user's problems file is loaded in the workers too (functions by reference).
     ctx_problems = problems_file
@@ -217,7 +223,8 @@ def bench_pbo(problems, budgets, oracles, seeds, optimizers, workers: int = 2, p
                 print(f"\r[{'#' * int(40 * frac):<40}] {k + 1}/{len(jobs)} runs", end="", file=sys.stderr, flush=True)
     if progress:
         print(file=sys.stderr)
-    return {"levels": {k: {"f_min": v[0][0], "f_median": v[0][1], "noise": v[1]} for k, v in consts.items()},
+    return {"seeds": {"first": first_seed, "count": seeds},
+            "levels": {k: {"f_min": v[0][0], "f_median": v[0][1], "noise": v[1]} for k, v in consts.items()},
             "summary": summarize(runs),
             "runs": [{k: v for k, v in r.items() if k not in ("ask_s", "model_ask_s", "wrong_by_answer", "x_by_answer")} for r in runs]}
 
