@@ -56,7 +56,7 @@ def _pbo_parser(bsub) -> None:
     from wander.evaluation.bench.oracle_names import ORACLES as PBO_ORACLES
 
     b = bsub.add_parser("pbo", help="the preference optimizer against the reference glis on test problems")
-    b.add_argument("--seeds", type=int, default=40, help="seeds per problem, budget and oracle (0 to N-1)")
+    b.add_argument("--seeds", type=int, default=40, help="seeds per problem, budget and oracle (--first-seed to --first-seed + N - 1)")
     b.add_argument("--first-seed", type=int, default=0,
                    help="start the seeds here (--first-seed 40 --seeds 40: seeds 40 to 79, runs no rule was chosen on)")
     b.add_argument("--budgets", type=int, nargs="+", default=[H_MAX + 1, 2 * H_MAX + 1],
