@@ -74,7 +74,7 @@ def _pbo_parser(bsub) -> None:
 
 
 def cmd_bench_pbo(args) -> int:
-    from wander.evaluation.bench.pbo import bench_pbo, glis_available, load_problems, more_answers_table, table
+    from wander.evaluation.bench.pbo import bench_pbo, glis_available, load_problems, more_answers_table, seed_range, table
 
     from wander.evaluation.bench.cospar import VARIANTS as COSPAR_VARIANTS
 
@@ -83,9 +83,10 @@ def cmd_bench_pbo(args) -> int:
         print("wander bench pbo: the reference 'glis' is not installed; install the benchmark extra "
               "(pip install -e '.[bench]') or pass --optimizers wander", file=sys.stderr)
         return 2
-    if args.first_seed < 0 or args.seeds < 1:
-        print(f"wander bench pbo: --first-seed must be >= 0 and --seeds >= 1, not {args.first_seed} and "
-              f"{args.seeds}", file=sys.stderr)
+    try:
+        seed_range(args.first_seed, args.seeds)  # refused before the problems' calibration starts
+    except ValueError as exc:
+        print(f"wander bench pbo: --first-seed and --seeds: {exc}", file=sys.stderr)
         return 2
     problems = load_problems(args.problems)
     result = bench_pbo(problems, args.budgets, args.oracle, args.seeds, optimizers, workers=args.workers,

@@ -198,19 +198,25 @@ def problem_constants(problem: dict, oracles) -> tuple[tuple[float, float], dict
     return reference_levels(problem["f"], problem["bounds"]), noise
 
 
+def seed_range(first_seed: int, seeds: int) -> range:
+    """Seeds first_seed to first_seed + seeds - 1 (ValueError when there are none or one is negative)."""
+    if first_seed < 0 or seeds < 1:
+        raise ValueError(f"the first seed must be >= 0 and the number of seeds >= 1, not {first_seed} and {seeds}")
+    return range(first_seed, first_seed + seeds)
+
+
 def bench_pbo(problems, budgets, oracles, seeds, optimizers, workers: int = 2, progress: bool = True,
               problems_file: str | None = None, first_seed: int = 0) -> dict:
-    """Every run of seeds first_seed to first_seed + seeds - 1 per problem,
-    budget, oracle and optimizer. A run depends on its seed only, so seeds
-    40-79 are the same runs in any command that reaches them: a rule chosen
-    on seeds 0-39 can be judged on runs it was not chosen on."""
-    if first_seed < 0 or seeds < 1:
-        raise ValueError(f"the seeds must be first_seed >= 0 and seeds >= 1, not {first_seed} and {seeds}")
+    """Every run of ``seed_range(first_seed, seeds)`` per problem, budget,
+    oracle and optimizer. A run depends on its seed only, so seeds 40-79
+    are the same runs in any command that reaches them: a rule chosen on
+    seeds 0-39 can be judged on runs it was not chosen on."""
+    seed_list = seed_range(first_seed, seeds)
     consts = {p["name"]: problem_constants(p, oracles) for p in problems}
     # CoSpar does not know its budget (a question does not depend on how many follow), so one run of the
     # largest budget gives every smaller one: its first answers are the smaller run, answer for answer.
     jobs = [(p, consts[p["name"]], b, o, s, opt) for p in problems for b in budgets for o in oracles
-            for s in range(first_seed, first_seed + seeds) for opt in optimizers if opt not in COSPAR_VARIANTS or b == max(budgets)]
+            for s in seed_list for opt in optimizers if opt not in COSPAR_VARIANTS or b == max(budgets)]
     runs = []
     # A user's problems file is loaded in the workers too (functions by reference).
     ctx_problems = problems_file
